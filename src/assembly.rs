@@ -1,0 +1,130 @@
+//! Assembly of the symmetric saddle-point system [E2]
+//!
+//!   [ M   -B^T ] [q]   [ g ]
+//!   [ -B   0   ] [p] = [ -f ]
+//!
+//! with M_fg = sum_K s_Kf s_Kg (M_K)_fg, B_Kf = s_Kf (signed incidence: the
+//! discrete divergence), g_f = -s_f p_D(f) on pressure faces plus the gravity term
+//! sum_K s_Kf rho g . (x_f - x_K) (exact for hydrostatic states on every method),
+//! and f_K = int_K f. Faces with a prescribed flux are eliminated symmetrically:
+//! their row becomes the identity and their column moves to the right-hand side.
+
+use crate::discretization::{local_mass, LocalWarnings, Method};
+use crate::error::{Error, Result};
+use crate::problem::{FaceCondition, Problem};
+use crate::tensor::Vec3;
+use faer::sparse::{SparseColMat, Triplet};
+
+/// The assembled system; unknowns are [q_0..q_{nf-1}, p_0..p_{nc-1}].
+pub struct SaddlePointSystem {
+    pub matrix: SparseColMat<usize, f64>,
+    pub rhs: Vec<f64>,
+    pub n_faces: usize,
+    pub n_cells: usize,
+    pub warnings: LocalWarnings,
+}
+
+/// Assembles the mixed system for `problem` with `method`.
+pub fn assemble(problem: &Problem, method: Method) -> Result<SaddlePointSystem> {
+    let mesh = problem.mesh;
+    let (nf, nc) = (mesh.n_faces(), mesh.n_cells());
+    if !problem
+        .face_condition
+        .iter()
+        .any(|c| matches!(c, Some(FaceCondition::Pressure(_))))
+    {
+        return Err(Error::problem(
+            "no pressure boundary condition: the pressure would be determined only up to a constant",
+        ));
+    }
+    let known_flux: Vec<Option<f64>> = (0..nf)
+        .map(|f| match problem.face_condition[f] {
+            Some(FaceCondition::OutwardFlux(g)) => {
+                let s = if mesh.is_boundary_face(f) { 1.0 } else { 0.0 };
+                Some(s * g)
+            }
+            // No condition on a boundary face means no flow; in the mixed form a
+            // flux condition is essential, so it must be imposed explicitly
+            // (left free, the face would silently get p = 0).
+            None if mesh.is_boundary_face(f) => Some(0.0),
+            _ => None,
+        })
+        .collect();
+    let rho_g = Vec3::from(problem.fluid.gravity) * problem.fluid.density;
+    let mu = problem.fluid.viscosity;
+    let mut warnings = LocalWarnings::default();
+    let mut rhs = vec![0.0; nf + nc];
+    let mut trip: Vec<Triplet<usize, usize, f64>> = Vec::with_capacity(nc * 48);
+
+    for c in 0..nc {
+        let faces = mesh.cell_faces(c);
+        let m = local_mass(mesh, c, &problem.permeability[c], mu, method, &mut warnings)?;
+        let xc = mesh.cell_centroid(c);
+        for (i, &(f, sf)) in faces.iter().enumerate() {
+            if known_flux[f].is_some() {
+                continue;
+            }
+            for (j, &(g, sg)) in faces.iter().enumerate() {
+                let v = sf * sg * m[(i, j)];
+                match known_flux[g] {
+                    Some(q) => rhs[f] -= v * q,
+                    None => trip.push(Triplet::new(f, g, v)),
+                }
+            }
+            if rho_g != Vec3::zeros() {
+                rhs[f] += sf * rho_g.dot(&(mesh.face_centroid(f) - xc));
+            }
+            trip.push(Triplet::new(f, nf + c, -sf));
+            trip.push(Triplet::new(nf + c, f, -sf));
+        }
+        rhs[nf + c] -= problem.cell_source[c];
+        for &(g, sg) in faces {
+            if let Some(q) = known_flux[g] {
+                rhs[nf + c] += sg * q;
+            }
+        }
+    }
+    for f in 0..nf {
+        match (problem.face_condition[f], known_flux[f]) {
+            (_, Some(q)) => {
+                trip.push(Triplet::new(f, f, 1.0));
+                rhs[f] = q;
+            }
+            (Some(FaceCondition::Pressure(p)), None) => {
+                if !mesh.is_boundary_face(f) {
+                    return Err(Error::problem(format!(
+                        "pressure condition on interior face {f}"
+                    )));
+                }
+                // s_f = +1: a boundary face's normal points out of its only cell.
+                rhs[f] -= p;
+            }
+            _ => {}
+        }
+    }
+    let matrix = SparseColMat::try_new_from_triplets(nf + nc, nf + nc, &trip)
+        .map_err(|e| Error::Solver(format!("sparse assembly failed: {e:?}")))?;
+    Ok(SaddlePointSystem {
+        matrix,
+        rhs,
+        n_faces: nf,
+        n_cells: nc,
+        warnings,
+    })
+}
+
+/// y = A x for a CSC matrix.
+pub fn matvec(a: &SparseColMat<usize, f64>, x: &[f64]) -> Vec<f64> {
+    let r = a.as_ref();
+    let sym = r.symbolic();
+    let col_ptr = sym.col_ptr();
+    let row_idx = sym.row_idx();
+    let val = r.val();
+    let mut y = vec![0.0; sym.nrows()];
+    for (j, &xj) in x.iter().enumerate() {
+        for k in col_ptr[j]..col_ptr[j + 1] {
+            y[row_idx[k]] += val[k] * xj;
+        }
+    }
+    y
+}

@@ -1,0 +1,99 @@
+//! One benchmark run of a catalogue case: mesh, solve, errors, timings.
+
+use crate::cases::Case;
+use crate::discretization::Method;
+use crate::error::Result;
+use crate::mesh::{generate, gmsh, Mesh};
+use crate::postprocess::{errors, Errors};
+use crate::solve::{solve, SolveInfo, SolverParams};
+use std::time::Instant;
+
+/// Result of `darcy_case`, printed as JSON by `seepage bench darcy`.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct DarcyBench {
+    pub case: String,
+    pub method: String,
+    pub mesh: String,
+    pub n: usize,
+    pub cells: usize,
+    pub faces: usize,
+    pub dofs: usize,
+    pub h: f64,
+    pub err_p: f64,
+    pub err_flux: f64,
+    pub err_vel: f64,
+    pub t_mesh_s: f64,
+    pub t_assemble_s: f64,
+    pub t_solve_s: f64,
+    pub t_total_s: f64,
+    pub residual: f64,
+    pub mass_balance_max: f64,
+    pub info: SolveInfo,
+}
+
+/// Mesh size: max cell diameter.
+pub fn mesh_size(mesh: &Mesh) -> f64 {
+    (0..mesh.n_cells())
+        .map(|c| mesh.cell_diameter(c))
+        .fold(0.0, f64::max)
+}
+
+/// Solves `case` on the mesh and returns errors and timings.
+pub fn run_on_mesh(
+    case: Case,
+    mesh: &Mesh,
+    method: Method,
+    params: &SolverParams,
+) -> Result<(Errors, SolveInfo, f64)> {
+    let t = Instant::now();
+    let pb = case.problem(mesh)?;
+    let sol = solve(&pb, method, params)?;
+    let e = errors(
+        mesh,
+        &sol.flux,
+        &sol.pressure,
+        |x| case.pressure(x),
+        |x| case.velocity(x),
+    );
+    Ok((e, sol.info, t.elapsed().as_secs_f64()))
+}
+
+/// Runs `case` on the named mesh family at resolution `n`, or on a Gmsh file.
+pub fn darcy_case(
+    case_name: &str,
+    mesh_kind: &str,
+    n: usize,
+    method: Method,
+    mesh_file: Option<&str>,
+) -> Result<DarcyBench> {
+    let case = Case::from_name(case_name)?;
+    let t0 = Instant::now();
+    let mesh = match mesh_file {
+        Some(f) => gmsh::read(f)?,
+        None => generate::named(mesh_kind, case.dim(), n)?,
+    };
+    let t_mesh_s = t0.elapsed().as_secs_f64();
+    let (e, info, _) = run_on_mesh(case, &mesh, method, &SolverParams::default())?;
+    Ok(DarcyBench {
+        case: case.name().into(),
+        method: method.name().into(),
+        mesh: mesh_file
+            .map(|s| s.to_string())
+            .unwrap_or_else(|| mesh_kind.into()),
+        n,
+        cells: mesh.n_cells(),
+        faces: mesh.n_faces(),
+        dofs: mesh.n_cells() + mesh.n_faces(),
+        h: mesh_size(&mesh),
+        err_p: e.pressure,
+        err_flux: e.flux,
+        err_vel: e.velocity,
+        t_mesh_s,
+        t_assemble_s: info.t_assemble_s,
+        t_solve_s: info.t_solve_s,
+        t_total_s: t0.elapsed().as_secs_f64(),
+        residual: info.relative_residual,
+        mass_balance_max: info.mass_balance_max,
+        info,
+    })
+}

@@ -1,0 +1,219 @@
+//! Catalogue of benchmark problems with exact solutions [C1]-[C5] on the unit
+//! square or cube, Dirichlet data from the exact pressure on the whole boundary,
+//! source f = -div(K grad p) (K piecewise constant, so f = -tr(K H(p)) cellwise).
+
+use crate::error::{Error, Result};
+use crate::mesh::Mesh;
+use crate::problem::{Fluid, Problem};
+use crate::tensor::{Permeability, Vec3};
+use nalgebra::Matrix3;
+use std::f64::consts::PI;
+
+/// Names of the built-in cases.
+pub const CASE_NAMES: [&str; 5] = ["fvca5-1", "fvca6-1", "aniso-rot", "aniso-rot-3d", "layered"];
+
+/// A benchmark case.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Case {
+    /// [C1] FVCA5 test 1: K = [[1.5,0.5],[0.5,1.5]], p = 16 x(1-x) y(1-y).
+    Fvca5Test1,
+    /// [C2] FVCA6 test 1: K = [[1,.5,0],[.5,1,.5],[0,.5,1]],
+    /// p = 1 + sin(pi x) sin(pi(y+1/2)) sin(pi(z+1/3)).
+    Fvca6Test1,
+    /// [C3] K with eigenvalues 1 and 1e-3, principal axis at 30 degrees;
+    /// p = sin(pi x) sin(pi y).
+    AnisoRot,
+    /// [C4] K with eigenvalues 1, 1e-3, 1e-3 along a rotated frame; p = sin(pi x) sin(pi y) sin(pi z).
+    AnisoRot3d,
+    /// [C5] Two layers split at x = 1/2, K_1 = [[1,.5],[.5,1]], K_2 = [[1e3,.5],[.5,10]];
+    /// p = sin(pi y) (1 + (x - 1/2)/K_xx,i): continuous pressure and normal flux.
+    Layered,
+}
+
+fn rotation_3d() -> Matrix3<f64> {
+    // Rotation by 30 degrees about z, then 45 degrees about x.
+    let (s1, c1) = (PI / 6.0).sin_cos();
+    let (s2, c2) = (PI / 4.0).sin_cos();
+    let rz = Matrix3::new(c1, -s1, 0.0, s1, c1, 0.0, 0.0, 0.0, 1.0);
+    let rx = Matrix3::new(1.0, 0.0, 0.0, 0.0, c2, -s2, 0.0, s2, c2);
+    rx * rz
+}
+
+impl Case {
+    pub fn from_name(name: &str) -> Result<Case> {
+        match name {
+            "fvca5-1" => Ok(Case::Fvca5Test1),
+            "fvca6-1" => Ok(Case::Fvca6Test1),
+            "aniso-rot" => Ok(Case::AnisoRot),
+            "aniso-rot-3d" => Ok(Case::AnisoRot3d),
+            "layered" => Ok(Case::Layered),
+            other => Err(Error::problem(format!(
+                "unknown case '{other}' (known: {CASE_NAMES:?})"
+            ))),
+        }
+    }
+    pub fn name(self) -> &'static str {
+        match self {
+            Case::Fvca5Test1 => "fvca5-1",
+            Case::Fvca6Test1 => "fvca6-1",
+            Case::AnisoRot => "aniso-rot",
+            Case::AnisoRot3d => "aniso-rot-3d",
+            Case::Layered => "layered",
+        }
+    }
+    pub fn dim(self) -> usize {
+        match self {
+            Case::Fvca6Test1 | Case::AnisoRot3d => 3,
+            _ => 2,
+        }
+    }
+    /// Permeability at a point (the cell centroid is used for each cell).
+    pub fn permeability(self, x: &Vec3) -> Permeability {
+        let k = match self {
+            Case::Fvca5Test1 => Permeability::from_row_major(2, &[1.5, 0.5, 0.5, 1.5]),
+            Case::Fvca6Test1 => {
+                Permeability::from_row_major(3, &[1.0, 0.5, 0.0, 0.5, 1.0, 0.5, 0.0, 0.5, 1.0])
+            }
+            Case::AnisoRot => Permeability::principal_2d(1.0, 1e-3, PI / 6.0),
+            Case::AnisoRot3d => Permeability::principal_3d([1.0, 1e-3, 1e-3], rotation_3d()),
+            Case::Layered => {
+                if x.x < 0.5 {
+                    Permeability::from_row_major(2, &[1.0, 0.5, 0.5, 1.0])
+                } else {
+                    Permeability::from_row_major(2, &[1e3, 0.5, 0.5, 10.0])
+                }
+            }
+        };
+        k.expect("catalogue tensors are SPD")
+    }
+    fn layered_kxx(x: &Vec3) -> f64 {
+        if x.x < 0.5 {
+            1.0
+        } else {
+            1e3
+        }
+    }
+    /// Exact pressure.
+    pub fn pressure(self, x: &Vec3) -> f64 {
+        let (sx, sy, sz) = ((PI * x.x).sin(), (PI * x.y).sin(), (PI * x.z).sin());
+        match self {
+            Case::Fvca5Test1 => 16.0 * x.x * (1.0 - x.x) * x.y * (1.0 - x.y),
+            Case::Fvca6Test1 => {
+                1.0 + sx * (PI * (x.y + 0.5)).sin() * (PI * (x.z + 1.0 / 3.0)).sin()
+            }
+            Case::AnisoRot => sx * sy,
+            Case::AnisoRot3d => sx * sy * sz,
+            Case::Layered => sy * (1.0 + (x.x - 0.5) / Self::layered_kxx(x)),
+        }
+    }
+    /// Exact gradient of the pressure.
+    pub fn gradient(self, x: &Vec3) -> Vec3 {
+        let (sx, cx) = (PI * x.x).sin_cos();
+        let (sy, cy) = (PI * x.y).sin_cos();
+        let (sz, cz) = (PI * x.z).sin_cos();
+        match self {
+            Case::Fvca5Test1 => Vec3::new(
+                16.0 * (1.0 - 2.0 * x.x) * x.y * (1.0 - x.y),
+                16.0 * x.x * (1.0 - x.x) * (1.0 - 2.0 * x.y),
+                0.0,
+            ),
+            Case::Fvca6Test1 => {
+                let (a, ca) = (PI * (x.y + 0.5)).sin_cos();
+                let (b, cb) = (PI * (x.z + 1.0 / 3.0)).sin_cos();
+                Vec3::new(PI * cx * a * b, PI * sx * ca * b, PI * sx * a * cb)
+            }
+            Case::AnisoRot => Vec3::new(PI * cx * sy, PI * sx * cy, 0.0),
+            Case::AnisoRot3d => Vec3::new(PI * cx * sy * sz, PI * sx * cy * sz, PI * sx * sy * cz),
+            Case::Layered => {
+                let k = Self::layered_kxx(x);
+                Vec3::new(sy / k, PI * cy * (1.0 + (x.x - 0.5) / k), 0.0)
+            }
+        }
+    }
+    /// Exact Hessian of the pressure.
+    pub fn hessian(self, x: &Vec3) -> Matrix3<f64> {
+        let (sx, cx) = (PI * x.x).sin_cos();
+        let (sy, cy) = (PI * x.y).sin_cos();
+        let (sz, cz) = (PI * x.z).sin_cos();
+        let p2 = PI * PI;
+        let sym = |xx, yy, zz, xy, xz, yz| Matrix3::new(xx, xy, xz, xy, yy, yz, xz, yz, zz);
+        match self {
+            Case::Fvca5Test1 => sym(
+                -32.0 * x.y * (1.0 - x.y),
+                -32.0 * x.x * (1.0 - x.x),
+                0.0,
+                16.0 * (1.0 - 2.0 * x.x) * (1.0 - 2.0 * x.y),
+                0.0,
+                0.0,
+            ),
+            Case::Fvca6Test1 => {
+                let (a, ca) = (PI * (x.y + 0.5)).sin_cos();
+                let (b, cb) = (PI * (x.z + 1.0 / 3.0)).sin_cos();
+                sym(
+                    -p2 * sx * a * b,
+                    -p2 * sx * a * b,
+                    -p2 * sx * a * b,
+                    p2 * cx * ca * b,
+                    p2 * cx * a * cb,
+                    p2 * sx * ca * cb,
+                )
+            }
+            Case::AnisoRot => sym(-p2 * sx * sy, -p2 * sx * sy, 0.0, p2 * cx * cy, 0.0, 0.0),
+            Case::AnisoRot3d => {
+                let p = sx * sy * sz;
+                sym(
+                    -p2 * p,
+                    -p2 * p,
+                    -p2 * p,
+                    p2 * cx * cy * sz,
+                    p2 * cx * sy * cz,
+                    p2 * sx * cy * cz,
+                )
+            }
+            Case::Layered => {
+                let k = Self::layered_kxx(x);
+                sym(
+                    0.0,
+                    -p2 * sy * (1.0 + (x.x - 0.5) / k),
+                    0.0,
+                    PI * cy / k,
+                    0.0,
+                    0.0,
+                )
+            }
+        }
+    }
+    /// Exact Darcy velocity u = -K grad p (mu = 1).
+    pub fn velocity(self, x: &Vec3) -> Vec3 {
+        -self.permeability(x).apply(&self.gradient(x))
+    }
+    /// Source f = -div(K grad p) = -tr(K H).
+    pub fn source(self, x: &Vec3) -> f64 {
+        -(self.permeability(x).matrix() * self.hessian(x)).trace()
+    }
+
+    /// The discrete problem on `mesh`: K from the cell centroids, exact Dirichlet
+    /// data on every boundary face, integrated source. Quadrature points of a cell
+    /// use that cell's K (cells must not straddle a material interface).
+    pub fn problem<'m>(self, mesh: &'m Mesh) -> Result<Problem<'m>> {
+        if mesh.dim() != self.dim() {
+            return Err(Error::problem(format!(
+                "case {} is {}D but the mesh is {}D",
+                self.name(),
+                self.dim(),
+                mesh.dim()
+            )));
+        }
+        let perm: Vec<Permeability> = (0..mesh.n_cells())
+            .map(|c| self.permeability(&mesh.cell_centroid(c)))
+            .collect();
+        let mut pb = Problem::new(mesh, perm, Fluid::default())?;
+        pb.set_pressure_everywhere(|x| self.pressure(x))?;
+        for c in 0..mesh.n_cells() {
+            let kc = *pb.permeability[c].matrix();
+            pb.cell_source[c] =
+                crate::quadrature::integrate_cell(mesh, c, |x| -(kc * self.hessian(x)).trace());
+        }
+        Ok(pb)
+    }
+}

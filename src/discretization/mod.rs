@@ -1,0 +1,75 @@
+//! Local (per-cell) flux mass matrices. All three methods share the unknowns
+//! (one flux per face, one pressure per cell) and the divergence (signed
+//! cell-face incidence); they differ only in the local matrix M_K that
+//! approximates  int_K mu K^-1 u . v  for local outward face fluxes, ordered as
+//! `Mesh::cell_faces(c)`:
+//! - `rt0`: exact integral of the Raviart-Thomas basis (simplices only) [D1];
+//! - `mvem`: lowest-order mixed virtual element / mimetic matrix [D2];
+//! - `tpfa`: diagonal matrix of inverse half transmissibilities [D3], which
+//!   turns the mixed system into the two-point flux finite volume scheme.
+
+pub mod mvem;
+pub mod rt0;
+pub mod tpfa;
+
+use crate::error::{Error, Result};
+use crate::mesh::Mesh;
+use crate::tensor::Permeability;
+use nalgebra::DMatrix;
+
+/// A discretization of the flux mass matrix.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Method {
+    Rt0,
+    Mvem,
+    Tpfa,
+}
+
+impl Method {
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Rt0 => "rt0",
+            Method::Mvem => "mvem",
+            Method::Tpfa => "tpfa",
+        }
+    }
+}
+
+impl std::str::FromStr for Method {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "rt0" => Ok(Method::Rt0),
+            "mvem" => Ok(Method::Mvem),
+            "tpfa" => Ok(Method::Tpfa),
+            other => Err(Error::problem(format!(
+                "unknown method '{other}' (rt0, mvem, tpfa)"
+            ))),
+        }
+    }
+}
+
+/// Diagnostics gathered while building local matrices.
+#[derive(Debug, Clone, Default, serde::Serialize)]
+pub struct LocalWarnings {
+    /// TPFA half transmissibilities that were not positive (K-orthogonality badly
+    /// violated); their absolute value is used, as in MRST.
+    pub tpfa_nonpositive_half_transmissibilities: usize,
+}
+
+/// The local mass matrix of cell `c` for `method`, with viscosity `mu`.
+pub fn local_mass(
+    mesh: &Mesh,
+    c: usize,
+    k: &Permeability,
+    mu: f64,
+    method: Method,
+    warnings: &mut LocalWarnings,
+) -> Result<DMatrix<f64>> {
+    match method {
+        Method::Rt0 => rt0::mass_matrix(mesh, c, &k.inverse().scaled(mu)),
+        Method::Mvem => Ok(mvem::mass_matrix(mesh, c, &k.inverse().scaled(mu))),
+        Method::Tpfa => Ok(tpfa::mass_matrix(mesh, c, k, mu, warnings)),
+    }
+}

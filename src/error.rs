@@ -1,0 +1,58 @@
+//! One error type for the library. Every variant names the offending item
+//! (cell id, face id, node id, file line, scene key) so that a user can find it.
+
+use std::fmt;
+
+/// Errors raised by `seepage`.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// The mesh is invalid; the message names the cell, face or node.
+    #[error("invalid mesh: {0}")]
+    Mesh(String),
+    /// A permeability tensor is invalid; names the cell and the eigenvalues.
+    #[error("invalid permeability in cell {cell}: {reason}")]
+    Permeability { cell: usize, reason: String },
+    /// A problem definition (boundary conditions, sources, fluid) is invalid.
+    #[error("invalid problem: {0}")]
+    Problem(String),
+    /// The linear solver failed or produced an unacceptable result.
+    #[error("solver failed: {0}")]
+    Solver(String),
+    /// A file could not be parsed; names the file and, where known, the line.
+    #[error("{file}{}: {message}", line.map(|l| format!(":{l}")).unwrap_or_default())]
+    Parse {
+        file: String,
+        line: Option<usize>,
+        message: String,
+    },
+    /// A scene file is invalid; names the key and, where known, the line.
+    #[error("scene {file}: {message}")]
+    Scene { file: String, message: String },
+    /// A requested feature is not implemented yet.
+    #[error("not implemented: {0}")]
+    NotImplemented(String),
+    /// Input/output failure, with the path.
+    #[error("I/O error on {path}: {source}")]
+    Io {
+        path: String,
+        source: std::io::Error,
+    },
+}
+
+impl Error {
+    pub fn mesh(msg: impl fmt::Display) -> Self {
+        Error::Mesh(msg.to_string())
+    }
+    pub fn problem(msg: impl fmt::Display) -> Self {
+        Error::Problem(msg.to_string())
+    }
+    pub fn io(path: impl AsRef<std::path::Path>, source: std::io::Error) -> Self {
+        Error::Io {
+            path: path.as_ref().display().to_string(),
+            source,
+        }
+    }
+}
+
+/// Result alias used throughout the crate.
+pub type Result<T> = std::result::Result<T, Error>;

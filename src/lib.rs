@@ -1,0 +1,28 @@
+//! `seepage`: Darcy flow in porous media with full permeability tensors.
+//!
+//! Layers, each depending only on those above it in this list:
+//! `tensor` (geometry and K) -> `mesh` -> `quadrature` -> `discretization`
+//! (RT0, MVEM, TPFA local matrices) -> `problem` -> `assembly` -> `solve` ->
+//! `postprocess` (velocities, errors) ; `cases` (exact solutions), `vtu`
+//! (output) and `scene` (TOML input) sit on top; the CLI is in `main.rs`.
+
+// `!(x > 0.0)` is used on purpose: it is true for NaN, which must be rejected.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+// Index loops over faces/cells that address several parallel arrays read better.
+#![allow(clippy::needless_range_loop)]
+
+pub mod assembly;
+pub mod bench;
+pub mod cases;
+pub mod discretization;
+pub mod error;
+pub mod mesh;
+pub mod postprocess;
+pub mod problem;
+pub mod quadrature;
+pub mod scene;
+pub mod solve;
+pub mod tensor;
+pub mod vtu;
+
+pub use error::{Error, Result};

@@ -1,0 +1,408 @@
+//! Mesh generators: Cartesian boxes, their simplex splits, randomly perturbed
+//! and smoothly or Kershaw-type distorted versions, and 2D unstructured
+//! triangulations of polygons (spade's constrained Delaunay with refinement).
+//!
+//! Structured meshes tag their boundary faces `xmin`, `xmax`, `ymin`, `ymax`
+//! (and `zmin`, `zmax` in 3D); distortions keep boundary nodes on the box planes.
+
+use super::{simplex_signed_volume, CellKind, CellSpec, Mesh};
+use crate::error::{Error, Result};
+use crate::tensor::Vec3;
+use std::f64::consts::PI;
+
+/// How the nodes of a structured grid are moved.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Distortion {
+    /// Uniform grid.
+    None,
+    /// Interior nodes moved by `alpha * h` times a uniform random number in
+    /// [-1, 1] per axis (deterministic in `seed`); boundary nodes stay.
+    Random { alpha: f64, seed: u64 },
+    /// x -> x + a sin(2 pi u) sin(2 pi v) [sin(2 pi w)] in every component, on
+    /// coordinates normalised to the unit box (a classic smooth distortion).
+    Smooth { a: f64 },
+    /// Kershaw-type piecewise-linear zigzag distortion that does not vanish
+    /// under refinement (3D; in 2D only the first two coordinates are used).
+    Kershaw,
+}
+
+/// Which cells fill each grid box.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Filling {
+    /// Quadrilaterals (2D) or hexahedra (3D).
+    Boxes,
+    /// Two triangles per square (2D) or six tetrahedra per cube (3D, Kuhn split).
+    Simplices,
+}
+
+/// Deterministic SplitMix64 hash to [-1, 1].
+fn unit_noise(seed: u64, i: u64) -> f64 {
+    let mut z = seed
+        .wrapping_add(0x9E37_79B9_7F4A_7C15)
+        .wrapping_add(i.wrapping_mul(0xBF58_476D_1CE4_E5B9));
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^= z >> 31;
+    (z >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+}
+
+/// Zigzag in [-1, 1] with kinks at multiples of 1/4 (value 1 at 0, 1/2, 1).
+fn zigzag(t: f64) -> f64 {
+    let s = (2.0 * t).rem_euclid(1.0);
+    (2.0 * s - 1.0).abs() * 2.0 - 1.0
+}
+
+fn distort(d: Distortion, dim: usize, u: Vec3, on_boundary: bool, idx: u64, h: &Vec3) -> Vec3 {
+    match d {
+        Distortion::None => u,
+        Distortion::Random { alpha, seed } => {
+            if on_boundary {
+                return u;
+            }
+            let mut v = u;
+            for k in 0..dim {
+                v[k] += alpha * h[k] * unit_noise(seed, idx * 3 + k as u64);
+            }
+            v
+        }
+        Distortion::Smooth { a } => {
+            let mut s = (2.0 * PI * u.x).sin() * (2.0 * PI * u.y).sin();
+            if dim == 3 {
+                s *= (2.0 * PI * u.z).sin();
+            }
+            let mut v = u;
+            for k in 0..dim {
+                v[k] += a * s;
+            }
+            v
+        }
+        Distortion::Kershaw => {
+            // (u, v, w) -> (u, v + 0.8 z(u) v (1 - v), w + 0.8 z(v) w (1 - w)):
+            // monotone in each moved coordinate (derivative >= 0.2), so invertible,
+            // and the identity on the box faces.
+            let mut v = u;
+            v.y = u.y + 0.8 * zigzag(u.x) * u.y * (1.0 - u.y);
+            if dim == 3 {
+                v.z = u.z + 0.8 * zigzag(u.y) * u.z * (1.0 - u.z);
+            }
+            v
+        }
+    }
+}
+
+/// A structured grid of `n` cells per axis over the box [lo, hi]; `n.len()` is the dimension.
+pub fn structured(
+    n: &[usize],
+    lo: &[f64],
+    hi: &[f64],
+    filling: Filling,
+    distortion: Distortion,
+) -> Result<Mesh> {
+    let dim = n.len();
+    if !(dim == 2 || dim == 3) || lo.len() != dim || hi.len() != dim {
+        return Err(Error::mesh(
+            "structured grid needs 2 or 3 counts and matching extents",
+        ));
+    }
+    if n.contains(&0) {
+        return Err(Error::mesh(format!(
+            "cell counts must be positive, got {n:?}"
+        )));
+    }
+    for k in 0..dim {
+        if !(hi[k] > lo[k]) || !lo[k].is_finite() || !hi[k].is_finite() {
+            return Err(Error::mesh(format!(
+                "box extent along axis {k} is empty: [{}, {}]",
+                lo[k], hi[k]
+            )));
+        }
+    }
+    let nz = if dim == 3 { n[2] } else { 0 };
+    let (nx, ny) = (n[0], n[1]);
+    let node_id = |i: usize, j: usize, k: usize| i + (nx + 1) * (j + (ny + 1) * k);
+    let mut h_unit = Vec3::zeros();
+    for k in 0..dim {
+        h_unit[k] = 1.0 / n[k] as f64;
+    }
+    let mut nodes = Vec::with_capacity((nx + 1) * (ny + 1) * (nz + 1));
+    for k in 0..=nz {
+        for j in 0..=ny {
+            for i in 0..=nx {
+                let u = Vec3::new(
+                    i as f64 / nx as f64,
+                    j as f64 / ny as f64,
+                    if dim == 3 { k as f64 / nz as f64 } else { 0.0 },
+                );
+                let on_b =
+                    i == 0 || i == nx || j == 0 || j == ny || (dim == 3 && (k == 0 || k == nz));
+                let v = distort(distortion, dim, u, on_b, node_id(i, j, k) as u64, &h_unit);
+                let mut x = Vec3::zeros();
+                for a in 0..dim {
+                    x[a] = lo[a] + (hi[a] - lo[a]) * v[a];
+                }
+                nodes.push(x);
+            }
+        }
+    }
+    let mut cells = Vec::new();
+    if dim == 2 {
+        for j in 0..ny {
+            for i in 0..nx {
+                let q = [
+                    node_id(i, j, 0),
+                    node_id(i + 1, j, 0),
+                    node_id(i + 1, j + 1, 0),
+                    node_id(i, j + 1, 0),
+                ];
+                match filling {
+                    Filling::Boxes => cells.push(CellSpec::new(CellKind::Quad, q.to_vec())),
+                    Filling::Simplices => {
+                        cells.push(CellSpec::new(CellKind::Triangle, vec![q[0], q[1], q[2]]));
+                        cells.push(CellSpec::new(CellKind::Triangle, vec![q[0], q[2], q[3]]));
+                    }
+                }
+            }
+        }
+    } else {
+        for k in 0..nz {
+            for j in 0..ny {
+                for i in 0..nx {
+                    let c = |a: usize, b: usize, d: usize| node_id(i + a, j + b, k + d);
+                    let hex = [
+                        c(0, 0, 0),
+                        c(1, 0, 0),
+                        c(1, 1, 0),
+                        c(0, 1, 0),
+                        c(0, 0, 1),
+                        c(1, 0, 1),
+                        c(1, 1, 1),
+                        c(0, 1, 1),
+                    ];
+                    match filling {
+                        Filling::Boxes => cells.push(CellSpec::new(CellKind::Hex, hex.to_vec())),
+                        Filling::Simplices => {
+                            // Kuhn split along the main diagonal: one tetrahedron per axis permutation.
+                            const PERMS: [[usize; 3]; 6] = [
+                                [0, 1, 2],
+                                [0, 2, 1],
+                                [1, 0, 2],
+                                [1, 2, 0],
+                                [2, 0, 1],
+                                [2, 1, 0],
+                            ];
+                            for p in PERMS {
+                                let mut corner = [0usize; 3];
+                                let mut tet = vec![c(0, 0, 0)];
+                                for axis in p {
+                                    corner[axis] = 1;
+                                    tet.push(c(corner[0], corner[1], corner[2]));
+                                }
+                                let s =
+                                    [nodes[tet[0]], nodes[tet[1]], nodes[tet[2]], nodes[tet[3]]];
+                                if simplex_signed_volume(3, &s) < 0.0 {
+                                    tet.swap(2, 3);
+                                }
+                                cells.push(CellSpec::new(CellKind::Tet, tet));
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+    let mut mesh = Mesh::new(dim, nodes, cells)?;
+    tag_box_faces(&mut mesh, lo, hi)?;
+    Ok(mesh)
+}
+
+/// Tags boundary faces lying on the planes of the box [lo, hi] as xmin ... zmax.
+pub fn tag_box_faces(mesh: &mut Mesh, lo: &[f64], hi: &[f64]) -> Result<()> {
+    const NAMES: [[&str; 2]; 3] = [["xmin", "xmax"], ["ymin", "ymax"], ["zmin", "zmax"]];
+    for k in 0..mesh.dim() {
+        let tol = 1e-10 * (hi[k] - lo[k]);
+        let (a, b) = (lo[k], hi[k]);
+        mesh.tag_boundary_where(NAMES[k][0], |x| (x[k] - a).abs() <= tol)?;
+        mesh.tag_boundary_where(NAMES[k][1], |x| (x[k] - b).abs() <= tol)?;
+    }
+    Ok(())
+}
+
+/// Unstructured triangulation of a simple polygon (counter-clockwise or not)
+/// by constrained Delaunay refinement to triangles of area <= `max_area`.
+/// Boundary edges are tagged `edge0`, `edge1`, ... after the polygon side they lie on.
+pub fn unstructured_polygon(polygon: &[[f64; 2]], max_area: f64) -> Result<Mesh> {
+    use spade::{ConstrainedDelaunayTriangulation, Point2, RefinementParameters, Triangulation};
+    if polygon.len() < 3 {
+        return Err(Error::mesh("polygon needs at least 3 vertices"));
+    }
+    if !(max_area > 0.0) {
+        return Err(Error::mesh(format!(
+            "target triangle area must be positive, got {max_area}"
+        )));
+    }
+    let pts: Vec<Point2<f64>> = polygon.iter().map(|p| Point2::new(p[0], p[1])).collect();
+    let m = pts.len();
+    let edges: Vec<[usize; 2]> = (0..m).map(|i| [i, (i + 1) % m]).collect();
+    let mut cdt = ConstrainedDelaunayTriangulation::<Point2<f64>>::bulk_load_cdt(pts, edges)
+        .map_err(|e| Error::mesh(format!("polygon triangulation failed: {e:?}")))?;
+    let result = cdt.refine(
+        RefinementParameters::<f64>::new()
+            .with_max_allowed_area(max_area)
+            .exclude_outer_faces(true)
+            .with_max_additional_vertices(50_000_000),
+    );
+    if !result.refinement_complete {
+        return Err(Error::mesh(
+            "mesh refinement did not complete (vertex budget exhausted)",
+        ));
+    }
+    let excluded: std::collections::HashSet<usize> =
+        result.excluded_faces.iter().map(|f| f.index()).collect();
+    let nodes: Vec<Vec3> = cdt
+        .vertices()
+        .map(|v| Vec3::new(v.position().x, v.position().y, 0.0))
+        .collect();
+    let mut used = vec![false; nodes.len()];
+    let mut cells = Vec::new();
+    for face in cdt.inner_faces() {
+        if excluded.contains(&face.fix().index()) {
+            continue;
+        }
+        let v = face.vertices().map(|v| v.fix().index());
+        for &i in &v {
+            used[i] = true;
+        }
+        cells.push(CellSpec::new(CellKind::Triangle, v.to_vec()));
+    }
+    // Drop vertices outside the domain (none for a simple polygon, but be safe).
+    let mut remap = vec![usize::MAX; nodes.len()];
+    let mut kept = Vec::new();
+    for (i, p) in nodes.iter().enumerate() {
+        if used[i] {
+            remap[i] = kept.len();
+            kept.push(*p);
+        }
+    }
+    for c in cells.iter_mut() {
+        for n in c.nodes.iter_mut() {
+            *n = remap[*n];
+        }
+    }
+    let mut mesh = Mesh::new(2, kept, cells)?;
+    for i in 0..m {
+        let a = Vec3::new(polygon[i][0], polygon[i][1], 0.0);
+        let b = Vec3::new(polygon[(i + 1) % m][0], polygon[(i + 1) % m][1], 0.0);
+        let len = (b - a).norm();
+        mesh.tag_boundary_where(&format!("edge{i}"), |x| {
+            let t = (x - a).dot(&(b - a)) / (len * len);
+            let d = (x - a - (b - a) * t).norm();
+            (-1e-9..=1.0 + 1e-9).contains(&t) && d <= 1e-9 * len
+        })?;
+    }
+    Ok(mesh)
+}
+
+/// Named mesh families for the CLI and the benchmarks, on the unit square/cube.
+pub fn named(kind: &str, dim: usize, n: usize) -> Result<Mesh> {
+    let nn = vec![n; dim];
+    let lo = vec![0.0; dim];
+    let hi = vec![1.0; dim];
+    let (filling, distortion) = match kind {
+        "quad" | "hex" => (Filling::Boxes, Distortion::None),
+        "tri" | "tet" => (Filling::Simplices, Distortion::None),
+        "quad-perturbed" | "hex-perturbed" => (Filling::Boxes, Distortion::Random { alpha: 0.2, seed: 7 }),
+        "tri-perturbed" | "tet-perturbed" => (Filling::Simplices, Distortion::Random { alpha: 0.15, seed: 7 }),
+        "quad-distorted" | "hex-distorted" => (Filling::Boxes, Distortion::Smooth { a: 0.1 }),
+        "tri-distorted" | "tet-distorted" => (Filling::Simplices, Distortion::Smooth { a: 0.1 }),
+        "quad-kershaw" | "hex-kershaw" => (Filling::Boxes, Distortion::Kershaw),
+        "tet-kershaw" | "tri-kershaw" => (Filling::Simplices, Distortion::Kershaw),
+        "tri-unstructured" => {
+            if dim != 2 {
+                return Err(Error::mesh("tri-unstructured is a 2D mesh"));
+            }
+            let h = 1.0 / n as f64;
+            let mut m = unstructured_polygon(&[[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]], 0.5 * h * h)?;
+            tag_box_faces(&mut m, &lo, &hi)?;
+            return Ok(m);
+        }
+        other => return Err(Error::mesh(format!("unknown mesh kind '{other}' (quad, tri, hex, tet, with -perturbed, -distorted or -kershaw; tri-unstructured)"))),
+    };
+    let is2d = kind.starts_with("quad") || kind.starts_with("tri");
+    if is2d != (dim == 2) {
+        return Err(Error::mesh(format!(
+            "mesh kind '{kind}' does not fit a {dim}D case"
+        )));
+    }
+    structured(&nn, &lo, &hi, filling, distortion)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn volumes_sum_to_the_box() {
+        for (n, fill, dist) in [
+            (vec![3, 4], Filling::Boxes, Distortion::None),
+            (
+                vec![3, 4],
+                Filling::Simplices,
+                Distortion::Random {
+                    alpha: 0.2,
+                    seed: 1,
+                },
+            ),
+            (vec![2, 3, 4], Filling::Boxes, Distortion::Kershaw),
+            (
+                vec![2, 3, 4],
+                Filling::Simplices,
+                Distortion::Smooth { a: 0.1 },
+            ),
+            (
+                vec![4, 4, 4],
+                Filling::Boxes,
+                Distortion::Random {
+                    alpha: 0.2,
+                    seed: 3,
+                },
+            ),
+        ] {
+            let lo = vec![0.0; n.len()];
+            let hi: Vec<f64> = (0..n.len()).map(|k| 1.0 + k as f64).collect();
+            let m = structured(&n, &lo, &hi, fill, dist).unwrap();
+            let v: f64 = (0..m.n_cells()).map(|c| m.cell_volume(c)).sum();
+            let expect: f64 = hi.iter().product();
+            assert!(
+                (v - expect).abs() < 1e-12 * expect,
+                "{n:?} {fill:?} {dist:?}: {v}"
+            );
+            let per = if fill == Filling::Boxes {
+                1
+            } else if n.len() == 2 {
+                2
+            } else {
+                6
+            };
+            assert_eq!(m.n_cells(), n.iter().product::<usize>() * per);
+            let tagged: usize = ["xmin", "xmax", "ymin", "ymax", "zmin", "zmax"]
+                .iter()
+                .map(|t| m.faces_with_tag(t).len())
+                .sum();
+            assert_eq!(tagged, m.boundary_faces().count());
+        }
+    }
+
+    #[test]
+    fn unstructured_square_covers_the_domain() {
+        let m =
+            unstructured_polygon(&[[0.0, 0.0], [2.0, 0.0], [2.0, 1.0], [0.0, 1.0]], 0.01).unwrap();
+        let v: f64 = (0..m.n_cells()).map(|c| m.cell_volume(c)).sum();
+        assert!((v - 2.0).abs() < 1e-12);
+        assert!(m.n_cells() >= 200);
+        assert!((0..m.n_cells()).all(|c| m.cell_volume(c) <= 0.01 + 1e-12));
+        let tagged: usize = (0..4)
+            .map(|i| m.faces_with_tag(&format!("edge{i}")).len())
+            .sum();
+        assert_eq!(tagged, m.boundary_faces().count());
+    }
+}

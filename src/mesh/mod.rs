@@ -1,0 +1,822 @@
+//! Unstructured mesh for 2D and 3D with explicit faces (edges in 2D).
+//!
+//! Conventions (docs/conventions.md): every face has one fixed orientation,
+//! given by its unit normal `face_normal(f)`, which points out of
+//! `face_cells(f)[0]`. A cell sees face f with sign +1 if the face normal is
+//! its outward normal and -1 otherwise (`cell_faces`). A face flux q_f is the
+//! integral of q . n_f over the face, n_f the face normal.
+//!
+//! Geometry of non-planar faces (distorted hexahedra) is that of the fan of
+//! triangles around the face's node average; cell volumes and centroids use the
+//! same fan, so that sum_f |f| n_f (x_f - x_K)^T = |K| I holds exactly for planar
+//! faces, and the discrete geometry is closed (sum_f |f| n_f = 0) always.
+
+pub mod generate;
+pub mod gmsh;
+
+use crate::error::{Error, Result};
+use crate::tensor::Vec3;
+use std::collections::{BTreeMap, HashMap};
+
+/// Marker for "no cell" on the outer side of a boundary face.
+pub const NO_CELL: usize = usize::MAX;
+
+/// Kinds of cells. Node orders follow VTK/Gmsh (counter-clockwise polygons;
+/// positively oriented tetrahedra; hexahedra with nodes 0-3 at the bottom
+/// counter-clockwise seen from above, 4-7 above them).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize)]
+pub enum CellKind {
+    Triangle,
+    Quad,
+    Polygon,
+    Tet,
+    Hex,
+    Polyhedron,
+}
+
+impl CellKind {
+    pub fn dim(self) -> usize {
+        match self {
+            CellKind::Triangle | CellKind::Quad | CellKind::Polygon => 2,
+            _ => 3,
+        }
+    }
+    pub fn is_simplex(self) -> bool {
+        matches!(self, CellKind::Triangle | CellKind::Tet)
+    }
+}
+
+/// One cell as given to `Mesh::new`.
+#[derive(Debug, Clone)]
+pub struct CellSpec {
+    pub kind: CellKind,
+    pub nodes: Vec<usize>,
+    /// Only for `Polyhedron`: faces as global node lists, each ordered so that
+    /// its right-hand normal points out of the cell.
+    pub faces: Vec<Vec<usize>>,
+}
+
+impl CellSpec {
+    pub fn new(kind: CellKind, nodes: Vec<usize>) -> Self {
+        CellSpec {
+            kind,
+            nodes,
+            faces: Vec::new(),
+        }
+    }
+    pub fn polyhedron(nodes: Vec<usize>, faces: Vec<Vec<usize>>) -> Self {
+        CellSpec {
+            kind: CellKind::Polyhedron,
+            nodes,
+            faces,
+        }
+    }
+}
+
+const TET_FACES: [[usize; 3]; 4] = [[1, 2, 3], [0, 3, 2], [0, 1, 3], [0, 2, 1]];
+const HEX_FACES: [[usize; 4]; 6] = [
+    [0, 3, 2, 1],
+    [4, 5, 6, 7],
+    [0, 1, 5, 4],
+    [1, 2, 6, 5],
+    [2, 3, 7, 6],
+    [3, 0, 4, 7],
+];
+
+/// Compressed row storage of variable-length lists.
+#[derive(Debug, Clone, Default)]
+struct Csr<T> {
+    ptr: Vec<usize>,
+    data: Vec<T>,
+}
+
+impl<T: Clone> Csr<T> {
+    fn new() -> Self {
+        Csr {
+            ptr: vec![0],
+            data: Vec::new(),
+        }
+    }
+    fn push(&mut self, row: &[T]) {
+        self.data.extend_from_slice(row);
+        self.ptr.push(self.data.len());
+    }
+    fn row(&self, i: usize) -> &[T] {
+        &self.data[self.ptr[i]..self.ptr[i + 1]]
+    }
+}
+
+/// The mesh with all derived geometry.
+#[derive(Debug, Clone)]
+pub struct Mesh {
+    dim: usize,
+    nodes: Vec<Vec3>,
+    cell_kind: Vec<CellKind>,
+    cell_nodes: Csr<usize>,
+    cell_faces: Csr<(usize, f64)>,
+    face_nodes: Csr<usize>,
+    face_cells: Vec<[usize; 2]>,
+    face_area: Vec<f64>,
+    face_normal: Vec<Vec3>,
+    face_centroid: Vec<Vec3>,
+    face_center: Vec<Vec3>,
+    cell_volume: Vec<f64>,
+    cell_centroid: Vec<Vec3>,
+    cell_region: Vec<u32>,
+    region_names: BTreeMap<u32, String>,
+    face_tag: Vec<Option<u16>>,
+    tag_names: Vec<String>,
+}
+
+/// Geometry of one face from its ordered nodes: (area, unit normal, centroid, fan centre).
+fn face_geometry(dim: usize, pts: &[Vec3]) -> (f64, Vec3, Vec3, Vec3) {
+    if dim == 2 {
+        let d = pts[1] - pts[0];
+        let len = d.norm();
+        let n = if len > 0.0 {
+            Vec3::new(d.y, -d.x, 0.0) / len
+        } else {
+            Vec3::zeros()
+        };
+        let mid = (pts[0] + pts[1]) * 0.5;
+        return (len, n, mid, mid);
+    }
+    let m = pts.len();
+    let c: Vec3 = pts.iter().sum::<Vec3>() / m as f64;
+    let mut area_vec = Vec3::zeros();
+    let mut tris: Vec<(Vec3, Vec3)> = Vec::with_capacity(m);
+    if m == 3 {
+        let a = (pts[1] - pts[0]).cross(&(pts[2] - pts[0])) * 0.5;
+        area_vec = a;
+        tris.push((a, c));
+    } else {
+        for i in 0..m {
+            let p = pts[i];
+            let q = pts[(i + 1) % m];
+            let a = (p - c).cross(&(q - c)) * 0.5;
+            area_vec += a;
+            tris.push((a, (p + q + c) / 3.0));
+        }
+    }
+    let area = area_vec.norm();
+    let n = if area > 0.0 {
+        area_vec / area
+    } else {
+        Vec3::zeros()
+    };
+    let mut wsum = 0.0;
+    let mut cen = Vec3::zeros();
+    for (a, x) in &tris {
+        let w = a.dot(&n);
+        wsum += w;
+        cen += x * w;
+    }
+    let centroid = if wsum.abs() > 0.0 { cen / wsum } else { c };
+    (area, n, centroid, c)
+}
+
+impl Mesh {
+    /// Builds a mesh from nodes and cells, derives faces and geometry, and
+    /// validates it. Errors name the offending node, cell or face.
+    pub fn new(dim: usize, nodes: Vec<Vec3>, cells: Vec<CellSpec>) -> Result<Mesh> {
+        if dim != 2 && dim != 3 {
+            return Err(Error::mesh(format!("dimension {dim} is not 2 or 3")));
+        }
+        if cells.is_empty() {
+            return Err(Error::mesh("mesh has no cells"));
+        }
+        for (i, p) in nodes.iter().enumerate() {
+            if p.iter().any(|x| !x.is_finite()) {
+                return Err(Error::mesh(format!(
+                    "node {i} has non-finite coordinates {p:?}"
+                )));
+            }
+            if dim == 2 && p.z != 0.0 {
+                return Err(Error::mesh(format!(
+                    "node {i} has z = {} in a 2D mesh (inconsistent dimension)",
+                    p.z
+                )));
+            }
+        }
+        check_duplicate_nodes(&nodes)?;
+
+        let mut cell_kind = Vec::with_capacity(cells.len());
+        let mut cell_nodes = Csr::new();
+        let mut cell_faces: Csr<(usize, f64)> = Csr::new();
+        let mut face_nodes: Csr<usize> = Csr::new();
+        let mut face_cells: Vec<[usize; 2]> = Vec::new();
+        let mut small: HashMap<[usize; 4], usize> = HashMap::new();
+        let mut large: HashMap<Vec<usize>, usize> = HashMap::new();
+        let mut used = vec![false; nodes.len()];
+
+        for (c, spec) in cells.iter().enumerate() {
+            if spec.kind.dim() != dim {
+                return Err(Error::mesh(format!(
+                    "cell {c} is a {:?} in a {dim}D mesh (inconsistent dimension)",
+                    spec.kind
+                )));
+            }
+            let expected = match spec.kind {
+                CellKind::Triangle => Some(3),
+                CellKind::Quad | CellKind::Tet => Some(4),
+                CellKind::Hex => Some(8),
+                _ => None,
+            };
+            if let Some(n) = expected {
+                if spec.nodes.len() != n {
+                    return Err(Error::mesh(format!(
+                        "cell {c} ({:?}) has {} nodes, expected {n}",
+                        spec.kind,
+                        spec.nodes.len()
+                    )));
+                }
+            }
+            if spec.nodes.len() < dim + 1 {
+                return Err(Error::mesh(format!(
+                    "cell {c} has only {} nodes",
+                    spec.nodes.len()
+                )));
+            }
+            for &n in &spec.nodes {
+                if n >= nodes.len() {
+                    return Err(Error::mesh(format!(
+                        "cell {c} references node {n}, but there are {} nodes",
+                        nodes.len()
+                    )));
+                }
+                used[n] = true;
+            }
+            let mut sorted = spec.nodes.clone();
+            sorted.sort_unstable();
+            if sorted.windows(2).any(|w| w[0] == w[1]) {
+                return Err(Error::mesh(format!(
+                    "cell {c} lists a node twice: {:?}",
+                    spec.nodes
+                )));
+            }
+            let local = local_faces(spec);
+            if spec.kind == CellKind::Polyhedron {
+                if local.len() < 4 {
+                    return Err(Error::mesh(format!(
+                        "polyhedron cell {c} has fewer than 4 faces"
+                    )));
+                }
+                for f in &local {
+                    if f.len() < 3 || f.iter().any(|n| !spec.nodes.contains(n)) {
+                        return Err(Error::mesh(format!(
+                            "polyhedron cell {c} has a face {f:?} with < 3 nodes or nodes not in the cell"
+                        )));
+                    }
+                }
+            }
+            let mut row = Vec::with_capacity(local.len());
+            for lf in &local {
+                let mut key = lf.clone();
+                key.sort_unstable();
+                let existing = if key.len() <= 4 {
+                    let mut k = [usize::MAX; 4];
+                    k[..key.len()].copy_from_slice(&key);
+                    let next = face_cells.len();
+                    *small.entry(k).or_insert(next)
+                } else {
+                    let next = face_cells.len();
+                    *large.entry(key).or_insert(next)
+                };
+                if existing == face_cells.len() {
+                    face_nodes.push(lf);
+                    face_cells.push([c, NO_CELL]);
+                    row.push((existing, 1.0));
+                } else {
+                    let fc = &mut face_cells[existing];
+                    if fc[0] == c {
+                        return Err(Error::mesh(format!(
+                            "cell {c} has face {existing} (nodes {lf:?}) twice"
+                        )));
+                    }
+                    if fc[1] != NO_CELL {
+                        return Err(Error::mesh(format!(
+                            "face {existing} (nodes {lf:?}) is shared by cells {}, {} and {c}: non-manifold",
+                            fc[0], fc[1]
+                        )));
+                    }
+                    fc[1] = c;
+                    row.push((existing, -1.0));
+                }
+            }
+            cell_kind.push(spec.kind);
+            cell_nodes.push(&spec.nodes);
+            cell_faces.push(&row);
+        }
+        if let Some(n) = used.iter().position(|u| !u) {
+            return Err(Error::mesh(format!("node {n} is not used by any cell")));
+        }
+
+        let nf = face_cells.len();
+        let mut face_area = Vec::with_capacity(nf);
+        let mut face_normal = Vec::with_capacity(nf);
+        let mut face_centroid = Vec::with_capacity(nf);
+        let mut face_center = Vec::with_capacity(nf);
+        for f in 0..nf {
+            let pts: Vec<Vec3> = face_nodes.row(f).iter().map(|&n| nodes[n]).collect();
+            let (a, n, x, c) = face_geometry(dim, &pts);
+            if a <= 0.0 || !a.is_finite() {
+                return Err(Error::mesh(format!(
+                    "face {f} (nodes {:?}, cell {}) has zero measure",
+                    face_nodes.row(f),
+                    face_cells[f][0]
+                )));
+            }
+            face_area.push(a);
+            face_normal.push(n);
+            face_centroid.push(x);
+            face_center.push(c);
+        }
+
+        let mut mesh = Mesh {
+            dim,
+            nodes,
+            cell_kind,
+            cell_nodes,
+            cell_faces,
+            face_nodes,
+            face_cells,
+            face_area,
+            face_normal,
+            face_centroid,
+            face_center,
+            cell_volume: Vec::new(),
+            cell_centroid: Vec::new(),
+            cell_region: vec![0; cells.len()],
+            region_names: BTreeMap::new(),
+            face_tag: vec![None; nf],
+            tag_names: Vec::new(),
+        };
+        mesh.compute_cell_geometry()?;
+        Ok(mesh)
+    }
+
+    fn compute_cell_geometry(&mut self) -> Result<()> {
+        let nc = self.n_cells();
+        let mut vols = Vec::with_capacity(nc);
+        let mut cens = Vec::with_capacity(nc);
+        for c in 0..nc {
+            let (v, x) = self.cell_volume_centroid(c);
+            let h = self.cell_diameter(c);
+            if !(v > 1e-12 * h.powi(self.dim as i32)) {
+                let what = if v < 0.0 {
+                    "negative volume (inverted cell or wrong node order)"
+                } else {
+                    "zero volume (degenerate cell)"
+                };
+                return Err(Error::mesh(format!(
+                    "cell {c} ({:?}, nodes {:?}) has {what}: {v:e}",
+                    self.cell_kind[c],
+                    self.cell_nodes.row(c)
+                )));
+            }
+            vols.push(v);
+            cens.push(x);
+        }
+        self.cell_volume = vols;
+        self.cell_centroid = cens;
+        Ok(())
+    }
+
+    /// Simplices whose union is the cell (2D: triangles; 3D: tetrahedra), built
+    /// from the same face fans as the face geometry. Each is given by its
+    /// vertices; orientation follows the cell's (positive for a valid cell).
+    pub fn cell_simplices(&self, c: usize) -> Vec<[Vec3; 4]> {
+        let nodes = self.cell_nodes.row(c);
+        let x0: Vec3 = nodes.iter().map(|&n| self.nodes[n]).sum::<Vec3>() / nodes.len() as f64;
+        let mut out = Vec::new();
+        if self.dim == 2 {
+            if self.cell_kind[c] == CellKind::Triangle {
+                out.push([
+                    self.nodes[nodes[0]],
+                    self.nodes[nodes[1]],
+                    self.nodes[nodes[2]],
+                    Vec3::zeros(),
+                ]);
+                return out;
+            }
+            for i in 0..nodes.len() {
+                let a = self.nodes[nodes[i]];
+                let b = self.nodes[nodes[(i + 1) % nodes.len()]];
+                out.push([x0, a, b, Vec3::zeros()]);
+            }
+            return out;
+        }
+        if self.cell_kind[c] == CellKind::Tet {
+            out.push([
+                self.nodes[nodes[0]],
+                self.nodes[nodes[1]],
+                self.nodes[nodes[2]],
+                self.nodes[nodes[3]],
+            ]);
+            return out;
+        }
+        for &(f, s) in self.cell_faces.row(c) {
+            let fnodes = self.face_nodes.row(f);
+            let mut pts: Vec<Vec3> = fnodes.iter().map(|&n| self.nodes[n]).collect();
+            if s < 0.0 {
+                pts.reverse();
+            }
+            if pts.len() == 3 {
+                out.push([x0, pts[0], pts[1], pts[2]]);
+            } else {
+                let fc = self.face_center[f];
+                for i in 0..pts.len() {
+                    out.push([x0, fc, pts[i], pts[(i + 1) % pts.len()]]);
+                }
+            }
+        }
+        out
+    }
+
+    fn cell_volume_centroid(&self, c: usize) -> (f64, Vec3) {
+        let mut vol = 0.0;
+        let mut mom = Vec3::zeros();
+        for s in self.cell_simplices(c) {
+            let v = simplex_signed_volume(self.dim, &s);
+            vol += v;
+            let cen = if self.dim == 2 {
+                (s[0] + s[1] + s[2]) / 3.0
+            } else {
+                (s[0] + s[1] + s[2] + s[3]) / 4.0
+            };
+            mom += cen * v;
+        }
+        let cen = if vol != 0.0 { mom / vol } else { Vec3::zeros() };
+        (vol, cen)
+    }
+
+    /// Largest distance between two nodes of the cell.
+    pub fn cell_diameter(&self, c: usize) -> f64 {
+        let nodes = self.cell_nodes.row(c);
+        let mut h: f64 = 0.0;
+        for (i, &a) in nodes.iter().enumerate() {
+            for &b in &nodes[i + 1..] {
+                h = h.max((self.nodes[a] - self.nodes[b]).norm());
+            }
+        }
+        h
+    }
+
+    pub fn dim(&self) -> usize {
+        self.dim
+    }
+    pub fn n_nodes(&self) -> usize {
+        self.nodes.len()
+    }
+    pub fn n_cells(&self) -> usize {
+        self.cell_kind.len()
+    }
+    pub fn n_faces(&self) -> usize {
+        self.face_cells.len()
+    }
+    pub fn nodes(&self) -> &[Vec3] {
+        &self.nodes
+    }
+    pub fn cell_kind(&self, c: usize) -> CellKind {
+        self.cell_kind[c]
+    }
+    pub fn cell_nodes(&self, c: usize) -> &[usize] {
+        self.cell_nodes.row(c)
+    }
+    /// (face id, sign) pairs of a cell; sign = +1 where the face normal points out of the cell.
+    pub fn cell_faces(&self, c: usize) -> &[(usize, f64)] {
+        self.cell_faces.row(c)
+    }
+    pub fn face_nodes(&self, f: usize) -> &[usize] {
+        self.face_nodes.row(f)
+    }
+    /// [inner cell, outer cell]; the outer is `NO_CELL` on the boundary.
+    pub fn face_cells(&self, f: usize) -> [usize; 2] {
+        self.face_cells[f]
+    }
+    pub fn is_boundary_face(&self, f: usize) -> bool {
+        self.face_cells[f][1] == NO_CELL
+    }
+    pub fn boundary_faces(&self) -> impl Iterator<Item = usize> + '_ {
+        (0..self.n_faces()).filter(|&f| self.is_boundary_face(f))
+    }
+    pub fn face_area(&self, f: usize) -> f64 {
+        self.face_area[f]
+    }
+    pub fn face_normal(&self, f: usize) -> Vec3 {
+        self.face_normal[f]
+    }
+    pub fn face_centroid(&self, f: usize) -> Vec3 {
+        self.face_centroid[f]
+    }
+    /// Face fan triangles (3D) or the segment (2D) as vertex triples, oriented with the face normal.
+    pub fn face_simplices(&self, f: usize) -> Vec<[Vec3; 3]> {
+        let pts: Vec<Vec3> = self.face_nodes(f).iter().map(|&n| self.nodes[n]).collect();
+        if self.dim == 2 {
+            return vec![[pts[0], pts[1], Vec3::zeros()]];
+        }
+        if pts.len() == 3 {
+            return vec![[pts[0], pts[1], pts[2]]];
+        }
+        let c = self.face_center[f];
+        (0..pts.len())
+            .map(|i| [c, pts[i], pts[(i + 1) % pts.len()]])
+            .collect()
+    }
+    pub fn cell_volume(&self, c: usize) -> f64 {
+        self.cell_volume[c]
+    }
+    pub fn cell_centroid(&self, c: usize) -> Vec3 {
+        self.cell_centroid[c]
+    }
+    pub fn cell_region(&self, c: usize) -> u32 {
+        self.cell_region[c]
+    }
+    pub fn cell_regions(&self) -> &[u32] {
+        &self.cell_region
+    }
+    pub fn region_name(&self, r: u32) -> Option<&str> {
+        self.region_names.get(&r).map(|s| s.as_str())
+    }
+    /// Region id by name (Gmsh physical name) or by its number written as text.
+    pub fn region_by_name(&self, name: &str) -> Option<u32> {
+        self.region_names
+            .iter()
+            .find(|(_, n)| n.as_str() == name)
+            .map(|(r, _)| *r)
+            .or_else(|| name.parse().ok())
+    }
+    pub fn set_cell_regions(
+        &mut self,
+        regions: Vec<u32>,
+        names: BTreeMap<u32, String>,
+    ) -> Result<()> {
+        if regions.len() != self.n_cells() {
+            return Err(Error::mesh(format!(
+                "{} region ids for {} cells",
+                regions.len(),
+                self.n_cells()
+            )));
+        }
+        self.cell_region = regions;
+        self.region_names = names;
+        Ok(())
+    }
+    /// Smallest and largest corner of the node bounding box.
+    pub fn bounding_box(&self) -> (Vec3, Vec3) {
+        let mut lo = Vec3::repeat(f64::INFINITY);
+        let mut hi = Vec3::repeat(f64::NEG_INFINITY);
+        for p in &self.nodes {
+            lo = lo.inf(p);
+            hi = hi.sup(p);
+        }
+        (lo, hi)
+    }
+
+    fn tag_id(&mut self, name: &str) -> Result<u16> {
+        if let Some(i) = self.tag_names.iter().position(|n| n == name) {
+            return Ok(i as u16);
+        }
+        if self.tag_names.len() >= u16::MAX as usize {
+            return Err(Error::mesh("too many boundary tags"));
+        }
+        self.tag_names.push(name.to_string());
+        Ok((self.tag_names.len() - 1) as u16)
+    }
+    /// Tags every boundary face whose centroid satisfies `pred`; returns how many.
+    pub fn tag_boundary_where(
+        &mut self,
+        name: &str,
+        pred: impl Fn(&Vec3) -> bool,
+    ) -> Result<usize> {
+        let id = self.tag_id(name)?;
+        let mut count = 0;
+        for f in 0..self.n_faces() {
+            if self.is_boundary_face(f) && pred(&self.face_centroid[f]) {
+                self.face_tag[f] = Some(id);
+                count += 1;
+            }
+        }
+        Ok(count)
+    }
+    /// Tags the faces given by node lists (e.g. Gmsh boundary elements). A node
+    /// list that matches no face is an error naming it (a dangling face).
+    pub fn tag_faces_by_nodes(&mut self, name: &str, faces: &[(usize, Vec<usize>)]) -> Result<()> {
+        let mut index: HashMap<Vec<usize>, usize> = HashMap::new();
+        for f in 0..self.n_faces() {
+            let mut k = self.face_nodes(f).to_vec();
+            k.sort_unstable();
+            index.insert(k, f);
+        }
+        let id = self.tag_id(name)?;
+        for (elem, nodes) in faces {
+            let mut k = nodes.clone();
+            k.sort_unstable();
+            match index.get(&k) {
+                Some(&f) => self.face_tag[f] = Some(id),
+                None => {
+                    return Err(Error::mesh(format!(
+                        "boundary element {elem} of group '{name}' (nodes {nodes:?}) is not a face of any cell (dangling face)"
+                    )))
+                }
+            }
+        }
+        Ok(())
+    }
+    /// The tag name of a face, if any.
+    pub fn face_tag(&self, f: usize) -> Option<&str> {
+        self.face_tag[f].map(|t| self.tag_names[t as usize].as_str())
+    }
+    pub fn tag_names(&self) -> &[String] {
+        &self.tag_names
+    }
+    /// Faces carrying the tag `name`.
+    pub fn faces_with_tag(&self, name: &str) -> Vec<usize> {
+        match self.tag_names.iter().position(|n| n == name) {
+            Some(id) => (0..self.n_faces())
+                .filter(|&f| self.face_tag[f] == Some(id as u16))
+                .collect(),
+            None => Vec::new(),
+        }
+    }
+
+    /// Applies a map to all nodes and recomputes the geometry (used by the
+    /// generators and the rotation property tests). Fails if a cell inverts.
+    pub fn map_nodes(&self, map: impl Fn(&Vec3) -> Vec3) -> Result<Mesh> {
+        let mut m = self.clone();
+        for p in m.nodes.iter_mut() {
+            *p = map(p);
+        }
+        for f in 0..m.n_faces() {
+            let pts: Vec<Vec3> = m.face_nodes.row(f).iter().map(|&n| m.nodes[n]).collect();
+            let (a, n, x, c) = face_geometry(m.dim, &pts);
+            if a <= 0.0 {
+                return Err(Error::mesh(format!(
+                    "face {f} collapses under the node map"
+                )));
+            }
+            m.face_area[f] = a;
+            m.face_normal[f] = n;
+            m.face_centroid[f] = x;
+            m.face_center[f] = c;
+        }
+        m.compute_cell_geometry()?;
+        Ok(m)
+    }
+
+    /// Largest ratio of cell diameter to the d-th root of the volume over all cells
+    /// (1-10 for good cells; slivers reach 1e3 and more).
+    pub fn max_aspect_ratio(&self) -> (usize, f64) {
+        let mut worst = (0, 0.0);
+        for c in 0..self.n_cells() {
+            let r = self.cell_diameter(c) / self.cell_volume[c].powf(1.0 / self.dim as f64);
+            if r > worst.1 {
+                worst = (c, r);
+            }
+        }
+        worst
+    }
+}
+
+/// Signed volume of a simplex (2D: area of s[0..3]; 3D: volume of s[0..4]).
+pub fn simplex_signed_volume(dim: usize, s: &[Vec3; 4]) -> f64 {
+    if dim == 2 {
+        let a = s[1] - s[0];
+        let b = s[2] - s[0];
+        0.5 * (a.x * b.y - a.y * b.x)
+    } else {
+        (s[1] - s[0]).cross(&(s[2] - s[0])).dot(&(s[3] - s[0])) / 6.0
+    }
+}
+
+fn local_faces(spec: &CellSpec) -> Vec<Vec<usize>> {
+    let n = &spec.nodes;
+    match spec.kind {
+        CellKind::Triangle | CellKind::Quad | CellKind::Polygon => (0..n.len())
+            .map(|i| vec![n[i], n[(i + 1) % n.len()]])
+            .collect(),
+        CellKind::Tet => TET_FACES
+            .iter()
+            .map(|f| f.iter().map(|&i| n[i]).collect())
+            .collect(),
+        CellKind::Hex => HEX_FACES
+            .iter()
+            .map(|f| f.iter().map(|&i| n[i]).collect())
+            .collect(),
+        CellKind::Polyhedron => spec.faces.clone(),
+    }
+}
+
+/// Rejects nodes closer than 1e-12 of the bounding-box diagonal to each other.
+fn check_duplicate_nodes(nodes: &[Vec3]) -> Result<()> {
+    if nodes.len() < 2 {
+        return Ok(());
+    }
+    let mut lo = Vec3::repeat(f64::INFINITY);
+    let mut hi = Vec3::repeat(f64::NEG_INFINITY);
+    for p in nodes {
+        lo = lo.inf(p);
+        hi = hi.sup(p);
+    }
+    let tol = 1e-12 * (hi - lo).norm().max(f64::MIN_POSITIVE);
+    let key = |p: &Vec3| -> [i64; 3] {
+        let q = (p - lo) / tol;
+        [q.x.floor() as i64, q.y.floor() as i64, q.z.floor() as i64]
+    };
+    let mut grid: HashMap<[i64; 3], Vec<usize>> = HashMap::with_capacity(nodes.len());
+    for (i, p) in nodes.iter().enumerate() {
+        let k = key(p);
+        for dx in -1..=1 {
+            for dy in -1..=1 {
+                for dz in -1..=1 {
+                    if let Some(list) = grid.get(&[k[0] + dx, k[1] + dy, k[2] + dz]) {
+                        for &j in list {
+                            if (nodes[j] - p).norm() <= tol {
+                                return Err(Error::mesh(format!(
+                                    "nodes {j} and {i} coincide at {:?} (duplicate nodes)",
+                                    [p.x, p.y, p.z]
+                                )));
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        grid.entry(k).or_default().push(i);
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn unit_square() -> (Vec<Vec3>, Vec<CellSpec>) {
+        let nodes = vec![
+            Vec3::new(0.0, 0.0, 0.0),
+            Vec3::new(1.0, 0.0, 0.0),
+            Vec3::new(1.0, 1.0, 0.0),
+            Vec3::new(0.0, 1.0, 0.0),
+        ];
+        (nodes, vec![CellSpec::new(CellKind::Quad, vec![0, 1, 2, 3])])
+    }
+
+    #[test]
+    fn quad_geometry_and_orientation() {
+        let (nodes, cells) = unit_square();
+        let m = Mesh::new(2, nodes, cells).unwrap();
+        assert_eq!(m.n_faces(), 4);
+        assert!((m.cell_volume(0) - 1.0).abs() < 1e-15);
+        assert!((m.cell_centroid(0) - Vec3::new(0.5, 0.5, 0.0)).norm() < 1e-15);
+        // Outward normals sum (times area) to zero and point away from the centroid.
+        let mut s = Vec3::zeros();
+        for &(f, sign) in m.cell_faces(0) {
+            let n = m.face_normal(f) * sign;
+            assert!(n.dot(&(m.face_centroid(f) - m.cell_centroid(0))) > 0.0);
+            s += n * m.face_area(f);
+        }
+        assert!(s.norm() < 1e-15);
+    }
+
+    #[test]
+    fn rejects_degenerate_input_naming_the_item() {
+        let (mut nodes, cells) = unit_square();
+        nodes.push(Vec3::new(5.0, 5.0, 0.0));
+        let e = Mesh::new(2, nodes, cells).unwrap_err().to_string();
+        assert!(e.contains("node 4 is not used"), "{e}");
+
+        let (nodes, _) = unit_square();
+        let cw = vec![CellSpec::new(CellKind::Quad, vec![0, 3, 2, 1])];
+        let e = Mesh::new(2, nodes, cw).unwrap_err().to_string();
+        assert!(e.contains("cell 0") && e.contains("negative volume"), "{e}");
+
+        let (mut nodes, cells) = unit_square();
+        nodes[2] = Vec3::new(1.0, 0.0, 0.0);
+        let e = Mesh::new(2, nodes, cells).unwrap_err().to_string();
+        assert!(e.contains("duplicate nodes"), "{e}");
+
+        let (mut nodes, cells) = unit_square();
+        nodes[1].z = 0.5;
+        let e = Mesh::new(2, nodes, cells).unwrap_err().to_string();
+        assert!(
+            e.contains("node 1") && e.contains("inconsistent dimension"),
+            "{e}"
+        );
+
+        // Three triangles on one edge: non-manifold.
+        let nodes = vec![
+            Vec3::new(0.0, 0.0, 0.0),
+            Vec3::new(1.0, 0.0, 0.0),
+            Vec3::new(0.5, 1.0, 0.0),
+            Vec3::new(0.5, -1.0, 0.0),
+            Vec3::new(0.5, 2.0, 0.0),
+        ];
+        let cells = vec![
+            CellSpec::new(CellKind::Triangle, vec![0, 1, 2]),
+            CellSpec::new(CellKind::Triangle, vec![1, 0, 3]),
+            CellSpec::new(CellKind::Triangle, vec![0, 1, 4]),
+        ];
+        let e = Mesh::new(2, nodes, cells).unwrap_err().to_string();
+        assert!(e.contains("non-manifold"), "{e}");
+    }
+}

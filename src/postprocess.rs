@@ -1,0 +1,100 @@
+//! From face fluxes to cell velocities, and error norms against exact solutions.
+
+use crate::error::{Error, Result};
+use crate::mesh::Mesh;
+use crate::quadrature;
+use crate::tensor::Vec3;
+
+/// Cell Darcy velocity u_K = (1/|K|) sum_f s_Kf q_f (x_f - x_K) [P1]: the exact
+/// cell mean of any RT0 or MVEM field with these fluxes and constant divergence
+/// (divergence theorem applied to u = grad(x) u).
+pub fn cell_velocities(mesh: &Mesh, flux: &[f64]) -> Vec<Vec3> {
+    (0..mesh.n_cells())
+        .map(|c| {
+            let xc = mesh.cell_centroid(c);
+            let mut u = Vec3::zeros();
+            for &(f, s) in mesh.cell_faces(c) {
+                u += (mesh.face_centroid(f) - xc) * (s * flux[f]);
+            }
+            u / mesh.cell_volume(c)
+        })
+        .collect()
+}
+
+/// Interstitial (pore) velocity u / phi [P2]; porosity must lie in (0, 1].
+pub fn interstitial_velocities(velocity: &[Vec3], porosity: &[f64]) -> Result<Vec<Vec3>> {
+    if velocity.len() != porosity.len() {
+        return Err(Error::problem(format!(
+            "{} porosities for {} cells",
+            porosity.len(),
+            velocity.len()
+        )));
+    }
+    velocity
+        .iter()
+        .zip(porosity)
+        .enumerate()
+        .map(|(c, (u, &phi))| {
+            if phi > 0.0 && phi <= 1.0 {
+                Ok(u / phi)
+            } else {
+                Err(Error::problem(format!(
+                    "porosity {phi} of cell {c} is not in (0, 1]"
+                )))
+            }
+        })
+        .collect()
+}
+
+/// Relative discrete L2 errors of a computed solution.
+#[derive(Debug, Clone, Copy, serde::Serialize)]
+pub struct Errors {
+    /// Pressure at cell centroids, volume weighted.
+    pub pressure: f64,
+    /// Face fluxes against exact face integrals, as normal velocities weighted by
+    /// the face's share of the adjacent cell volumes.
+    pub flux: f64,
+    /// Cell velocities against the exact velocity at the centroid, volume weighted.
+    pub velocity: f64,
+}
+
+/// Errors of (`flux`, `pressure`) against exact `p` and Darcy velocity `u`.
+pub fn errors(
+    mesh: &Mesh,
+    flux: &[f64],
+    pressure: &[f64],
+    p: impl Fn(&Vec3) -> f64,
+    u: impl Fn(&Vec3) -> Vec3,
+) -> Errors {
+    let (mut ep, mut np) = (0.0, 0.0);
+    let (mut ev, mut nv) = (0.0, 0.0);
+    let vel = cell_velocities(mesh, flux);
+    let mut face_weight = vec![0.0; mesh.n_faces()];
+    for c in 0..mesh.n_cells() {
+        let vol = mesh.cell_volume(c);
+        let x = mesh.cell_centroid(c);
+        let pe = p(&x);
+        ep += vol * (pressure[c] - pe).powi(2);
+        np += vol * pe * pe;
+        let ue = u(&x);
+        ev += vol * (vel[c] - ue).norm_squared();
+        nv += vol * ue.norm_squared();
+        let faces = mesh.cell_faces(c);
+        for &(f, _) in faces {
+            face_weight[f] += vol / faces.len() as f64;
+        }
+    }
+    let (mut ef, mut nf) = (0.0, 0.0);
+    for f in 0..mesh.n_faces() {
+        let exact = quadrature::face_flux(mesh, f, &u);
+        let a = mesh.face_area(f);
+        ef += face_weight[f] * ((flux[f] - exact) / a).powi(2);
+        nf += face_weight[f] * (exact / a).powi(2);
+    }
+    let rel = |e: f64, n: f64| if n > 0.0 { (e / n).sqrt() } else { e.sqrt() };
+    Errors {
+        pressure: rel(ep, np),
+        flux: rel(ef, nf),
+        velocity: rel(ev, nv),
+    }
+}

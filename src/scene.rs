@@ -1,0 +1,585 @@
+//! Scene files (TOML): mesh, permeability, fluid, boundary conditions, sources,
+//! method and outputs. Unknown keys are rejected; errors name the key and the
+//! line. See README.md and `scenes/` for examples.
+
+use crate::discretization::Method;
+use crate::error::{Error, Result};
+use crate::mesh::generate::{self, Distortion, Filling};
+use crate::mesh::{gmsh, Mesh};
+use crate::postprocess::{cell_velocities, interstitial_velocities};
+use crate::problem::{Fluid, Problem};
+use crate::solve::{solve, SolveInfo, SolverParams};
+use crate::tensor::{Permeability, TensorError};
+use crate::vtu::{write_atomic, write_vtu, CellField};
+use nalgebra::Matrix3;
+use serde::Deserialize;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use toml::Spanned;
+
+/// The scene that `seepage run` solves when given no file: a 3D anisotropic box.
+pub const DEFAULT_SCENE: &str = include_str!("../scenes/default.toml");
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scene {
+    pub mesh: MeshSpec,
+    #[serde(default)]
+    pub fluid: FluidSpec,
+    pub permeability: PermeabilitySpec,
+    #[serde(default)]
+    pub boundary: Vec<BoundarySpec>,
+    #[serde(default)]
+    pub source: Vec<SourceSpec>,
+    #[serde(default)]
+    pub medium: MediumSpec,
+    #[serde(default)]
+    pub solver: SolverSpec,
+    #[serde(default)]
+    pub output: OutputSpec,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MeshSpec {
+    /// "box", "polygon" or "gmsh".
+    pub generator: Spanned<String>,
+    pub cells: Option<Vec<usize>>,
+    pub lower: Option<Vec<f64>>,
+    pub upper: Option<Vec<f64>>,
+    /// "hex"/"quad" (boxes) or "tet"/"tri" (simplices), for "box".
+    pub cell_kind: Option<Spanned<String>>,
+    /// "none", "random", "smooth" or "kershaw", for "box".
+    pub distortion: Option<Spanned<String>>,
+    pub polygon: Option<Vec<[f64; 2]>>,
+    pub max_area: Option<f64>,
+    pub file: Option<Spanned<String>>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FluidSpec {
+    #[serde(default = "one")]
+    pub viscosity: f64,
+    #[serde(default)]
+    pub density: f64,
+    #[serde(default)]
+    pub gravity: Option<Vec<f64>>,
+}
+fn one() -> f64 {
+    1.0
+}
+impl Default for FluidSpec {
+    fn default() -> Self {
+        FluidSpec {
+            viscosity: 1.0,
+            density: 0.0,
+            gravity: None,
+        }
+    }
+}
+
+/// One tensor, given in exactly one of the forms.
+#[derive(Debug, Deserialize, Clone)]
+#[serde(deny_unknown_fields)]
+pub struct TensorSpec {
+    pub isotropic: Option<f64>,
+    pub diagonal: Option<Vec<f64>>,
+    /// Row-major d x d entries.
+    pub full: Option<Vec<f64>>,
+    /// Principal values; with `angle_deg` (2D) or `angles_deg` = [z, y, x] (3D,
+    /// axes = columns of Rz Ry Rx).
+    pub principal: Option<Vec<f64>>,
+    pub angle_deg: Option<f64>,
+    pub angles_deg: Option<[f64; 3]>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RegionTensor {
+    /// Region name (Gmsh physical name) or number.
+    pub region: Spanned<String>,
+    #[serde(flatten)]
+    pub tensor: TensorSpec,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PermeabilitySpec {
+    /// Tensor for every cell not covered by `regions` or `file`.
+    pub default: Option<TensorSpec>,
+    #[serde(default)]
+    pub regions: Vec<RegionTensor>,
+    /// CSV with a header: cell, kxx, kyy, kxy (2D) or cell, kxx, kyy, kzz, kxy, kxz, kyz (3D).
+    pub file: Option<Spanned<String>>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BoundarySpec {
+    pub tag: Spanned<String>,
+    /// Pressure [Pa].
+    pub pressure: Option<f64>,
+    /// Outward flux density [m/s] (negative: inflow).
+    pub flux: Option<f64>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SourceSpec {
+    /// Region name or number; all cells if absent.
+    pub region: Option<Spanned<String>>,
+    /// Volumetric source density [1/s].
+    pub rate: f64,
+}
+
+#[derive(Debug, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct MediumSpec {
+    /// Porosity for the interstitial velocity output.
+    pub porosity: Option<f64>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SolverSpec {
+    #[serde(default = "default_method")]
+    pub method: Method,
+    #[serde(default = "default_tol")]
+    pub max_relative_residual: f64,
+}
+fn default_method() -> Method {
+    Method::Mvem
+}
+fn default_tol() -> f64 {
+    1e-9
+}
+impl Default for SolverSpec {
+    fn default() -> Self {
+        SolverSpec {
+            method: default_method(),
+            max_relative_residual: default_tol(),
+        }
+    }
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OutputSpec {
+    #[serde(default = "default_dir")]
+    pub dir: String,
+    #[serde(default = "default_name")]
+    pub name: String,
+}
+fn default_dir() -> String {
+    "seepage-out".into()
+}
+fn default_name() -> String {
+    "solution".into()
+}
+impl Default for OutputSpec {
+    fn default() -> Self {
+        OutputSpec {
+            dir: default_dir(),
+            name: default_name(),
+        }
+    }
+}
+
+/// What a run wrote and measured (the JSON summary).
+#[derive(Debug, serde::Serialize)]
+pub struct RunSummary {
+    pub scene: String,
+    pub dim: usize,
+    pub cells: usize,
+    pub faces: usize,
+    pub method: Method,
+    pub solve: SolveInfo,
+    pub pressure_min: f64,
+    pub pressure_max: f64,
+    pub velocity_max: f64,
+    /// Net outward flux [m^3/s] through each boundary tag.
+    pub boundary_outflow: BTreeMap<String, f64>,
+    pub vtu: String,
+}
+
+/// A scene parsed with its source text (for line numbers) and directory (for relative paths).
+pub struct LoadedScene {
+    pub scene: Scene,
+    pub name: String,
+    text: String,
+    base: PathBuf,
+}
+
+fn line_of(text: &str, offset: usize) -> usize {
+    text[..offset.min(text.len())].matches('\n').count() + 1
+}
+
+impl LoadedScene {
+    pub fn from_file(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        let base = path.parent().map(Path::to_path_buf).unwrap_or_default();
+        Self::from_str(&text, &path.display().to_string(), base)
+    }
+    pub fn from_str(text: &str, name: &str, base: PathBuf) -> Result<Self> {
+        let scene: Scene = toml::from_str(text).map_err(|e| Error::Scene {
+            file: name.into(),
+            message: e.to_string(),
+        })?;
+        Ok(LoadedScene {
+            scene,
+            name: name.into(),
+            text: text.into(),
+            base,
+        })
+    }
+    fn err<T>(
+        &self,
+        span: std::ops::Range<usize>,
+        key: &str,
+        msg: impl std::fmt::Display,
+    ) -> Result<T> {
+        Err(Error::Scene {
+            file: self.name.clone(),
+            message: format!("line {}: {key}: {msg}", line_of(&self.text, span.start)),
+        })
+    }
+    fn plain_err<T>(&self, key: &str, msg: impl std::fmt::Display) -> Result<T> {
+        Err(Error::Scene {
+            file: self.name.clone(),
+            message: format!("{key}: {msg}"),
+        })
+    }
+
+    /// Builds the mesh the scene describes.
+    pub fn build_mesh(&self) -> Result<Mesh> {
+        let m = &self.scene.mesh;
+        match m.generator.get_ref().as_str() {
+            "box" => {
+                let cells = match &m.cells {
+                    Some(c) => c.clone(),
+                    None => {
+                        return self.plain_err("mesh.cells", "required for generator = \"box\"")
+                    }
+                };
+                let dim = cells.len();
+                let lower = m.lower.clone().unwrap_or(vec![0.0; dim]);
+                let upper = m.upper.clone().unwrap_or(vec![1.0; dim]);
+                if lower.len() != dim || upper.len() != dim {
+                    return self.plain_err(
+                        "mesh.lower/mesh.upper",
+                        format!("need {dim} values like mesh.cells"),
+                    );
+                }
+                let filling = match m
+                    .cell_kind
+                    .as_ref()
+                    .map(|s| (s.get_ref().as_str(), s.span()))
+                {
+                    None => Filling::Boxes,
+                    Some(("hex" | "quad", _)) => Filling::Boxes,
+                    Some(("tet" | "tri", _)) => Filling::Simplices,
+                    Some((other, span)) => {
+                        return self.err(
+                            span,
+                            "mesh.cell_kind",
+                            format!("'{other}' is not hex, quad, tet or tri"),
+                        )
+                    }
+                };
+                let distortion = match m
+                    .distortion
+                    .as_ref()
+                    .map(|s| (s.get_ref().as_str(), s.span()))
+                {
+                    None | Some(("none", _)) => Distortion::None,
+                    Some(("random", _)) => Distortion::Random {
+                        alpha: 0.2,
+                        seed: 1,
+                    },
+                    Some(("smooth", _)) => Distortion::Smooth { a: 0.1 },
+                    Some(("kershaw", _)) => Distortion::Kershaw,
+                    Some((other, span)) => {
+                        return self.err(
+                            span,
+                            "mesh.distortion",
+                            format!("'{other}' is not none, random, smooth or kershaw"),
+                        )
+                    }
+                };
+                generate::structured(&cells, &lower, &upper, filling, distortion)
+            }
+            "polygon" => {
+                let (Some(poly), Some(a)) = (&m.polygon, m.max_area) else {
+                    return self
+                        .plain_err("mesh", "generator = \"polygon\" needs polygon and max_area");
+                };
+                generate::unstructured_polygon(poly, a)
+            }
+            "gmsh" => match &m.file {
+                Some(f) => gmsh::read(self.base.join(f.get_ref())),
+                None => self.plain_err("mesh.file", "required for generator = \"gmsh\""),
+            },
+            other => self.err(
+                m.generator.span(),
+                "mesh.generator",
+                format!("'{other}' is not box, polygon or gmsh"),
+            ),
+        }
+    }
+
+    fn tensor(&self, dim: usize, t: &TensorSpec, key: &str) -> Result<Permeability> {
+        let forms = [
+            t.isotropic.is_some(),
+            t.diagonal.is_some(),
+            t.full.is_some(),
+            t.principal.is_some(),
+        ];
+        if forms.iter().filter(|&&b| b).count() != 1 {
+            return self.plain_err(
+                key,
+                "give exactly one of isotropic, diagonal, full, principal",
+            );
+        }
+        let r: std::result::Result<Permeability, TensorError> = if let Some(k) = t.isotropic {
+            Permeability::isotropic(dim, k)
+        } else if let Some(d) = &t.diagonal {
+            if d.len() != dim {
+                return self.plain_err(key, format!("diagonal needs {dim} values"));
+            }
+            Permeability::diagonal(d)
+        } else if let Some(f) = &t.full {
+            if f.len() != dim * dim {
+                return self.plain_err(key, format!("full needs {} values (row-major)", dim * dim));
+            }
+            Permeability::from_row_major(dim, f)
+        } else {
+            let p = t.principal.as_ref().expect("checked above");
+            if p.len() != dim {
+                return self.plain_err(key, format!("principal needs {dim} values"));
+            }
+            if dim == 2 {
+                Permeability::principal_2d(p[0], p[1], t.angle_deg.unwrap_or(0.0).to_radians())
+            } else {
+                let [a, b, c] = t.angles_deg.unwrap_or([0.0; 3]).map(f64::to_radians);
+                let rz = Matrix3::new(a.cos(), -a.sin(), 0.0, a.sin(), a.cos(), 0.0, 0.0, 0.0, 1.0);
+                let ry = Matrix3::new(b.cos(), 0.0, b.sin(), 0.0, 1.0, 0.0, -b.sin(), 0.0, b.cos());
+                let rx = Matrix3::new(1.0, 0.0, 0.0, 0.0, c.cos(), -c.sin(), 0.0, c.sin(), c.cos());
+                Permeability::principal_3d([p[0], p[1], p[2]], rz * ry * rx)
+            }
+        };
+        r.or_else(|e| self.plain_err(key, e))
+    }
+
+    fn region_cells(&self, mesh: &Mesh, region: &Spanned<String>, key: &str) -> Result<Vec<usize>> {
+        let Some(id) = mesh.region_by_name(region.get_ref()) else {
+            return self.err(
+                region.span(),
+                key,
+                format!("no region '{}' in the mesh", region.get_ref()),
+            );
+        };
+        let cells: Vec<usize> = (0..mesh.n_cells())
+            .filter(|&c| mesh.cell_region(c) == id)
+            .collect();
+        if cells.is_empty() {
+            return self.err(
+                region.span(),
+                key,
+                format!("region '{}' has no cells", region.get_ref()),
+            );
+        }
+        Ok(cells)
+    }
+
+    /// Per-cell permeability: file, then regions, then default; every cell must be covered.
+    pub fn permeability_field(&self, mesh: &Mesh) -> Result<Vec<Permeability>> {
+        let dim = mesh.dim();
+        let spec = &self.scene.permeability;
+        let mut k: Vec<Option<Permeability>> = vec![None; mesh.n_cells()];
+        if let Some(t) = &spec.default {
+            let kd = self.tensor(dim, t, "permeability.default")?;
+            k.iter_mut().for_each(|x| *x = Some(kd));
+        }
+        for (i, r) in spec.regions.iter().enumerate() {
+            let key = format!("permeability.regions[{i}]");
+            let kr = self.tensor(dim, &r.tensor, &key)?;
+            for c in self.region_cells(mesh, &r.region, &key)? {
+                k[c] = Some(kr);
+            }
+        }
+        if let Some(f) = &spec.file {
+            let path = self.base.join(f.get_ref());
+            for (c, t) in read_tensor_csv(&path, dim, mesh.n_cells())? {
+                k[c] = Some(t);
+            }
+        }
+        k.into_iter()
+            .enumerate()
+            .map(|(c, t)| {
+                t.ok_or(()).or_else(|_| {
+                    self.plain_err(
+                        "permeability",
+                        format!("cell {c} has no tensor (add permeability.default)"),
+                    )
+                })
+            })
+            .collect()
+    }
+
+    /// Builds the problem on `mesh`.
+    pub fn problem<'m>(&self, mesh: &'m Mesh) -> Result<Problem<'m>> {
+        let s = &self.scene;
+        let mut g = [0.0; 3];
+        if let Some(v) = &s.fluid.gravity {
+            if v.len() != mesh.dim() {
+                return self.plain_err("fluid.gravity", format!("needs {} components", mesh.dim()));
+            }
+            g[..v.len()].copy_from_slice(v);
+        }
+        let fluid = Fluid {
+            viscosity: s.fluid.viscosity,
+            density: s.fluid.density,
+            gravity: g,
+        };
+        let mut pb = Problem::new(mesh, self.permeability_field(mesh)?, fluid)
+            .or_else(|e| self.plain_err("fluid", e))?;
+        for (i, b) in s.boundary.iter().enumerate() {
+            let key = format!("boundary[{i}]");
+            if mesh.faces_with_tag(b.tag.get_ref()).is_empty() {
+                return self.err(
+                    b.tag.span(),
+                    &format!("{key}.tag"),
+                    format!(
+                        "no boundary faces tagged '{}' (tags: {:?})",
+                        b.tag.get_ref(),
+                        mesh.tag_names()
+                    ),
+                );
+            }
+            let r = match (b.pressure, b.flux) {
+                (Some(p), None) => pb.set_pressure(b.tag.get_ref(), |_| p),
+                (None, Some(q)) => pb.set_flux(b.tag.get_ref(), q),
+                _ => return self.err(b.tag.span(), &key, "give exactly one of pressure, flux"),
+            };
+            r.or_else(|e| self.err(b.tag.span(), &key, e))?;
+        }
+        for (i, src) in s.source.iter().enumerate() {
+            let key = format!("source[{i}]");
+            if !src.rate.is_finite() {
+                return self.plain_err(&key, "rate is not finite");
+            }
+            let cells = match &src.region {
+                Some(r) => self.region_cells(mesh, r, &key)?,
+                None => (0..mesh.n_cells()).collect(),
+            };
+            for c in cells {
+                pb.cell_source[c] += src.rate * mesh.cell_volume(c);
+            }
+        }
+        Ok(pb)
+    }
+
+    /// Solves the scene, writes `<dir>/<name>.vtu` and `<dir>/<name>.json`.
+    pub fn run(&self, out_dir: Option<&Path>) -> Result<RunSummary> {
+        let mesh = self.build_mesh()?;
+        let pb = self.problem(&mesh)?;
+        let params = SolverParams {
+            max_relative_residual: self.scene.solver.max_relative_residual,
+            ..Default::default()
+        };
+        let sol = solve(&pb, self.scene.solver.method, &params)?;
+        let vel = cell_velocities(&mesh, &sol.flux);
+        let dir = out_dir
+            .map(Path::to_path_buf)
+            .unwrap_or_else(|| PathBuf::from(&self.scene.output.dir));
+        std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
+        let mut fields = vec![
+            CellField::scalar("pressure", sol.pressure.clone()),
+            CellField::vector("velocity", &vel),
+            CellField::tensor("permeability", &pb.permeability),
+        ];
+        if let Some(phi) = self.scene.medium.porosity {
+            let iv = interstitial_velocities(&vel, &vec![phi; mesh.n_cells()])
+                .or_else(|e| self.plain_err("medium.porosity", e))?;
+            fields.push(CellField::vector("interstitial_velocity", &iv));
+        }
+        let vtu = dir.join(format!("{}.vtu", self.scene.output.name));
+        write_vtu(&vtu, &mesh, &fields)?;
+        let mut outflow = BTreeMap::new();
+        for f in mesh.boundary_faces() {
+            let tag = mesh.face_tag(f).unwrap_or("untagged").to_string();
+            *outflow.entry(tag).or_insert(0.0) += sol.flux[f];
+        }
+        let summary = RunSummary {
+            scene: self.name.clone(),
+            dim: mesh.dim(),
+            cells: mesh.n_cells(),
+            faces: mesh.n_faces(),
+            method: self.scene.solver.method,
+            pressure_min: sol.pressure.iter().copied().fold(f64::INFINITY, f64::min),
+            pressure_max: sol
+                .pressure
+                .iter()
+                .copied()
+                .fold(f64::NEG_INFINITY, f64::max),
+            velocity_max: vel.iter().map(|u| u.norm()).fold(0.0, f64::max),
+            boundary_outflow: outflow,
+            vtu: vtu.display().to_string(),
+            solve: sol.info,
+        };
+        let json =
+            serde_json::to_string_pretty(&summary).map_err(|e| Error::problem(e.to_string()))?;
+        write_atomic(
+            dir.join(format!("{}.json", self.scene.output.name)),
+            json.as_bytes(),
+        )?;
+        Ok(summary)
+    }
+}
+
+/// Reads per-cell tensors from CSV (header line, then one cell per line).
+pub fn read_tensor_csv(
+    path: &Path,
+    dim: usize,
+    n_cells: usize,
+) -> Result<Vec<(usize, Permeability)>> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let file = path.display().to_string();
+    let ncol = if dim == 2 { 4 } else { 7 };
+    let mut out = Vec::new();
+    for (i, line) in text.lines().enumerate().skip(1) {
+        let line = line.trim();
+        if line.is_empty() || line.starts_with('#') {
+            continue;
+        }
+        let perr = |m: String| Error::Parse {
+            file: file.clone(),
+            line: Some(i + 1),
+            message: m,
+        };
+        let v: Vec<f64> = line
+            .split(',')
+            .map(|s| s.trim().parse::<f64>())
+            .collect::<std::result::Result<_, _>>()
+            .map_err(|e| perr(format!("not a number: {e}")))?;
+        if v.len() != ncol {
+            return Err(perr(format!("expected {ncol} columns, found {}", v.len())));
+        }
+        let c = v[0] as usize;
+        if v[0] < 0.0 || v[0].fract() != 0.0 || c >= n_cells {
+            return Err(perr(format!("cell id {} is not in 0..{n_cells}", v[0])));
+        }
+        let m = if dim == 2 {
+            Matrix3::new(v[1], v[3], 0.0, v[3], v[2], 0.0, 0.0, 0.0, 0.0)
+        } else {
+            Matrix3::new(v[1], v[4], v[5], v[4], v[2], v[6], v[5], v[6], v[3])
+        };
+        let k = Permeability::new(dim, m).map_err(|e| Error::Permeability {
+            cell: c,
+            reason: format!("{e} ({file}:{})", i + 1),
+        })?;
+        out.push((c, k));
+    }
+    Ok(out)
+}

@@ -1,0 +1,171 @@
+//! Linear solve of the mixed system, behind a params / info / error interface
+//! (as faer's) so that faster solvers (hybridized Cholesky, AMG-CG) plug in.
+//! A solve never returns garbage silently: the relative residual is computed
+//! from the assembled matrix and the solve fails if it exceeds the tolerance or
+//! anything is not finite; per-cell mass balance is reported.
+
+use crate::assembly::{assemble, matvec};
+use crate::discretization::{LocalWarnings, Method};
+use crate::error::{Error, Result};
+use crate::problem::Problem;
+use faer::prelude::*;
+use std::time::Instant;
+
+/// Available linear solvers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LinearSolver {
+    /// faer's sparse LU with partial pivoting on the saddle-point system.
+    SparseLu,
+}
+
+/// Solver parameters.
+#[derive(Debug, Clone, Copy)]
+pub struct SolverParams {
+    pub solver: LinearSolver,
+    /// Fail if ||A x - b|| / ||b|| exceeds this after refinement.
+    pub max_relative_residual: f64,
+    /// Maximum steps of iterative refinement with the factorization.
+    pub refinement_steps: usize,
+}
+
+impl Default for SolverParams {
+    fn default() -> Self {
+        SolverParams {
+            solver: LinearSolver::SparseLu,
+            max_relative_residual: 1e-9,
+            refinement_steps: 3,
+        }
+    }
+}
+
+/// What the solve did and how good the result is.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct SolveInfo {
+    pub method: Method,
+    pub solver: LinearSolver,
+    pub unknowns: usize,
+    pub nonzeros: usize,
+    pub relative_residual: f64,
+    pub refinement_steps: usize,
+    /// max over cells of |sum_f s q_f - int f| / max(sum_f |q_f|, |int f|).
+    pub mass_balance_max: f64,
+    pub t_assemble_s: f64,
+    pub t_solve_s: f64,
+    pub warnings: LocalWarnings,
+}
+
+/// Face fluxes (along face normals) and cell pressures.
+#[derive(Debug, Clone)]
+pub struct Solution {
+    pub flux: Vec<f64>,
+    pub pressure: Vec<f64>,
+    pub info: SolveInfo,
+}
+
+fn norm(v: &[f64]) -> f64 {
+    v.iter().map(|x| x * x).sum::<f64>().sqrt()
+}
+
+/// Per-cell relative mass imbalance of a flux field (see `SolveInfo::mass_balance_max`).
+pub fn mass_balance(problem: &Problem, flux: &[f64]) -> Vec<f64> {
+    let mesh = problem.mesh;
+    (0..mesh.n_cells())
+        .map(|c| {
+            let mut div = 0.0;
+            let mut scale: f64 = problem.cell_source[c].abs();
+            let mut sum_abs = 0.0;
+            for &(f, s) in mesh.cell_faces(c) {
+                div += s * flux[f];
+                sum_abs += flux[f].abs();
+            }
+            scale = scale.max(sum_abs);
+            if scale == 0.0 {
+                0.0
+            } else {
+                (div - problem.cell_source[c]).abs() / scale
+            }
+        })
+        .collect()
+}
+
+/// Discretizes `problem` with `method` and solves it.
+pub fn solve(problem: &Problem, method: Method, params: &SolverParams) -> Result<Solution> {
+    let t0 = Instant::now();
+    let sys = assemble(problem, method)?;
+    let t_assemble_s = t0.elapsed().as_secs_f64();
+    let t1 = Instant::now();
+    let n = sys.rhs.len();
+    let lu = sys
+        .matrix
+        .sp_lu()
+        .map_err(|e| Error::Solver(format!("sparse LU factorization failed: {e:?}")))?;
+    let b = Mat::from_fn(n, 1, |i, _| sys.rhs[i]);
+    let sol = lu.solve(&b);
+    let mut x: Vec<f64> = (0..n).map(|i| sol[(i, 0)]).collect();
+    let bnorm = norm(&sys.rhs).max(f64::MIN_POSITIVE);
+    let residual = |x: &[f64]| -> Vec<f64> {
+        let ax = matvec(&sys.matrix, x);
+        sys.rhs.iter().zip(ax).map(|(b, a)| b - a).collect()
+    };
+    // Iterative refinement, judged by the global residual and by the per-cell
+    // mass balance (cell rows are small next to pressure rows, so a tiny global
+    // residual alone does not put the balance at round-off).
+    let max_mb = |x: &[f64]| {
+        mass_balance(problem, &x[..sys.n_faces])
+            .into_iter()
+            .fold(0.0f64, f64::max)
+    };
+    let mut r = residual(&x);
+    let mut rel = norm(&r) / bnorm;
+    let mut mb = max_mb(&x);
+    let mut steps = 0;
+    while steps < params.refinement_steps && (rel > 1e-15 || mb > 1e-14) && rel.is_finite() {
+        let rm = Mat::from_fn(n, 1, |i, _| r[i]);
+        let dx = lu.solve(&rm);
+        let trial: Vec<f64> = (0..n).map(|i| x[i] + dx[(i, 0)]).collect();
+        let rt = residual(&trial);
+        let relt = norm(&rt) / bnorm;
+        let mbt = max_mb(&trial);
+        steps += 1;
+        if !(relt < rel || (mbt < mb && relt <= 2.0 * rel)) {
+            break;
+        }
+        x = trial;
+        r = rt;
+        rel = relt;
+        mb = mbt;
+    }
+    let t_solve_s = t1.elapsed().as_secs_f64();
+    if !rel.is_finite() || x.iter().any(|v| !v.is_finite()) {
+        return Err(Error::Solver(
+            "the solution is not finite (singular system?)".into(),
+        ));
+    }
+    if rel > params.max_relative_residual {
+        return Err(Error::Solver(format!(
+            "relative residual {rel:e} exceeds the tolerance {:e}: refusing to return an inaccurate solution",
+            params.max_relative_residual
+        )));
+    }
+    let flux = x[..sys.n_faces].to_vec();
+    let pressure = x[sys.n_faces..].to_vec();
+    let mass_balance_max = mb;
+    let nonzeros = sys.matrix.as_ref().val().len();
+    Ok(Solution {
+        flux,
+        pressure,
+        info: SolveInfo {
+            method,
+            solver: params.solver,
+            unknowns: n,
+            nonzeros,
+            relative_residual: rel,
+            refinement_steps: steps,
+            mass_balance_max,
+            t_assemble_s,
+            t_solve_s,
+            warnings: sys.warnings,
+        },
+    })
+}

@@ -1,0 +1,145 @@
+//! VTU output through vtkio (zlib-compressed XML, read by ParaView and meshio;
+//! see docs/dependencies.md for the version facts). Files are written to a
+//! temporary name and renamed, so a killed run never leaves a truncated file.
+
+use crate::error::{Error, Result};
+use crate::mesh::{CellKind, Mesh};
+use crate::tensor::{Permeability, Vec3};
+use std::path::Path;
+use vtkio::model::{
+    Attribute, Attributes, ByteOrder, CellType, Cells, DataSet, IOBuffer, UnstructuredGridPiece,
+    Version, VertexNumbers, Vtk,
+};
+use vtkio::xml::Compressor;
+
+/// A named cell field with `components` values per cell (1 scalar, 3 vector, 9 tensor).
+#[derive(Debug, Clone)]
+pub struct CellField {
+    pub name: String,
+    pub components: u32,
+    pub values: Vec<f64>,
+}
+
+impl CellField {
+    pub fn scalar(name: &str, values: Vec<f64>) -> Self {
+        CellField {
+            name: name.into(),
+            components: 1,
+            values,
+        }
+    }
+    pub fn vector(name: &str, v: &[Vec3]) -> Self {
+        CellField {
+            name: name.into(),
+            components: 3,
+            values: v.iter().flat_map(|u| [u.x, u.y, u.z]).collect(),
+        }
+    }
+    /// Row-major 3x3 tensors (zero third row and column in 2D).
+    pub fn tensor(name: &str, k: &[Permeability]) -> Self {
+        CellField {
+            name: name.into(),
+            components: 9,
+            values: k
+                .iter()
+                .flat_map(|t| {
+                    let m = t.matrix();
+                    (0..9).map(move |i| m[(i / 3, i % 3)])
+                })
+                .collect(),
+        }
+    }
+}
+
+/// Writes `mesh` with cell data to `path` (.vtu); adds `cell_id` and `region`.
+pub fn write_vtu(path: impl AsRef<Path>, mesh: &Mesh, fields: &[CellField]) -> Result<()> {
+    let path = path.as_ref();
+    let nc = mesh.n_cells();
+    let mut connectivity = Vec::new();
+    let mut offsets = Vec::with_capacity(nc);
+    let mut types = Vec::with_capacity(nc);
+    for c in 0..nc {
+        let t = match mesh.cell_kind(c) {
+            CellKind::Triangle => CellType::Triangle,
+            CellKind::Quad => CellType::Quad,
+            CellKind::Polygon => CellType::Polygon,
+            CellKind::Tet => CellType::Tetra,
+            CellKind::Hex => CellType::Hexahedron,
+            CellKind::Polyhedron => {
+                return Err(Error::NotImplemented(format!(
+                    "VTU output of polyhedral cells (cell {c}); write a mesh without polyhedra"
+                )))
+            }
+        };
+        connectivity.extend(mesh.cell_nodes(c).iter().map(|&n| n as u64));
+        offsets.push(connectivity.len() as u64);
+        types.push(t);
+    }
+    let mut cell_attrs = vec![
+        Attribute::scalars("cell_id", 1).with_data(IOBuffer::I64((0..nc as i64).collect())),
+        Attribute::scalars("region", 1).with_data(IOBuffer::I64(
+            mesh.cell_regions().iter().map(|&r| r as i64).collect(),
+        )),
+    ];
+    for f in fields {
+        if f.values.len() != nc * f.components as usize {
+            return Err(Error::problem(format!(
+                "cell field '{}' has {} values for {} cells x {} components",
+                f.name,
+                f.values.len(),
+                nc,
+                f.components
+            )));
+        }
+        if let Some(i) = f.values.iter().position(|v| !v.is_finite()) {
+            return Err(Error::problem(format!(
+                "cell field '{}' is not finite in cell {}",
+                f.name,
+                i / f.components as usize
+            )));
+        }
+        let a = match f.components {
+            3 => Attribute::vectors(&f.name),
+            9 => Attribute::tensors(&f.name),
+            n => Attribute::scalars(&f.name, n),
+        };
+        cell_attrs.push(a.with_data(IOBuffer::F64(f.values.clone())));
+    }
+    let piece = UnstructuredGridPiece {
+        points: IOBuffer::F64(mesh.nodes().iter().flat_map(|p| [p.x, p.y, p.z]).collect()),
+        cells: Cells {
+            cell_verts: VertexNumbers::XML {
+                connectivity,
+                offsets,
+            },
+            types,
+        },
+        data: Attributes {
+            point: Vec::new(),
+            cell: cell_attrs,
+        },
+    };
+    let vtk = Vtk {
+        version: Version::new_xml(1, 0),
+        title: String::from("seepage"),
+        byte_order: ByteOrder::LittleEndian,
+        file_path: None,
+        data: DataSet::inline(piece),
+    };
+    let xml = vtk
+        .try_into_xml_format(Compressor::ZLib, 6)
+        .map_err(|e| Error::Solver(format!("VTU encoding failed: {e}")))?;
+    let tmp = path.with_extension("vtu.tmp");
+    xml.export(&tmp)
+        .map_err(|e| Error::io(&tmp, std::io::Error::other(e.to_string())))?;
+    std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))?;
+    Ok(())
+}
+
+/// Writes `contents` to `path` atomically (temporary file, then rename).
+pub fn write_atomic(path: impl AsRef<Path>, contents: &[u8]) -> Result<()> {
+    let path = path.as_ref();
+    let tmp = path.with_extension("tmp");
+    std::fs::write(&tmp, contents).map_err(|e| Error::io(&tmp, e))?;
+    std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
+}
