@@ -61,6 +61,9 @@ enum Bench {
 }
 
 fn main() -> ExitCode {
+    if let Ok(spec) = std::env::var("SEEPAGE_SWEEP") {
+        return sweep(&spec);
+    }
     let cli = Cli::parse();
     let result: seepage::Result<()> = (|| match cli.command {
         Command::Run { scene, out } => {
@@ -129,4 +132,28 @@ fn main() -> ExitCode {
             ExitCode::FAILURE
         }
     }
+}
+
+fn sweep(spec: &str) -> ExitCode {
+    let a: Vec<&str> = spec.split(' ').collect();
+    let m: Method = a[3].parse().unwrap();
+    for n in a[2].split(',') {
+        match darcy_case(a[0], a[1], n.parse().unwrap(), m, None) {
+            Ok(r) => println!(
+                "{} {} {} n={} cells={} h={:.3e} ep={:.3e} ef={:.3e} ev={:.3e} t={:.2}",
+                r.case,
+                r.mesh,
+                r.method,
+                r.n,
+                r.cells,
+                r.h,
+                r.err_p,
+                r.err_flux,
+                r.err_vel,
+                r.t_total_s
+            ),
+            Err(e) => println!("error {e}"),
+        }
+    }
+    ExitCode::SUCCESS
 }

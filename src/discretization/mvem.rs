@@ -33,10 +33,10 @@ pub fn mass_matrix(mesh: &Mesh, c: usize, a: &InversePermeability) -> DMatrix<f6
     let am = DMatrix::from_fn(d, d, |i, j| a.matrix()[(i, j)]);
     let consistency = &r * am * r.transpose() / vol;
     let scale = consistency.trace() / nf as f64;
-    let ntn = n.transpose() * &n;
-    // N^T N = sum |f|^2 n_f n_f^T is SPD for any closed cell.
-    let ntn_inv = ntn.try_inverse().unwrap_or_else(|| DMatrix::zeros(d, d));
-    let proj = &n * ntn_inv * n.transpose();
+    // Projector onto range(N) from a thin QR factorization (better conditioned
+    // than forming (N^T N)^-1 on skewed cells).
+    let q = n.qr().q();
+    let proj = &q * q.transpose();
     let stab = (DMatrix::identity(nf, nf) - proj) * scale;
     let m = consistency + stab;
     (&m + m.transpose()) * 0.5
