@@ -129,11 +129,26 @@ pub fn write_vtu(path: impl AsRef<Path>, mesh: &Mesh, fields: &[CellField]) -> R
     let xml = vtk
         .try_into_xml_format(Compressor::ZLib, 6)
         .map_err(|e| Error::Solver(format!("VTU encoding failed: {e}")))?;
-    let tmp = path.with_extension("vtu.tmp");
-    xml.export(&tmp)
-        .map_err(|e| Error::io(&tmp, std::io::Error::other(e.to_string())))?;
-    std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))?;
-    Ok(())
+    let mut bytes = Vec::new();
+    xml.write(&mut bytes)
+        .map_err(|e| Error::io(path, std::io::Error::other(e.to_string())))?;
+    // vtkio declares connectivity and offsets as UInt64, which meshio turns into
+    // floating-point connectivity. Declaring them Int64 is bit-identical for
+    // indices below 2^63 and reads back as integers everywhere.
+    let text =
+        String::from_utf8(bytes).map_err(|e| Error::problem(format!("VTU encoding: {e}")))?;
+    let text = text
+        .replacen(
+            r#"type="UInt64" Name="connectivity""#,
+            r#"type="Int64" Name="connectivity""#,
+            1,
+        )
+        .replacen(
+            r#"type="UInt64" Name="offsets""#,
+            r#"type="Int64" Name="offsets""#,
+            1,
+        );
+    write_atomic(path, text.as_bytes())
 }
 
 /// Writes `contents` to `path` atomically (temporary file, then rename).
