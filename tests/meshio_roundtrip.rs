@@ -1,3 +1,4 @@
+#![allow(clippy::needless_range_loop)]
 //! VTU round trip through Python meshio: what we write is what a client reads.
 //! Needs python3 with meshio (.ci/run installs it); set SEEPAGE_SKIP_MESHIO=1
 //! to skip deliberately on a machine without it.

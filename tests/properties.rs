@@ -29,6 +29,17 @@ fn spd(dim: usize) -> impl Strategy<Value = Permeability> {
         })
 }
 
+/// Random SPD tensor with eigenvalue ratio at most 1e3.
+fn spd_moderate() -> impl Strategy<Value = Permeability> {
+    (
+        prop::array::uniform3(-1.5f64..1.5),
+        prop::array::uniform3(0.0f64..6.3),
+    )
+        .prop_map(|(e, a)| {
+            Permeability::principal_3d(e.map(|x| 10f64.powf(x)), rotation(a)).unwrap()
+        })
+}
+
 /// One random valid cell of the given kind as a single-cell mesh.
 fn random_cell(kind: CellKind) -> impl Strategy<Value = Mesh> {
     prop::collection::vec(-1.0f64..1.0, 24).prop_filter_map("degenerate cell", move |r| {
@@ -87,7 +98,7 @@ fn methods_for(kind: CellKind) -> Vec<Method> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(64))]
+    #![proptest_config(ProptestConfig::with_cases(128))]
 
     #[test]
     fn local_mass_is_spd_2d(kind in prop_oneof![Just(CellKind::Triangle), Just(CellKind::Quad)]
@@ -159,7 +170,7 @@ proptest! {
     }
 
     #[test]
-    fn rotating_mesh_and_tensor_rotates_velocity(angles in prop::array::uniform3(0.0f64..6.3), k in spd(3),
+    fn rotating_mesh_and_tensor_rotates_velocity(angles in prop::array::uniform3(0.0f64..6.3), k in spd_moderate(),
                                                  kind in prop_oneof![Just("tet-perturbed"), Just("hex")]) {
         let mesh = generate::named(kind, 3, 3).unwrap();
         let method = if kind.starts_with("tet") { Method::Rt0 } else { Method::Mvem };
@@ -178,13 +189,17 @@ proptest! {
         let rmesh = mesh.map_nodes(|x| r * x).unwrap();
         let (s1, v1) = solve_on(&rmesh, k.rotated(&r).unwrap(), &r.transpose());
         let vmax = v0.iter().fold(0.0f64, |m, v| m.max(v.norm()));
+        // Moderate anisotropy (kappa(K) <= 1e3) so that a tight tolerance tests
+        // the symmetry, not round-off: measured, the rotated solve differs by
+        // ~4e-14 at kappa 1e2, 3e-12 at 1e3 and 7e-10 at 1e5.
+        let tol = 1e-10;
         let qmax = s0.flux.iter().fold(0.0f64, |m, q| m.max(q.abs()));
         for c in 0..mesh.n_cells() {
-            prop_assert!((v1[c] - r * v0[c]).norm() <= 1e-9 * vmax, "cell {c}: {} vs {}", v1[c], r * v0[c]);
-            prop_assert!((s1.pressure[c] - s0.pressure[c]).abs() <= 1e-9);
+            prop_assert!((v1[c] - r * v0[c]).norm() <= tol * vmax, "cell {c}: diff {:e} vmax {vmax:e}", (v1[c] - r * v0[c]).norm());
+            prop_assert!((s1.pressure[c] - s0.pressure[c]).abs() <= tol);
         }
         for fc in 0..mesh.n_faces() {
-            prop_assert!((s1.flux[fc] - s0.flux[fc]).abs() <= 1e-9 * qmax);
+            prop_assert!((s1.flux[fc] - s0.flux[fc]).abs() <= tol * qmax);
         }
     }
 }

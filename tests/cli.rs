@@ -1,0 +1,220 @@
+//! The `seepage` binary as a user runs it.
+
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_seepage"))
+}
+
+fn tmpdir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("seepage-cli-{name}-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn repo(p: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join(p)
+}
+
+#[test]
+fn default_scene_runs_and_writes_outputs() {
+    let dir = tmpdir("default");
+    let out = bin().arg("run").current_dir(&dir).output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let summary: Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.join("seepage-out/default.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(summary["dim"], 3);
+    assert!(summary["solve"]["mass_balance_max"].as_f64().unwrap() < 1e-10);
+    assert!(summary["solve"]["relative_residual"].as_f64().unwrap() < 1e-12);
+    let q = &summary["boundary_outflow"];
+    let (qin, qout) = (q["xmin"].as_f64().unwrap(), q["xmax"].as_f64().unwrap());
+    assert!(
+        qin < 0.0 && qout > 0.0 && (qin + qout).abs() < 1e-10 * qout,
+        "{q}"
+    );
+    for side in ["ymin", "ymax", "zmin", "zmax"] {
+        assert_eq!(q[side].as_f64().unwrap(), 0.0, "no-flow side {side}");
+    }
+    assert!(dir.join("seepage-out/default.vtu").exists());
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn example_scenes_run() {
+    for scene in ["scenes/layers_gmsh.toml", "scenes/lshape_tri.toml"] {
+        let dir = tmpdir("examples");
+        let out = bin()
+            .arg("run")
+            .arg(repo(scene))
+            .arg("--out")
+            .arg(&dir)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{scene}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        std::fs::remove_dir_all(&dir).ok();
+    }
+}
+
+#[test]
+fn bench_darcy_prints_the_fields() {
+    let out = bin()
+        .args([
+            "bench", "darcy", "--case", "fvca5-1", "--mesh", "tri", "--n", "8", "--method", "rt0",
+            "--json",
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+    for key in [
+        "case",
+        "method",
+        "mesh",
+        "n",
+        "cells",
+        "faces",
+        "dofs",
+        "err_p",
+        "err_flux",
+        "err_vel",
+        "t_assemble_s",
+        "t_solve_s",
+        "residual",
+        "mass_balance_max",
+    ] {
+        assert!(!v[key].is_null(), "missing {key} in {v}");
+    }
+    assert_eq!(v["cells"], 128);
+    assert!(v["err_p"].as_f64().unwrap() < 1e-2);
+    let msh = repo("meshes/cube_hex.msh");
+    let out = bin()
+        .args([
+            "bench",
+            "darcy",
+            "--case",
+            "fvca6-1",
+            "--method",
+            "mvem",
+            "--json",
+            "--mesh-file",
+        ])
+        .arg(&msh)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["cells"], 216);
+}
+
+fn run_scene_text(name: &str, text: &str) -> String {
+    let dir = tmpdir(name);
+    let f = dir.join("scene.toml");
+    std::fs::write(&f, text).unwrap();
+    let out = bin()
+        .arg("run")
+        .arg(&f)
+        .arg("--out")
+        .arg(&dir)
+        .output()
+        .unwrap();
+    std::fs::remove_dir_all(&dir).ok();
+    assert!(!out.status.success(), "bad scene {name} was accepted");
+    String::from_utf8_lossy(&out.stderr).to_string()
+}
+
+const GOOD: &str = "[mesh]\ngenerator = \"box\"\ncells = [4, 4]\n\n[permeability.default]\nisotropic = 1.0\n\n[[boundary]]\ntag = \"xmin\"\npressure = 1.0\n";
+
+#[test]
+fn scene_errors_name_key_and_line() {
+    let e = run_scene_text(
+        "unknown",
+        &GOOD.replace("cells = [4, 4]", "cells = [4, 4]\ncell_knd = \"tri\""),
+    );
+    assert!(e.contains("line 4") && e.contains("cell_knd"), "{e}");
+    let e = run_scene_text("tag", &GOOD.replace("tag = \"xmin\"", "tag = \"xmni\""));
+    assert!(
+        e.contains("line 9") && e.contains("boundary[0].tag") && e.contains("xmni"),
+        "{e}"
+    );
+    let e = run_scene_text(
+        "tensor",
+        &GOOD.replace("isotropic = 1.0", "full = [1.0, 2.0, 2.0, 1.0]"),
+    );
+    assert!(
+        e.contains("permeability.default") && e.contains("eigenvalues"),
+        "{e}"
+    );
+    let e = run_scene_text(
+        "kind",
+        &GOOD.replace("cells = [4, 4]", "cells = [4, 4]\ncell_kind = \"pentagon\""),
+    );
+    assert!(e.contains("line 4") && e.contains("mesh.cell_kind"), "{e}");
+    let e = run_scene_text("nobc", &GOOD.replace("pressure = 1.0", "flux = 1.0"));
+    assert!(e.contains("no pressure boundary condition"), "{e}");
+}
+
+#[test]
+fn permeability_from_csv_names_bad_lines() {
+    let dir = tmpdir("csv");
+    let csv = dir.join("k.csv");
+    let mut text = String::from("cell,kxx,kyy,kxy\n");
+    for c in 0..16 {
+        text.push_str(&format!("{c},{},1.0,0.1\n", 1.0 + c as f64));
+    }
+    std::fs::write(&csv, &text).unwrap();
+    let scene = dir.join("scene.toml");
+    std::fs::write(
+        &scene,
+        GOOD.replace(
+            "[permeability.default]\nisotropic = 1.0",
+            "[permeability]\nfile = \"k.csv\"",
+        ),
+    )
+    .unwrap();
+    let out = bin()
+        .arg("run")
+        .arg(&scene)
+        .arg("--out")
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    std::fs::write(&csv, text.replace("5,6,1.0,0.1", "5,-6,1.0,0.1")).unwrap();
+    let out = bin()
+        .arg("run")
+        .arg(&scene)
+        .arg("--out")
+        .arg(&dir)
+        .output()
+        .unwrap();
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        e.contains("cell 5") && e.contains("k.csv:7") && e.contains("eigenvalues"),
+        "{e}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
