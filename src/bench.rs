@@ -13,6 +13,7 @@ use std::time::Instant;
 pub struct DarcyBench {
     pub case: String,
     pub method: String,
+    pub solver: String,
     pub mesh: String,
     pub n: usize,
     pub cells: usize,
@@ -65,6 +66,7 @@ pub fn darcy_case(
     n: usize,
     method: Method,
     mesh_file: Option<&str>,
+    params: &SolverParams,
 ) -> Result<DarcyBench> {
     let case = Case::from_name(case_name)?;
     let t0 = Instant::now();
@@ -73,10 +75,11 @@ pub fn darcy_case(
         None => generate::named(mesh_kind, case.dim(), n)?,
     };
     let t_mesh_s = t0.elapsed().as_secs_f64();
-    let (e, info, _) = run_on_mesh(case, &mesh, method, &SolverParams::default())?;
+    let (e, info, _) = run_on_mesh(case, &mesh, method, params)?;
     Ok(DarcyBench {
         case: case.name().into(),
         method: method.name().into(),
+        solver: format!("{:?}", params.solver),
         mesh: mesh_file
             .map(|s| s.to_string())
             .unwrap_or_else(|| mesh_kind.into()),

@@ -4,6 +4,7 @@ use clap::{Parser, Subcommand};
 use seepage::bench::darcy_case;
 use seepage::discretization::Method;
 use seepage::scene::{LoadedScene, DEFAULT_SCENE};
+use seepage::solve::{LinearSolver, SolverParams};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -51,6 +52,9 @@ enum Bench {
         /// rt0, mvem or tpfa
         #[arg(long, default_value = "rt0")]
         method: String,
+        /// hybrid-cholesky (default) or sparse-lu (the saddle-point system)
+        #[arg(long, default_value = "hybrid-cholesky")]
+        solver: String,
         /// Run the case on a Gmsh MSH 4.1 mesh instead of a generated one.
         #[arg(long)]
         mesh_file: Option<String>,
@@ -100,12 +104,17 @@ fn main() -> ExitCode {
                     mesh,
                     n,
                     method,
+                    solver,
                     mesh_file,
                     json,
                 },
         } => {
             let m: Method = method.parse()?;
-            let r = darcy_case(&case, &mesh, n, m, mesh_file.as_deref())?;
+            let params = SolverParams {
+                solver: solver.parse::<LinearSolver>()?,
+                ..Default::default()
+            };
+            let r = darcy_case(&case, &mesh, n, m, mesh_file.as_deref(), &params)?;
             if json {
                 println!(
                     "{}",
@@ -138,7 +147,14 @@ fn sweep(spec: &str) -> ExitCode {
     let a: Vec<&str> = spec.split(' ').collect();
     let m: Method = a[3].parse().unwrap();
     for n in a[2].split(',') {
-        match darcy_case(a[0], a[1], n.parse().unwrap(), m, None) {
+        match darcy_case(
+            a[0],
+            a[1],
+            n.parse().unwrap(),
+            m,
+            None,
+            &SolverParams::default(),
+        ) {
             Ok(r) => println!(
                 "{} {} {} n={} cells={} h={:.3e} ep={:.3e} ef={:.3e} ev={:.3e} t={:.2}",
                 r.case,

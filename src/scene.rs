@@ -8,7 +8,7 @@ use crate::mesh::generate::{self, Distortion, Filling};
 use crate::mesh::{gmsh, Mesh};
 use crate::postprocess::{cell_velocities, interstitial_velocities};
 use crate::problem::{Fluid, Problem};
-use crate::solve::{solve, SolveInfo, SolverParams};
+use crate::solve::{solve, LinearSolver, SolveInfo, SolverParams};
 use crate::tensor::{Permeability, TensorError};
 use crate::vtu::{write_atomic, write_vtu, CellField};
 use nalgebra::Matrix3;
@@ -145,11 +145,17 @@ pub struct MediumSpec {
 pub struct SolverSpec {
     #[serde(default = "default_method")]
     pub method: Method,
+    /// "hybrid-cholesky" (default) or "sparse-lu".
+    #[serde(default = "default_solver")]
+    pub solver: LinearSolver,
     #[serde(default = "default_tol")]
     pub max_relative_residual: f64,
 }
 fn default_method() -> Method {
     Method::Mvem
+}
+fn default_solver() -> LinearSolver {
+    LinearSolver::HybridCholesky
 }
 fn default_tol() -> f64 {
     1e-9
@@ -158,6 +164,7 @@ impl Default for SolverSpec {
     fn default() -> Self {
         SolverSpec {
             method: default_method(),
+            solver: default_solver(),
             max_relative_residual: default_tol(),
         }
     }
@@ -485,6 +492,7 @@ impl LoadedScene {
         let mesh = self.build_mesh()?;
         let pb = self.problem(&mesh)?;
         let params = SolverParams {
+            solver: self.scene.solver.solver,
             max_relative_residual: self.scene.solver.max_relative_residual,
             ..Default::default()
         };

@@ -74,7 +74,15 @@ fn catalogue_cases_run_on_gmsh_meshes() {
         ("cube_hex.msh", "fvca6-1", Method::Mvem, 5e-2),
     ] {
         let p = path(file);
-        let r = darcy_case(case, "gmsh", 0, method, Some(p.to_str().unwrap())).unwrap();
+        let r = darcy_case(
+            case,
+            "gmsh",
+            0,
+            method,
+            Some(p.to_str().unwrap()),
+            &Default::default(),
+        )
+        .unwrap();
         println!(
             "{file}: err_p {:.3e} err_flux {:.3e} mass balance {:.1e}",
             r.err_p, r.err_flux, r.mass_balance_max

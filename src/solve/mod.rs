@@ -1,14 +1,19 @@
 //! Linear solve of the mixed system, behind a params / info / error interface
-//! (as faer's) so that faster solvers (hybridized Cholesky, AMG-CG) plug in.
+//! (as faer's) so that further solvers (AMG-preconditioned CG) plug in.
 //! A solve never returns garbage silently: the relative residual is computed
 //! from the assembled matrix and the solve fails if it exceeds the tolerance or
-//! anything is not finite; per-cell mass balance is reported.
+//! anything is not finite; per-cell mass balance is reported. Whatever the
+//! solver, the residual is that of the saddle-point system [E2], so solvers are
+//! judged on the same scale.
+
+pub mod hybrid;
 
 use crate::assembly::{assemble, matvec};
 use crate::discretization::{LocalWarnings, Method};
 use crate::error::{Error, Result};
 use crate::problem::Problem;
 use faer::prelude::*;
+use hybrid::solve_hybrid;
 use std::time::Instant;
 
 /// Available linear solvers.
@@ -17,6 +22,21 @@ use std::time::Instant;
 pub enum LinearSolver {
     /// faer's sparse LU with partial pivoting on the saddle-point system.
     SparseLu,
+    /// Hybridization to an SPD face-pressure system and faer's sparse Cholesky [S1].
+    HybridCholesky,
+}
+
+impl std::str::FromStr for LinearSolver {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "sparse-lu" => Ok(LinearSolver::SparseLu),
+            "hybrid-cholesky" => Ok(LinearSolver::HybridCholesky),
+            other => Err(Error::problem(format!(
+                "unknown solver '{other}' (sparse-lu, hybrid-cholesky)"
+            ))),
+        }
+    }
 }
 
 /// Solver parameters.
@@ -32,7 +52,7 @@ pub struct SolverParams {
 impl Default for SolverParams {
     fn default() -> Self {
         SolverParams {
-            solver: LinearSolver::SparseLu,
+            solver: LinearSolver::HybridCholesky,
             max_relative_residual: 1e-9,
             refinement_steps: 3,
         }
@@ -44,8 +64,10 @@ impl Default for SolverParams {
 pub struct SolveInfo {
     pub method: Method,
     pub solver: LinearSolver,
+    /// Unknowns and nonzeros of the system the solver factorized.
     pub unknowns: usize,
     pub nonzeros: usize,
+    /// ||A x - b|| / ||b|| of the saddle-point system [E2].
     pub relative_residual: f64,
     pub refinement_steps: usize,
     /// max over cells of |sum_f s q_f - int f| / max(sum_f |q_f|, |int f|).
@@ -93,50 +115,73 @@ pub fn mass_balance(problem: &Problem, flux: &[f64]) -> Vec<f64> {
 pub fn solve(problem: &Problem, method: Method, params: &SolverParams) -> Result<Solution> {
     let t0 = Instant::now();
     let sys = assemble(problem, method)?;
-    let t_assemble_s = t0.elapsed().as_secs_f64();
-    let t1 = Instant::now();
     let n = sys.rhs.len();
-    let lu = sys
-        .matrix
-        .sp_lu()
-        .map_err(|e| Error::Solver(format!("sparse LU factorization failed: {e:?}")))?;
-    let b = Mat::from_fn(n, 1, |i, _| sys.rhs[i]);
-    let sol = lu.solve(&b);
-    let mut x: Vec<f64> = (0..n).map(|i| sol[(i, 0)]).collect();
     let bnorm = norm(&sys.rhs).max(f64::MIN_POSITIVE);
     let residual = |x: &[f64]| -> Vec<f64> {
         let ax = matvec(&sys.matrix, x);
         sys.rhs.iter().zip(ax).map(|(b, a)| b - a).collect()
     };
-    // Iterative refinement, judged by the global residual and by the per-cell
-    // mass balance (cell rows are small next to pressure rows, so a tiny global
-    // residual alone does not put the balance at round-off).
     let max_mb = |x: &[f64]| {
         mass_balance(problem, &x[..sys.n_faces])
             .into_iter()
             .fold(0.0f64, f64::max)
     };
-    let mut r = residual(&x);
-    let mut rel = norm(&r) / bnorm;
-    let mut mb = max_mb(&x);
-    let mut steps = 0;
-    while steps < params.refinement_steps && (rel > 1e-15 || mb > 1e-14) && rel.is_finite() {
-        let rm = Mat::from_fn(n, 1, |i, _| r[i]);
-        let dx = lu.solve(&rm);
-        let trial: Vec<f64> = (0..n).map(|i| x[i] + dx[(i, 0)]).collect();
-        let rt = residual(&trial);
-        let relt = norm(&rt) / bnorm;
-        let mbt = max_mb(&trial);
-        steps += 1;
-        if !(relt < rel || (mbt < mb && relt <= 2.0 * rel)) {
-            break;
+    let (x, t_assemble_s, t1, unknowns, nonzeros, steps, warnings) = match params.solver {
+        LinearSolver::SparseLu => {
+            let t_assemble_s = t0.elapsed().as_secs_f64();
+            let t1 = Instant::now();
+            let lu = sys
+                .matrix
+                .sp_lu()
+                .map_err(|e| Error::Solver(format!("sparse LU factorization failed: {e:?}")))?;
+            let b = Mat::from_fn(n, 1, |i, _| sys.rhs[i]);
+            let sol = lu.solve(&b);
+            let mut x: Vec<f64> = (0..n).map(|i| sol[(i, 0)]).collect();
+            // Iterative refinement, judged by the global residual and by the
+            // per-cell mass balance (cell rows are small next to pressure rows,
+            // so a tiny global residual alone does not put the balance at round-off).
+            let mut r = residual(&x);
+            let mut rel = norm(&r) / bnorm;
+            let mut mb = max_mb(&x);
+            let mut steps = 0;
+            while steps < params.refinement_steps && (rel > 1e-15 || mb > 1e-14) && rel.is_finite()
+            {
+                let rm = Mat::from_fn(n, 1, |i, _| r[i]);
+                let dx = lu.solve(&rm);
+                let trial: Vec<f64> = (0..n).map(|i| x[i] + dx[(i, 0)]).collect();
+                let rt = residual(&trial);
+                let relt = norm(&rt) / bnorm;
+                let mbt = max_mb(&trial);
+                steps += 1;
+                if !(relt < rel || (mbt < mb && relt <= 2.0 * rel)) {
+                    break;
+                }
+                x = trial;
+                r = rt;
+                rel = relt;
+                mb = mbt;
+            }
+            let nnz = sys.matrix.as_ref().val().len();
+            (x, t_assemble_s, t1, n, nnz, steps, sys.warnings.clone())
         }
-        x = trial;
-        r = rt;
-        rel = relt;
-        mb = mbt;
-    }
+        LinearSolver::HybridCholesky => {
+            let t1 = Instant::now();
+            let h = solve_hybrid(problem, method, params.refinement_steps)?;
+            let mut x = h.flux;
+            x.extend_from_slice(&h.pressure);
+            (
+                x,
+                h.t_assemble_s,
+                t1,
+                h.unknowns,
+                h.nonzeros,
+                h.refinement_steps,
+                h.warnings,
+            )
+        }
+    };
     let t_solve_s = t1.elapsed().as_secs_f64();
+    let rel = norm(&residual(&x)) / bnorm;
     if !rel.is_finite() || x.iter().any(|v| !v.is_finite()) {
         return Err(Error::Solver(
             "the solution is not finite (singular system?)".into(),
@@ -148,24 +193,23 @@ pub fn solve(problem: &Problem, method: Method, params: &SolverParams) -> Result
             params.max_relative_residual
         )));
     }
+    let mass_balance_max = max_mb(&x);
     let flux = x[..sys.n_faces].to_vec();
     let pressure = x[sys.n_faces..].to_vec();
-    let mass_balance_max = mb;
-    let nonzeros = sys.matrix.as_ref().val().len();
     Ok(Solution {
         flux,
         pressure,
         info: SolveInfo {
             method,
             solver: params.solver,
-            unknowns: n,
+            unknowns,
             nonzeros,
             relative_residual: rel,
             refinement_steps: steps,
             mass_balance_max,
             t_assemble_s,
             t_solve_s,
-            warnings: sys.warnings,
+            warnings,
         },
     })
 }
