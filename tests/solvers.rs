@@ -94,3 +94,73 @@ fn hybrid_cholesky_matches_saddle_point_lu() {
     compare(&generate::named("hex-kershaw", 3, 4).unwrap(), Method::Mvem);
     compare(&generate::named("hex", 3, 4).unwrap(), Method::Tpfa);
 }
+
+#[test]
+fn reused_solver_matches_a_fresh_one() {
+    use seepage::solve::hybrid::{solve_hybrid, HybridSolver};
+    let mesh = generate::named("hex-kershaw", 3, 4).unwrap();
+    let field = |a: f64| -> Vec<Permeability> {
+        (0..mesh.n_cells())
+            .map(|c| {
+                Permeability::from_row_major(
+                    3,
+                    &[a + c as f64 * 1e-3, 0.2, 0.0, 0.2, 1.0, 0.1, 0.0, 0.1, 0.5],
+                )
+                .unwrap()
+            })
+            .collect()
+    };
+    let mut pb = Problem::new(&mesh, field(1.0), Fluid::default()).unwrap();
+    pb.set_pressure("xmin", |_| 1.0).unwrap();
+    pb.set_pressure("xmax", |_| 0.0).unwrap();
+    let mut solver = HybridSolver::new(&pb, Method::Mvem).unwrap();
+    // New tensors and new boundary values on the same faces.
+    let mut pb2 = Problem::new(&mesh, field(3.0), Fluid::default()).unwrap();
+    pb2.set_pressure("xmin", |x| 2.0 + x.y).unwrap();
+    pb2.set_pressure("xmax", |_| -1.0).unwrap();
+    pb2.set_flux("zmin", 0.1).unwrap();
+    solver.update(&pb2).unwrap();
+    let reused = solver.solve_problem(&pb2, 3);
+    let fresh = solve_hybrid(&pb2, Method::Mvem, 3).unwrap();
+    for (a, b) in reused.flux.iter().zip(&fresh.flux) {
+        assert_eq!(a, b);
+    }
+    for (a, b) in reused.pressure.iter().zip(&fresh.pressure) {
+        assert_eq!(a, b);
+    }
+    // Changing which faces carry a pressure needs a new solver: refused clearly.
+    let mut pb3 = Problem::new(&mesh, field(1.0), Fluid::default()).unwrap();
+    pb3.set_pressure("xmin", |_| 1.0).unwrap();
+    pb3.set_pressure("ymax", |_| 0.0).unwrap();
+    let e = solver.update(&pb3).unwrap_err().to_string();
+    assert!(e.contains("changed between pressure and flux"), "{e}");
+}
+
+#[test]
+fn results_do_not_depend_on_the_thread_count() {
+    let mesh = generate::named("tet-perturbed", 3, 6).unwrap();
+    let k = vec![
+        Permeability::from_row_major(3, &[1.0, 0.5, 0.0, 0.5, 1.0, 0.5, 0.0, 0.5, 1.0])
+            .unwrap();
+        mesh.n_cells()
+    ];
+    let mut pb = Problem::new(&mesh, k, Fluid::default()).unwrap();
+    pb.set_pressure_everywhere(|x| x.x * x.y + x.z).unwrap();
+    pb.set_source(|x| x.x).unwrap();
+    let run = |threads: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| solve(&pb, Method::Rt0, &SolverParams::default()).unwrap())
+    };
+    let one = run(1);
+    let two = run(2);
+    let qmax = one.flux.iter().fold(0.0f64, |a, q| a.max(q.abs()));
+    for (a, b) in one.flux.iter().zip(&two.flux) {
+        assert!((a - b).abs() <= 1e-14 * qmax, "{a} vs {b}");
+    }
+    for (a, b) in one.pressure.iter().zip(&two.pressure) {
+        assert!((a - b).abs() <= 1e-14, "{a} vs {b}");
+    }
+}

@@ -21,9 +21,11 @@ use crate::error::{Error, Result};
 use crate::problem::{FaceCondition, Problem};
 use crate::tensor::Vec3;
 use faer::prelude::*;
-use faer::sparse::{linalg::solvers::Llt, SparseColMat, Triplet};
+use faer::sparse::linalg::solvers::{Llt, SymbolicLlt};
+use faer::sparse::{Argsort, Pair, SparseColMat, SymbolicSparseColMat};
 use faer::Side;
 use nalgebra::{DMatrix, DVector};
+use rayon::prelude::*;
 
 /// One cell's local matrices.
 struct Local {
@@ -38,15 +40,6 @@ impl Local {
     fn s_times(&self, lam: &DVector<f64>) -> DVector<f64> {
         &self.minv * lam - &self.w * (self.w.dot(lam) / self.alpha)
     }
-}
-
-/// The factorized hybrid system of one problem.
-struct Hybrid {
-    index: Vec<usize>,
-    n: usize,
-    cells: Vec<Local>,
-    matrix: SparseColMat<usize, f64>,
-    llt: Llt<usize, f64>,
 }
 
 /// Right-hand side of the hybrid system.
@@ -68,8 +61,71 @@ struct State {
     lambda: Vec<f64>,
 }
 
-impl Hybrid {
-    fn new(problem: &Problem, method: Method, warnings: &mut LocalWarnings) -> Result<Hybrid> {
+/// The hybridized system of one mesh, method and set of pressure faces,
+/// factorized; `update` refactorizes for new tensors or boundary values reusing
+/// the sparsity pattern and the symbolic Cholesky factorization.
+pub struct HybridSolver {
+    method: Method,
+    index: Vec<usize>,
+    n: usize,
+    cells: Vec<Local>,
+    symbolic: SymbolicSparseColMat<usize>,
+    argsort: Argsort<usize>,
+    /// For each pattern entry (in triplet order), the cell and local (i, j).
+    entries: Vec<(u32, u8, u8)>,
+    symbolic_llt: SymbolicLlt<usize>,
+    matrix: SparseColMat<usize, f64>,
+    llt: Llt<usize, f64>,
+    warnings: LocalWarnings,
+}
+
+/// Local matrices of every cell, in parallel (order and values independent of
+/// the thread count).
+fn local_matrices(problem: &Problem, method: Method) -> Result<(Vec<Local>, LocalWarnings)> {
+    let mesh = problem.mesh;
+    let out: Vec<Result<(Local, usize)>> = (0..mesh.n_cells())
+        .into_par_iter()
+        .map(|c| {
+            let mut w = LocalWarnings::default();
+            let m = local_mass(
+                mesh,
+                c,
+                &problem.permeability[c],
+                problem.fluid.viscosity,
+                method,
+                &mut w,
+            )?;
+            let minv = m.clone().cholesky().map(|ch| ch.inverse()).ok_or_else(|| {
+                Error::Solver(format!(
+                    "local mass matrix of cell {c} is not positive definite (degenerate cell?)"
+                ))
+            })?;
+            let wv: DVector<f64> = minv.column_sum();
+            let alpha = wv.sum();
+            Ok((
+                Local {
+                    m,
+                    minv,
+                    w: wv,
+                    alpha,
+                },
+                w.tpfa_nonpositive_half_transmissibilities,
+            ))
+        })
+        .collect();
+    let mut cells = Vec::with_capacity(out.len());
+    let mut warnings = LocalWarnings::default();
+    for r in out {
+        let (l, k) = r?;
+        warnings.tpfa_nonpositive_half_transmissibilities += k;
+        cells.push(l);
+    }
+    Ok((cells, warnings))
+}
+
+impl HybridSolver {
+    /// Builds the pattern, eliminates all cells and factorizes.
+    pub fn new(problem: &Problem, method: Method) -> Result<HybridSolver> {
         let mesh = problem.mesh;
         let nf = mesh.n_faces();
         let mut index = vec![usize::MAX; nf];
@@ -85,24 +141,9 @@ impl Hybrid {
                 "no pressure boundary condition: the pressure would be determined only up to a constant",
             ));
         }
-        let mut trip: Vec<Triplet<usize, usize, f64>> = Vec::with_capacity(mesh.n_cells() * 36);
-        let mut cells = Vec::with_capacity(mesh.n_cells());
+        let mut pairs = Vec::with_capacity(mesh.n_cells() * 36);
+        let mut entries = Vec::with_capacity(mesh.n_cells() * 36);
         for c in 0..mesh.n_cells() {
-            let m = local_mass(
-                mesh,
-                c,
-                &problem.permeability[c],
-                problem.fluid.viscosity,
-                method,
-                warnings,
-            )?;
-            let minv = m.clone().cholesky().map(|ch| ch.inverse()).ok_or_else(|| {
-                Error::Solver(format!(
-                    "local mass matrix of cell {c} is not positive definite (degenerate cell?)"
-                ))
-            })?;
-            let w: DVector<f64> = minv.column_sum();
-            let alpha = w.sum();
             let faces = mesh.cell_faces(c);
             for (i, &(fi, _)) in faces.iter().enumerate() {
                 if index[fi] == usize::MAX {
@@ -110,27 +151,88 @@ impl Hybrid {
                 }
                 for (j, &(fj, _)) in faces.iter().enumerate() {
                     if index[fj] != usize::MAX {
-                        let s = minv[(i, j)] - w[i] * w[j] / alpha;
-                        trip.push(Triplet::new(index[fi], index[fj], s));
+                        pairs.push(Pair::new(index[fi], index[fj]));
+                        entries.push((c as u32, i as u8, j as u8));
                     }
                 }
             }
-            cells.push(Local { m, minv, w, alpha });
         }
-        let matrix = SparseColMat::try_new_from_triplets(n, n, &trip)
-            .map_err(|e| Error::Solver(format!("sparse assembly failed: {e:?}")))?;
-        let llt = matrix.sp_cholesky(Side::Lower).map_err(|e| {
-            Error::Solver(format!(
-                "Cholesky of the hybridized system failed ({e:?}): not SPD"
-            ))
-        })?;
-        Ok(Hybrid {
+        let (symbolic, argsort) = SymbolicSparseColMat::try_new_from_indices(n, n, &pairs)
+            .map_err(|e| Error::Solver(format!("sparse pattern failed: {e:?}")))?;
+        let symbolic_llt = SymbolicLlt::try_new(symbolic.rb(), Side::Lower)
+            .map_err(|e| Error::Solver(format!("symbolic Cholesky failed: {e:?}")))?;
+        let (cells, warnings) = local_matrices(problem, method)?;
+        let (matrix, llt) = Self::factor(&cells, &entries, &symbolic, &argsort, &symbolic_llt)?;
+        Ok(HybridSolver {
+            method,
             index,
             n,
             cells,
+            symbolic,
+            argsort,
+            entries,
+            symbolic_llt,
             matrix,
             llt,
+            warnings,
         })
+    }
+
+    fn factor(
+        cells: &[Local],
+        entries: &[(u32, u8, u8)],
+        symbolic: &SymbolicSparseColMat<usize>,
+        argsort: &Argsort<usize>,
+        symbolic_llt: &SymbolicLlt<usize>,
+    ) -> Result<(SparseColMat<usize, f64>, Llt<usize, f64>)> {
+        let values: Vec<f64> = entries
+            .par_iter()
+            .map(|&(c, i, j)| {
+                let e = &cells[c as usize];
+                let (i, j) = (i as usize, j as usize);
+                e.minv[(i, j)] - e.w[i] * e.w[j] / e.alpha
+            })
+            .collect();
+        let matrix = SparseColMat::new_from_argsort(symbolic.clone(), argsort, &values)
+            .map_err(|e| Error::Solver(format!("sparse refill failed: {e:?}")))?;
+        let llt = Llt::try_new_with_symbolic(symbolic_llt.clone(), matrix.rb(), Side::Lower)
+            .map_err(|e| {
+                Error::Solver(format!(
+                    "Cholesky of the hybridized system failed ({e:?}): not SPD"
+                ))
+            })?;
+        Ok((matrix, llt))
+    }
+
+    /// New tensors, fluid or boundary values on the same mesh with the same set
+    /// of pressure faces: recomputes local matrices and the numeric factorization.
+    pub fn update(&mut self, problem: &Problem) -> Result<()> {
+        for f in 0..problem.mesh.n_faces() {
+            let is_p = matches!(problem.face_condition[f], Some(FaceCondition::Pressure(_)));
+            if is_p != (self.index[f] == usize::MAX) {
+                return Err(Error::problem(format!(
+                    "face {f} changed between pressure and flux condition: build a new solver"
+                )));
+            }
+        }
+        let (cells, warnings) = local_matrices(problem, self.method)?;
+        let (matrix, llt) = Self::factor(
+            &cells,
+            &self.entries,
+            &self.symbolic,
+            &self.argsort,
+            &self.symbolic_llt,
+        )?;
+        self.cells = cells;
+        self.warnings = warnings;
+        self.matrix = matrix;
+        self.llt = llt;
+        Ok(())
+    }
+
+    /// Unknowns and stored nonzeros of the face system.
+    pub fn size(&self) -> (usize, usize) {
+        (self.n, self.matrix.as_ref().val().len())
     }
 
     fn lambda_of(&self, problem: &Problem, c: usize, lambda: &[f64]) -> DVector<f64> {
@@ -248,97 +350,107 @@ pub fn solve_hybrid(
     refinement_steps: usize,
 ) -> Result<HybridOutput> {
     let t0 = std::time::Instant::now();
-    let mesh = problem.mesh;
-    let mut warnings = LocalWarnings::default();
-    let rho_g = Vec3::from(problem.fluid.gravity) * problem.fluid.density;
-    let g_local: Vec<DVector<f64>> = (0..mesh.n_cells())
-        .map(|c| {
-            let xc = mesh.cell_centroid(c);
-            let faces = mesh.cell_faces(c);
-            DVector::from_iterator(
-                faces.len(),
-                faces
-                    .iter()
-                    .map(|&(f, _)| rho_g.dot(&(mesh.face_centroid(f) - xc))),
-            )
-        })
-        .collect();
-    let mut g_face = vec![0.0; mesh.n_faces()];
-    let mut lambda_d = vec![0.0; mesh.n_faces()];
-    for f in 0..mesh.n_faces() {
-        match problem.face_condition[f] {
-            Some(FaceCondition::Pressure(p)) => lambda_d[f] = p,
-            Some(FaceCondition::OutwardFlux(q)) => g_face[f] = q,
-            None => {}
-        }
-    }
-    let rhs = Rhs {
-        g_local,
-        f: problem.cell_source.clone(),
-        g_face,
-        lambda_d,
-    };
-    let h = Hybrid::new(problem, method, &mut warnings)?;
+    let h = HybridSolver::new(problem, method)?;
     let t_assemble_s = t0.elapsed().as_secs_f64();
-    let mut state = h.solve(problem, &rhs);
-    let scale = rhs_norm(&rhs).max(f64::MIN_POSITIVE);
-    let mut r = h.residual(problem, &rhs, &state);
-    let mut rn = rhs_norm(&r);
-    let mut steps = 0;
-    while steps < refinement_steps && rn > 1e-15 * scale {
-        let d = h.solve(problem, &r);
-        let trial = State {
-            flux: state.flux.iter().zip(&d.flux).map(|(a, b)| a + b).collect(),
-            p: state.p.iter().zip(&d.p).map(|(a, b)| a + b).collect(),
-            lambda: state
-                .lambda
-                .iter()
-                .zip(&d.lambda)
-                .map(|(a, b)| a + b)
-                .collect(),
+    let mut out = h.solve_problem(problem, refinement_steps);
+    out.t_assemble_s = t_assemble_s;
+    Ok(out)
+}
+
+impl HybridSolver {
+    /// Solves for the boundary values and sources of `problem` (whose tensors
+    /// must be those of the last `new`/`update`).
+    pub fn solve_problem(&self, problem: &Problem, refinement_steps: usize) -> HybridOutput {
+        let h = self;
+        let mesh = problem.mesh;
+        let rho_g = Vec3::from(problem.fluid.gravity) * problem.fluid.density;
+        let g_local: Vec<DVector<f64>> = (0..mesh.n_cells())
+            .map(|c| {
+                let xc = mesh.cell_centroid(c);
+                let faces = mesh.cell_faces(c);
+                DVector::from_iterator(
+                    faces.len(),
+                    faces
+                        .iter()
+                        .map(|&(f, _)| rho_g.dot(&(mesh.face_centroid(f) - xc))),
+                )
+            })
+            .collect();
+        let mut g_face = vec![0.0; mesh.n_faces()];
+        let mut lambda_d = vec![0.0; mesh.n_faces()];
+        for f in 0..mesh.n_faces() {
+            match problem.face_condition[f] {
+                Some(FaceCondition::Pressure(p)) => lambda_d[f] = p,
+                Some(FaceCondition::OutwardFlux(q)) => g_face[f] = q,
+                None => {}
+            }
+        }
+        let rhs = Rhs {
+            g_local,
+            f: problem.cell_source.clone(),
+            g_face,
+            lambda_d,
         };
-        let rt = h.residual(problem, &rhs, &trial);
-        let rtn = rhs_norm(&rt);
-        steps += 1;
-        if !(rtn < rn) {
-            break;
+        let mut state = h.solve(problem, &rhs);
+        let scale = rhs_norm(&rhs).max(f64::MIN_POSITIVE);
+        let mut r = h.residual(problem, &rhs, &state);
+        let mut rn = rhs_norm(&r);
+        let mut steps = 0;
+        while steps < refinement_steps && rn > 1e-15 * scale {
+            let d = h.solve(problem, &r);
+            let trial = State {
+                flux: state.flux.iter().zip(&d.flux).map(|(a, b)| a + b).collect(),
+                p: state.p.iter().zip(&d.p).map(|(a, b)| a + b).collect(),
+                lambda: state
+                    .lambda
+                    .iter()
+                    .zip(&d.lambda)
+                    .map(|(a, b)| a + b)
+                    .collect(),
+            };
+            let rt = h.residual(problem, &rhs, &trial);
+            let rtn = rhs_norm(&rt);
+            steps += 1;
+            if !(rtn < rn) {
+                break;
+            }
+            let stalled = rtn > 0.5 * rn;
+            state = trial;
+            r = rt;
+            rn = rtn;
+            if stalled {
+                break; // at round-off
+            }
         }
-        let stalled = rtn > 0.5 * rn;
-        state = trial;
-        r = rt;
-        rn = rtn;
-        if stalled {
-            break; // at round-off
+        let mut flux_sum = vec![0.0; mesh.n_faces()];
+        let mut count = vec![0u8; mesh.n_faces()];
+        for c in 0..mesh.n_cells() {
+            for (i, &(f, s)) in mesh.cell_faces(c).iter().enumerate() {
+                flux_sum[f] += s * state.flux[c][i];
+                count[f] += 1;
+            }
+        }
+        // Both cells' fluxes agree to the refined residual; average them.
+        let mut flux: Vec<f64> = flux_sum
+            .iter()
+            .zip(&count)
+            .map(|(q, &k)| q / k as f64)
+            .collect();
+        // Prescribed boundary fluxes (no-flow included) are known exactly.
+        for f in mesh.boundary_faces() {
+            if h.index[f] != usize::MAX {
+                flux[f] = rhs.g_face[f];
+            }
+        }
+        HybridOutput {
+            flux,
+            pressure: state.p,
+            face_pressure: state.lambda,
+            refinement_steps: steps,
+            unknowns: h.n,
+            nonzeros: h.matrix.as_ref().val().len(),
+            warnings: h.warnings.clone(),
+            t_assemble_s: 0.0,
         }
     }
-    let mut flux_sum = vec![0.0; mesh.n_faces()];
-    let mut count = vec![0u8; mesh.n_faces()];
-    for c in 0..mesh.n_cells() {
-        for (i, &(f, s)) in mesh.cell_faces(c).iter().enumerate() {
-            flux_sum[f] += s * state.flux[c][i];
-            count[f] += 1;
-        }
-    }
-    // Both cells' fluxes agree to the refined residual; average them.
-    let mut flux: Vec<f64> = flux_sum
-        .iter()
-        .zip(&count)
-        .map(|(q, &k)| q / k as f64)
-        .collect();
-    // Prescribed boundary fluxes (no-flow included) are known exactly.
-    for f in mesh.boundary_faces() {
-        if h.index[f] != usize::MAX {
-            flux[f] = rhs.g_face[f];
-        }
-    }
-    Ok(HybridOutput {
-        flux,
-        pressure: state.p,
-        face_pressure: state.lambda,
-        refinement_steps: steps,
-        unknowns: h.n,
-        nonzeros: h.matrix.as_ref().val().len(),
-        warnings,
-        t_assemble_s,
-    })
 }
