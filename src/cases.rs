@@ -7,6 +7,7 @@ use crate::mesh::Mesh;
 use crate::problem::{Fluid, Problem};
 use crate::tensor::{Permeability, Vec3};
 use nalgebra::Matrix3;
+use rayon::prelude::*;
 use std::f64::consts::PI;
 
 /// Names of the built-in cases.
@@ -209,11 +210,14 @@ impl Case {
             .collect();
         let mut pb = Problem::new(mesh, perm, Fluid::default())?;
         pb.set_pressure_everywhere(|x| self.pressure(x))?;
-        for c in 0..mesh.n_cells() {
-            let kc = *pb.permeability[c].matrix();
-            pb.cell_source[c] =
-                crate::quadrature::integrate_cell(mesh, c, |x| -(kc * self.hessian(x)).trace());
-        }
+        let perm = &pb.permeability;
+        pb.cell_source = (0..mesh.n_cells())
+            .into_par_iter()
+            .map(|c| {
+                let kc = *perm[c].matrix();
+                crate::quadrature::integrate_cell(mesh, c, |x| -(kc * self.hessian(x)).trace())
+            })
+            .collect();
         Ok(pb)
     }
 }

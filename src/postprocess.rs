@@ -4,6 +4,7 @@ use crate::error::{Error, Result};
 use crate::mesh::Mesh;
 use crate::quadrature;
 use crate::tensor::Vec3;
+use rayon::prelude::*;
 
 /// Cell Darcy velocity u_K = (1/|K|) sum_f s_Kf q_f (x_f - x_K) [P1]: the exact
 /// cell mean of any RT0 or MVEM field with these fluxes and constant divergence
@@ -64,7 +65,7 @@ pub fn errors(
     flux: &[f64],
     pressure: &[f64],
     p: impl Fn(&Vec3) -> f64,
-    u: impl Fn(&Vec3) -> Vec3,
+    u: impl Fn(&Vec3) -> Vec3 + Sync,
 ) -> Errors {
     let (mut ep, mut np) = (0.0, 0.0);
     let (mut ev, mut nv) = (0.0, 0.0);
@@ -84,9 +85,13 @@ pub fn errors(
             face_weight[f] += vol / faces.len() as f64;
         }
     }
+    let exact_flux: Vec<f64> = (0..mesh.n_faces())
+        .into_par_iter()
+        .map(|f| quadrature::face_flux(mesh, f, &u))
+        .collect();
     let (mut ef, mut nf) = (0.0, 0.0);
     for f in 0..mesh.n_faces() {
-        let exact = quadrature::face_flux(mesh, f, &u);
+        let exact = exact_flux[f];
         let a = mesh.face_area(f);
         ef += face_weight[f] * ((flux[f] - exact) / a).powi(2);
         nf += face_weight[f] * (exact / a).powi(2);

@@ -7,6 +7,7 @@ use crate::error::{Error, Result};
 use crate::mesh::Mesh;
 use crate::quadrature;
 use crate::tensor::{Permeability, Vec3};
+use rayon::prelude::*;
 
 /// Fluid properties. Defaults: viscosity 1, density 0, no gravity (the
 /// dimensionless setting of the benchmark cases).
@@ -147,14 +148,16 @@ impl<'m> Problem<'m> {
         Ok(())
     }
     /// Volumetric source density f(x) [1/s], integrated per cell.
-    pub fn set_source(&mut self, f: impl Fn(&Vec3) -> f64) -> Result<()> {
-        for c in 0..self.mesh.n_cells() {
-            let v = quadrature::integrate_cell(self.mesh, c, &f);
-            if !v.is_finite() {
-                return Err(Error::problem(format!("source in cell {c} is not finite")));
-            }
-            self.cell_source[c] = v;
+    pub fn set_source(&mut self, f: impl Fn(&Vec3) -> f64 + Sync) -> Result<()> {
+        let mesh = self.mesh;
+        let v: Vec<f64> = (0..mesh.n_cells())
+            .into_par_iter()
+            .map(|c| quadrature::integrate_cell(mesh, c, &f))
+            .collect();
+        if let Some(c) = v.iter().position(|x| !x.is_finite()) {
+            return Err(Error::problem(format!("source in cell {c} is not finite")));
         }
+        self.cell_source = v;
         Ok(())
     }
 }

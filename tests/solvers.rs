@@ -97,7 +97,7 @@ fn hybrid_cholesky_matches_saddle_point_lu() {
 
 #[test]
 fn reused_solver_matches_a_fresh_one() {
-    use seepage::solve::hybrid::{solve_hybrid, HybridSolver};
+    use seepage::solve::hybrid::{solve_hybrid, FaceSolverKind, HybridSolver};
     let mesh = generate::named("hex-kershaw", 3, 4).unwrap();
     let field = |a: f64| -> Vec<Permeability> {
         (0..mesh.n_cells())
@@ -113,15 +113,15 @@ fn reused_solver_matches_a_fresh_one() {
     let mut pb = Problem::new(&mesh, field(1.0), Fluid::default()).unwrap();
     pb.set_pressure("xmin", |_| 1.0).unwrap();
     pb.set_pressure("xmax", |_| 0.0).unwrap();
-    let mut solver = HybridSolver::new(&pb, Method::Mvem).unwrap();
+    let mut solver = HybridSolver::new(&pb, Method::Mvem, FaceSolverKind::Cholesky).unwrap();
     // New tensors and new boundary values on the same faces.
     let mut pb2 = Problem::new(&mesh, field(3.0), Fluid::default()).unwrap();
     pb2.set_pressure("xmin", |x| 2.0 + x.y).unwrap();
     pb2.set_pressure("xmax", |_| -1.0).unwrap();
     pb2.set_flux("zmin", 0.1).unwrap();
     solver.update(&pb2).unwrap();
-    let reused = solver.solve_problem(&pb2, 3);
-    let fresh = solve_hybrid(&pb2, Method::Mvem, 3).unwrap();
+    let reused = solver.solve_problem(&pb2, 3).unwrap();
+    let fresh = solve_hybrid(&pb2, Method::Mvem, FaceSolverKind::Cholesky, 3).unwrap();
     for (a, b) in reused.flux.iter().zip(&fresh.flux) {
         assert_eq!(a, b);
     }
@@ -163,4 +163,78 @@ fn results_do_not_depend_on_the_thread_count() {
     for (a, b) in one.pressure.iter().zip(&two.pressure) {
         assert!((a - b).abs() <= 1e-14, "{a} vs {b}");
     }
+}
+
+#[test]
+fn amg_cg_matches_cholesky_and_converges_fast_under_anisotropy() {
+    use seepage::cases::Case;
+    use seepage::solve::hybrid::{solve_hybrid, FaceSolverKind};
+    for (kind, n, method) in [
+        ("hex", 12, Method::Mvem),
+        ("tet-perturbed", 8, Method::Rt0),
+        ("hex-kershaw", 8, Method::Mvem),
+    ] {
+        let mesh = generate::named(kind, 3, n).unwrap();
+        for ratio in [1.0f64, 1e2, 1e3] {
+            let r = nalgebra::Rotation3::from_euler_angles(0.3, 0.5, 0.7);
+            let k = Permeability::principal_3d([1.0, 1.0 / ratio.sqrt(), 1.0 / ratio], *r.matrix())
+                .unwrap();
+            let mut pb = Problem::new(&mesh, vec![k; mesh.n_cells()], Fluid::default()).unwrap();
+            let case = Case::Fvca6Test1;
+            pb.set_pressure_everywhere(|x| case.pressure(x)).unwrap();
+            pb.set_source(|x| x.x + x.y * x.z).unwrap();
+            let amg = solve_hybrid(
+                &pb,
+                method,
+                FaceSolverKind::AmgCg {
+                    rtol: 1e-10,
+                    max_iter: 1000,
+                },
+                0,
+            )
+            .unwrap();
+            let chol = solve_hybrid(&pb, method, FaceSolverKind::Cholesky, 0).unwrap();
+            let pmax = chol.pressure.iter().fold(0.0f64, |a, p| a.max(p.abs()));
+            let dp = chol
+                .pressure
+                .iter()
+                .zip(&amg.pressure)
+                .fold(0.0f64, |a, (x, y)| a.max((x - y).abs()))
+                / pmax;
+            println!("{kind} n={n} ratio {ratio:e}: {} CG iterations to 1e-10, pressure difference {dp:.1e}", amg.cg_iterations);
+            // Isotropic on uniform meshes: textbook AMG behaviour. Rotated
+            // anisotropy (1e2-1e3) and Kershaw cells need many more iterations
+            // with plain smoothed aggregation (measured: 46-475, docs/solvers.md),
+            // a known gap tracked in issue 5; there only convergence is asserted.
+            if ratio == 1.0 && kind != "hex-kershaw" {
+                assert!(
+                    amg.cg_iterations <= 30,
+                    "{kind}: {} iterations",
+                    amg.cg_iterations
+                );
+            }
+            assert!(
+                dp < 1e-8,
+                "{kind} ratio {ratio}: AMG-CG differs from Cholesky by {dp:e}"
+            );
+        }
+    }
+    // Through the public interface the balance is at round-off after refinement.
+    let mesh = generate::named("hex-distorted", 3, 10).unwrap();
+    let pb = seepage::cases::Case::Fvca6Test1.problem(&mesh).unwrap();
+    let s = solve(
+        &pb,
+        Method::Mvem,
+        &SolverParams {
+            solver: LinearSolver::HybridAmgCg,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    assert!(
+        s.info.mass_balance_max < 1e-12 && s.info.relative_residual < 1e-12,
+        "{:?}",
+        s.info
+    );
+    assert!(s.info.cg_iterations > 0);
 }

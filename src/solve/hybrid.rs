@@ -16,6 +16,7 @@
 //! lambda lose digits; iterative refinement on the full hybrid system (local
 //! equations, balance and continuity) restores the balance to round-off.
 
+use super::amg::{pcg, Amg, AmgParams, Csr};
 use crate::discretization::{local_mass, LocalWarnings, Method};
 use crate::error::{Error, Result};
 use crate::problem::{FaceCondition, Problem};
@@ -73,10 +74,106 @@ pub struct HybridSolver {
     argsort: Argsort<usize>,
     /// For each pattern entry (in triplet order), the cell and local (i, j).
     entries: Vec<(u32, u8, u8)>,
-    symbolic_llt: SymbolicLlt<usize>,
     matrix: SparseColMat<usize, f64>,
-    llt: Llt<usize, f64>,
+    face: FaceSolver,
     warnings: LocalWarnings,
+}
+
+/// How the face system is solved.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum FaceSolverKind {
+    /// Sparse Cholesky (fill-reducing ordering; symbolic part reused).
+    Cholesky,
+    /// Conjugate gradients preconditioned by smoothed-aggregation AMG [S2], [S3].
+    AmgCg { rtol: f64, max_iter: usize },
+}
+
+/// Relative CG tolerance of a refinement correction: each step gains 4 digits.
+const CORRECTION_RTOL: f64 = 1e-4;
+
+enum FaceSolver {
+    Cholesky {
+        symbolic: SymbolicLlt<usize>,
+        llt: Llt<usize, f64>,
+    },
+    AmgCg {
+        csr: Csr,
+        amg: Box<Amg>,
+        rtol: f64,
+        max_iter: usize,
+    },
+}
+
+impl FaceSolver {
+    fn build(
+        kind: FaceSolverKind,
+        matrix: &SparseColMat<usize, f64>,
+        previous: Option<&FaceSolver>,
+    ) -> Result<FaceSolver> {
+        match kind {
+            FaceSolverKind::Cholesky => {
+                let symbolic = match previous {
+                    // Same pattern: the symbolic factorization carries over.
+                    Some(FaceSolver::Cholesky { symbolic, .. }) => symbolic.clone(),
+                    _ => SymbolicLlt::try_new(matrix.symbolic(), Side::Lower)
+                        .map_err(|e| Error::Solver(format!("symbolic Cholesky failed: {e:?}")))?,
+                };
+                let llt = Llt::try_new_with_symbolic(symbolic.clone(), matrix.rb(), Side::Lower)
+                    .map_err(|e| {
+                        Error::Solver(format!(
+                            "Cholesky of the hybridized system failed ({e:?}): not SPD"
+                        ))
+                    })?;
+                Ok(FaceSolver::Cholesky { symbolic, llt })
+            }
+            FaceSolverKind::AmgCg { rtol, max_iter } => {
+                let csr = Csr::from_symmetric_csc(matrix);
+                let amg = Box::new(Amg::new(csr.clone(), &AmgParams::default())?);
+                Ok(FaceSolver::AmgCg {
+                    csr,
+                    amg,
+                    rtol,
+                    max_iter,
+                })
+            }
+        }
+    }
+
+    /// Solves the face system; returns the CG iterations (0 for Cholesky).
+    /// A correction (iterative refinement) needs only a few digits: CG then
+    /// stops at `CORRECTION_RTOL`.
+    fn solve(&self, b: &[f64], correction: bool) -> Result<(Vec<f64>, usize)> {
+        match self {
+            FaceSolver::Cholesky { llt, .. } => {
+                let x = llt.solve(&Mat::from_fn(b.len(), 1, |i, _| b[i]));
+                Ok(((0..b.len()).map(|i| x[(i, 0)]).collect(), 0))
+            }
+            FaceSolver::AmgCg {
+                csr,
+                amg,
+                rtol,
+                max_iter,
+            } => {
+                let tol = if correction {
+                    rtol.max(CORRECTION_RTOL)
+                } else {
+                    *rtol
+                };
+                let (x, info) = pcg(csr, b, amg, tol, *max_iter)?;
+                Ok((x, info.iterations))
+            }
+        }
+    }
+
+    fn kind(&self) -> FaceSolverKind {
+        match self {
+            FaceSolver::Cholesky { .. } => FaceSolverKind::Cholesky,
+            FaceSolver::AmgCg { rtol, max_iter, .. } => FaceSolverKind::AmgCg {
+                rtol: *rtol,
+                max_iter: *max_iter,
+            },
+        }
+    }
 }
 
 /// Local matrices of every cell, in parallel (order and values independent of
@@ -125,7 +222,7 @@ fn local_matrices(problem: &Problem, method: Method) -> Result<(Vec<Local>, Loca
 
 impl HybridSolver {
     /// Builds the pattern, eliminates all cells and factorizes.
-    pub fn new(problem: &Problem, method: Method) -> Result<HybridSolver> {
+    pub fn new(problem: &Problem, method: Method, kind: FaceSolverKind) -> Result<HybridSolver> {
         let mesh = problem.mesh;
         let nf = mesh.n_faces();
         let mut index = vec![usize::MAX; nf];
@@ -159,10 +256,9 @@ impl HybridSolver {
         }
         let (symbolic, argsort) = SymbolicSparseColMat::try_new_from_indices(n, n, &pairs)
             .map_err(|e| Error::Solver(format!("sparse pattern failed: {e:?}")))?;
-        let symbolic_llt = SymbolicLlt::try_new(symbolic.rb(), Side::Lower)
-            .map_err(|e| Error::Solver(format!("symbolic Cholesky failed: {e:?}")))?;
         let (cells, warnings) = local_matrices(problem, method)?;
-        let (matrix, llt) = Self::factor(&cells, &entries, &symbolic, &argsort, &symbolic_llt)?;
+        let matrix = Self::fill(&cells, &entries, &symbolic, &argsort)?;
+        let face = FaceSolver::build(kind, &matrix, None)?;
         Ok(HybridSolver {
             method,
             index,
@@ -171,20 +267,18 @@ impl HybridSolver {
             symbolic,
             argsort,
             entries,
-            symbolic_llt,
             matrix,
-            llt,
+            face,
             warnings,
         })
     }
 
-    fn factor(
+    fn fill(
         cells: &[Local],
         entries: &[(u32, u8, u8)],
         symbolic: &SymbolicSparseColMat<usize>,
         argsort: &Argsort<usize>,
-        symbolic_llt: &SymbolicLlt<usize>,
-    ) -> Result<(SparseColMat<usize, f64>, Llt<usize, f64>)> {
+    ) -> Result<SparseColMat<usize, f64>> {
         let values: Vec<f64> = entries
             .par_iter()
             .map(|&(c, i, j)| {
@@ -195,13 +289,7 @@ impl HybridSolver {
             .collect();
         let matrix = SparseColMat::new_from_argsort(symbolic.clone(), argsort, &values)
             .map_err(|e| Error::Solver(format!("sparse refill failed: {e:?}")))?;
-        let llt = Llt::try_new_with_symbolic(symbolic_llt.clone(), matrix.rb(), Side::Lower)
-            .map_err(|e| {
-                Error::Solver(format!(
-                    "Cholesky of the hybridized system failed ({e:?}): not SPD"
-                ))
-            })?;
-        Ok((matrix, llt))
+        Ok(matrix)
     }
 
     /// New tensors, fluid or boundary values on the same mesh with the same set
@@ -216,17 +304,11 @@ impl HybridSolver {
             }
         }
         let (cells, warnings) = local_matrices(problem, self.method)?;
-        let (matrix, llt) = Self::factor(
-            &cells,
-            &self.entries,
-            &self.symbolic,
-            &self.argsort,
-            &self.symbolic_llt,
-        )?;
+        let matrix = Self::fill(&cells, &self.entries, &self.symbolic, &self.argsort)?;
+        self.face = FaceSolver::build(self.face.kind(), &matrix, Some(&self.face))?;
         self.cells = cells;
         self.warnings = warnings;
         self.matrix = matrix;
-        self.llt = llt;
         Ok(())
     }
 
@@ -241,7 +323,7 @@ impl HybridSolver {
     }
 
     /// Solves the hybrid system for one right-hand side.
-    fn solve(&self, problem: &Problem, rhs: &Rhs) -> State {
+    fn solve(&self, problem: &Problem, rhs: &Rhs, correction: bool) -> Result<(State, usize)> {
         let mesh = problem.mesh;
         let nc = mesh.n_cells();
         let mut b = vec![0.0; self.n];
@@ -277,11 +359,11 @@ impl HybridSolver {
             f0s.push(f0);
             p0s.push(p0);
         }
-        let x = self.llt.solve(&Mat::from_fn(self.n, 1, |i, _| b[i]));
+        let (x, iterations) = self.face.solve(&b, correction)?;
         let lambda: Vec<f64> = (0..mesh.n_faces())
             .map(|f| match self.index[f] {
                 usize::MAX => rhs.lambda_d[f],
-                i => x[(i, 0)],
+                i => x[i],
             })
             .collect();
         let mut flux = Vec::with_capacity(nc);
@@ -292,7 +374,7 @@ impl HybridSolver {
             p.push(p0s[c] + e.w.dot(&lam) / e.alpha);
             flux.push(&f0s[c] - e.s_times(&lam));
         }
-        State { flux, p, lambda }
+        Ok((State { flux, p, lambda }, iterations))
     }
 
     /// Residual of the full hybrid system at `s`, as a right-hand side.
@@ -323,6 +405,31 @@ impl HybridSolver {
     }
 }
 
+impl HybridSolver {
+    /// Largest relative cell imbalance that averaging the broken fluxes of `s`
+    /// would leave, given its residual `r`.
+    fn imbalance(&self, problem: &Problem, r: &Rhs, s: &State) -> f64 {
+        let mesh = problem.mesh;
+        (0..mesh.n_cells())
+            .map(|c| {
+                let mut err = r.f[c].abs();
+                let mut scale = problem.cell_source[c].abs();
+                for (i, &(f, _)) in mesh.cell_faces(c).iter().enumerate() {
+                    if self.index[f] != usize::MAX && !mesh.is_boundary_face(f) {
+                        err += 0.5 * r.g_face[f].abs();
+                    }
+                    scale += s.flux[c][i].abs();
+                }
+                if scale > 0.0 {
+                    err / scale
+                } else {
+                    0.0
+                }
+            })
+            .fold(0.0, f64::max)
+    }
+}
+
 fn rhs_norm(r: &Rhs) -> f64 {
     let a: f64 = r.g_local.iter().map(|v| v.norm_squared()).sum();
     let b: f64 = r.f.iter().map(|x| x * x).sum();
@@ -336,23 +443,26 @@ pub struct HybridOutput {
     pub pressure: Vec<f64>,
     pub face_pressure: Vec<f64>,
     pub refinement_steps: usize,
+    /// Total CG iterations over the solve and its refinement steps (0 for Cholesky).
+    pub cg_iterations: usize,
     pub unknowns: usize,
     pub nonzeros: usize,
     pub warnings: LocalWarnings,
     pub t_assemble_s: f64,
 }
 
-/// Solves `problem` by hybridization and sparse Cholesky, with up to
+/// Solves `problem` by hybridization and the face solver `kind`, with up to
 /// `refinement_steps` steps of iterative refinement.
 pub fn solve_hybrid(
     problem: &Problem,
     method: Method,
+    kind: FaceSolverKind,
     refinement_steps: usize,
 ) -> Result<HybridOutput> {
     let t0 = std::time::Instant::now();
-    let h = HybridSolver::new(problem, method)?;
+    let h = HybridSolver::new(problem, method, kind)?;
     let t_assemble_s = t0.elapsed().as_secs_f64();
-    let mut out = h.solve_problem(problem, refinement_steps);
+    let mut out = h.solve_problem(problem, refinement_steps)?;
     out.t_assemble_s = t_assemble_s;
     Ok(out)
 }
@@ -360,7 +470,11 @@ pub fn solve_hybrid(
 impl HybridSolver {
     /// Solves for the boundary values and sources of `problem` (whose tensors
     /// must be those of the last `new`/`update`).
-    pub fn solve_problem(&self, problem: &Problem, refinement_steps: usize) -> HybridOutput {
+    pub fn solve_problem(
+        &self,
+        problem: &Problem,
+        refinement_steps: usize,
+    ) -> Result<HybridOutput> {
         let h = self;
         let mesh = problem.mesh;
         let rho_g = Vec3::from(problem.fluid.gravity) * problem.fluid.density;
@@ -391,13 +505,18 @@ impl HybridSolver {
             g_face,
             lambda_d,
         };
-        let mut state = h.solve(problem, &rhs);
+        let (mut state, mut iterations) = h.solve(problem, &rhs, false)?;
         let scale = rhs_norm(&rhs).max(f64::MIN_POSITIVE);
         let mut r = h.residual(problem, &rhs, &state);
         let mut rn = rhs_norm(&r);
         let mut steps = 0;
-        while steps < refinement_steps && rn > 1e-15 * scale {
-            let d = h.solve(problem, &r);
+        // Refine while the averaged fluxes would leave a cell out of balance
+        // (continuity residual) by more than round-off, or the whole residual is large.
+        while steps < refinement_steps
+            && (h.imbalance(problem, &r, &state) > 1e-14 || rn > 1e-12 * scale)
+        {
+            let (d, it) = h.solve(problem, &r, true)?;
+            iterations += it;
             let trial = State {
                 flux: state.flux.iter().zip(&d.flux).map(|(a, b)| a + b).collect(),
                 p: state.p.iter().zip(&d.p).map(|(a, b)| a + b).collect(),
@@ -442,15 +561,16 @@ impl HybridSolver {
                 flux[f] = rhs.g_face[f];
             }
         }
-        HybridOutput {
+        Ok(HybridOutput {
             flux,
             pressure: state.p,
             face_pressure: state.lambda,
             refinement_steps: steps,
+            cg_iterations: iterations,
             unknowns: h.n,
             nonzeros: h.matrix.as_ref().val().len(),
             warnings: h.warnings.clone(),
             t_assemble_s: 0.0,
-        }
+        })
     }
 }

@@ -6,6 +6,7 @@
 //! solver, the residual is that of the saddle-point system [E2], so solvers are
 //! judged on the same scale.
 
+pub mod amg;
 pub mod hybrid;
 
 use crate::assembly::{assemble, matvec};
@@ -13,7 +14,7 @@ use crate::discretization::{LocalWarnings, Method};
 use crate::error::{Error, Result};
 use crate::problem::Problem;
 use faer::prelude::*;
-use hybrid::solve_hybrid;
+use hybrid::{solve_hybrid, FaceSolverKind};
 use std::time::Instant;
 
 /// Available linear solvers.
@@ -24,7 +25,16 @@ pub enum LinearSolver {
     SparseLu,
     /// Hybridization to an SPD face-pressure system and faer's sparse Cholesky [S1].
     HybridCholesky,
+    /// Hybridization and AMG-preconditioned conjugate gradients [S1]-[S3].
+    HybridAmgCg,
+    /// Hybridized; Cholesky for 2D and for 3D up to `AUTO_DIRECT_MAX_3D` face
+    /// unknowns, AMG-CG beyond.
+    Auto,
 }
+
+/// Largest 3D face system that `LinearSolver::Auto` factorizes directly
+/// (fill grows like n^(4/3); see docs/solvers.md).
+pub const AUTO_DIRECT_MAX_3D: usize = 150_000;
 
 impl std::str::FromStr for LinearSolver {
     type Err = Error;
@@ -32,8 +42,10 @@ impl std::str::FromStr for LinearSolver {
         match s {
             "sparse-lu" => Ok(LinearSolver::SparseLu),
             "hybrid-cholesky" => Ok(LinearSolver::HybridCholesky),
+            "amg-cg" | "hybrid-amg-cg" => Ok(LinearSolver::HybridAmgCg),
+            "auto" => Ok(LinearSolver::Auto),
             other => Err(Error::problem(format!(
-                "unknown solver '{other}' (sparse-lu, hybrid-cholesky)"
+                "unknown solver '{other}' (auto, hybrid-cholesky, amg-cg, sparse-lu)"
             ))),
         }
     }
@@ -47,14 +59,19 @@ pub struct SolverParams {
     pub max_relative_residual: f64,
     /// Maximum steps of iterative refinement with the factorization.
     pub refinement_steps: usize,
+    /// Relative residual at which AMG-CG stops on the face system.
+    pub cg_rtol: f64,
+    pub cg_max_iter: usize,
 }
 
 impl Default for SolverParams {
     fn default() -> Self {
         SolverParams {
-            solver: LinearSolver::HybridCholesky,
+            solver: LinearSolver::Auto,
             max_relative_residual: 1e-9,
             refinement_steps: 3,
+            cg_rtol: 1e-12,
+            cg_max_iter: 1000,
         }
     }
 }
@@ -70,6 +87,8 @@ pub struct SolveInfo {
     /// ||A x - b|| / ||b|| of the saddle-point system [E2].
     pub relative_residual: f64,
     pub refinement_steps: usize,
+    /// Conjugate-gradient iterations (AMG-CG only).
+    pub cg_iterations: usize,
     /// max over cells of |sum_f s q_f - int f| / max(sum_f |q_f|, |int f|).
     pub mass_balance_max: f64,
     pub t_assemble_s: f64,
@@ -111,6 +130,21 @@ pub fn mass_balance(problem: &Problem, flux: &[f64]) -> Vec<f64> {
         .collect()
 }
 
+/// The concrete solver `LinearSolver::Auto` stands for on this problem.
+pub fn resolve(solver: LinearSolver, problem: &Problem) -> LinearSolver {
+    match solver {
+        LinearSolver::Auto => {
+            let mesh = problem.mesh;
+            if mesh.dim() == 2 || mesh.n_faces() <= AUTO_DIRECT_MAX_3D {
+                LinearSolver::HybridCholesky
+            } else {
+                LinearSolver::HybridAmgCg
+            }
+        }
+        s => s,
+    }
+}
+
 /// Discretizes `problem` with `method` and solves it.
 pub fn solve(problem: &Problem, method: Method, params: &SolverParams) -> Result<Solution> {
     let t0 = Instant::now();
@@ -126,7 +160,9 @@ pub fn solve(problem: &Problem, method: Method, params: &SolverParams) -> Result
             .into_iter()
             .fold(0.0f64, f64::max)
     };
-    let (x, t_assemble_s, t1, unknowns, nonzeros, steps, warnings) = match params.solver {
+    let resolved = resolve(params.solver, problem);
+    let mut cg_iterations = 0;
+    let (x, t_assemble_s, t1, unknowns, nonzeros, steps, warnings) = match resolved {
         LinearSolver::SparseLu => {
             let t_assemble_s = t0.elapsed().as_secs_f64();
             let t1 = Instant::now();
@@ -164,9 +200,18 @@ pub fn solve(problem: &Problem, method: Method, params: &SolverParams) -> Result
             let nnz = sys.matrix.as_ref().val().len();
             (x, t_assemble_s, t1, n, nnz, steps, sys.warnings.clone())
         }
-        LinearSolver::HybridCholesky => {
+        LinearSolver::HybridCholesky | LinearSolver::HybridAmgCg | LinearSolver::Auto => {
             let t1 = Instant::now();
-            let h = solve_hybrid(problem, method, params.refinement_steps)?;
+            let kind = if resolved == LinearSolver::HybridCholesky {
+                FaceSolverKind::Cholesky
+            } else {
+                FaceSolverKind::AmgCg {
+                    rtol: params.cg_rtol,
+                    max_iter: params.cg_max_iter,
+                }
+            };
+            let h = solve_hybrid(problem, method, kind, params.refinement_steps)?;
+            cg_iterations = h.cg_iterations;
             let mut x = h.flux;
             x.extend_from_slice(&h.pressure);
             (
@@ -201,11 +246,12 @@ pub fn solve(problem: &Problem, method: Method, params: &SolverParams) -> Result
         pressure,
         info: SolveInfo {
             method,
-            solver: params.solver,
+            solver: resolved,
             unknowns,
             nonzeros,
             relative_residual: rel,
             refinement_steps: steps,
+            cg_iterations,
             mass_balance_max,
             t_assemble_s,
             t_solve_s,

@@ -1,0 +1,581 @@
+//! Smoothed-aggregation algebraic multigrid [S2] as a preconditioner for
+//! conjugate gradients [S3] on SPD systems (the hybridized face system).
+//!
+//! Setup (Vanek, Mandel & Brezina 1996): strength of connection
+//! |a_ij| >= theta sqrt(a_ii a_jj); greedy aggregation in three passes;
+//! tentative prolongator = normalised constants per aggregate; smoothed
+//! prolongator P = (I - omega/rho D^-1 A) P_tent with omega = 4/3 and rho the
+//! spectral radius of D^-1 A (power iteration); Galerkin coarse operators
+//! A_c = P^T A P; coarsest level by dense Cholesky. One V-cycle with
+//! symmetric Gauss-Seidel (forward before, backward after the coarse
+//! correction) is a symmetric preconditioner.
+//!
+//! Everything is deterministic: the same input gives bitwise the same
+//! hierarchy and iterates whatever the thread count.
+
+use crate::error::{Error, Result};
+use nalgebra::{DMatrix, DVector};
+use rayon::prelude::*;
+
+/// Number of smoother blocks (fixed, so results do not depend on the thread count).
+const SMOOTHER_BLOCKS: usize = 64;
+/// Smaller blocks than this are not worth a task.
+const MIN_BLOCK_ROWS: usize = 8192;
+
+/// Compressed sparse rows with sorted column indices.
+#[derive(Debug, Clone)]
+pub struct Csr {
+    pub n_rows: usize,
+    pub n_cols: usize,
+    pub ptr: Vec<usize>,
+    pub idx: Vec<usize>,
+    pub val: Vec<f64>,
+}
+
+impl Csr {
+    /// From a symmetric CSC matrix (its CSC arrays are the CSR arrays of the same matrix).
+    pub fn from_symmetric_csc(a: &faer::sparse::SparseColMat<usize, f64>) -> Csr {
+        let r = a.as_ref();
+        let s = r.symbolic();
+        Csr {
+            n_rows: s.nrows(),
+            n_cols: s.ncols(),
+            ptr: s.col_ptr().to_vec(),
+            idx: s.row_idx().to_vec(),
+            val: r.val().to_vec(),
+        }
+    }
+    pub fn nnz(&self) -> usize {
+        self.val.len()
+    }
+    fn row(&self, i: usize) -> (&[usize], &[f64]) {
+        let (a, b) = (self.ptr[i], self.ptr[i + 1]);
+        (&self.idx[a..b], &self.val[a..b])
+    }
+    /// y = A x, rows in parallel (each row summed in a fixed order).
+    pub fn matvec(&self, x: &[f64], y: &mut [f64]) {
+        y.par_iter_mut()
+            .enumerate()
+            .with_min_len(4096)
+            .for_each(|(i, yi)| {
+                let (c, v) = self.row(i);
+                *yi = c.iter().zip(v).map(|(&j, &a)| a * x[j]).sum();
+            });
+    }
+    pub fn diagonal(&self) -> Vec<f64> {
+        (0..self.n_rows)
+            .map(|i| {
+                let (c, v) = self.row(i);
+                c.iter().position(|&j| j == i).map(|k| v[k]).unwrap_or(0.0)
+            })
+            .collect()
+    }
+    pub fn transpose(&self) -> Csr {
+        let mut count = vec![0usize; self.n_cols + 1];
+        for &j in &self.idx {
+            count[j + 1] += 1;
+        }
+        for j in 0..self.n_cols {
+            count[j + 1] += count[j];
+        }
+        let ptr = count.clone();
+        let mut next = count;
+        let mut idx = vec![0; self.nnz()];
+        let mut val = vec![0.0; self.nnz()];
+        for i in 0..self.n_rows {
+            let (c, v) = self.row(i);
+            for (&j, &a) in c.iter().zip(v) {
+                idx[next[j]] = i;
+                val[next[j]] = a;
+                next[j] += 1;
+            }
+        }
+        Csr {
+            n_rows: self.n_cols,
+            n_cols: self.n_rows,
+            ptr,
+            idx,
+            val,
+        }
+    }
+    /// C = A B (Gustavson), rows of C in parallel.
+    pub fn matmul(&self, b: &Csr) -> Csr {
+        let rows: Vec<(Vec<usize>, Vec<f64>)> = (0..self.n_rows)
+            .into_par_iter()
+            .with_min_len(1024)
+            .map_init(
+                || (vec![usize::MAX; b.n_cols], vec![0.0; b.n_cols]),
+                |(mark, acc), i| {
+                    let mut cols = Vec::new();
+                    let (ca, va) = self.row(i);
+                    for (&k, &a) in ca.iter().zip(va) {
+                        let (cb, vb) = b.row(k);
+                        for (&j, &bv) in cb.iter().zip(vb) {
+                            if mark[j] != i {
+                                mark[j] = i;
+                                acc[j] = 0.0;
+                                cols.push(j);
+                            }
+                            acc[j] += a * bv;
+                        }
+                    }
+                    cols.sort_unstable();
+                    let vals = cols.iter().map(|&j| acc[j]).collect();
+                    (cols, vals)
+                },
+            )
+            .collect();
+        let mut ptr = Vec::with_capacity(self.n_rows + 1);
+        ptr.push(0);
+        let nnz: usize = rows.iter().map(|r| r.0.len()).sum();
+        let mut idx = Vec::with_capacity(nnz);
+        let mut val = Vec::with_capacity(nnz);
+        for (c, v) in rows {
+            idx.extend(c);
+            val.extend(v);
+            ptr.push(idx.len());
+        }
+        Csr {
+            n_rows: self.n_rows,
+            n_cols: b.n_cols,
+            ptr,
+            idx,
+            val,
+        }
+    }
+}
+
+/// AMG parameters.
+#[derive(Debug, Clone, Copy)]
+pub struct AmgParams {
+    /// Strength threshold theta.
+    pub strength: f64,
+    /// Stop coarsening at this many unknowns.
+    pub max_coarse: usize,
+    pub max_levels: usize,
+    /// Prolongator smoothing weight (times 1/rho(D^-1 A)).
+    pub omega: f64,
+    /// Gauss-Seidel sweeps before and after each coarse correction.
+    pub sweeps: usize,
+}
+
+impl Default for AmgParams {
+    fn default() -> Self {
+        AmgParams {
+            strength: 0.08,
+            max_coarse: 400,
+            max_levels: 25,
+            omega: 4.0 / 3.0,
+            sweeps: 1,
+        }
+    }
+}
+
+struct Level {
+    a: Csr,
+    p: Csr,
+    r: Csr,
+}
+
+/// A smoothed-aggregation hierarchy.
+pub struct Amg {
+    levels: Vec<Level>,
+    sweeps: usize,
+    coarse_a: Csr,
+    coarse: nalgebra::Cholesky<f64, nalgebra::Dyn>,
+}
+
+/// Greedy three-pass aggregation on the strength graph; returns aggregate ids.
+fn aggregate(a: &Csr, diag: &[f64], theta: f64) -> (Vec<usize>, usize) {
+    let n = a.n_rows;
+    let strong = |i: usize| -> Vec<usize> {
+        let (c, v) = a.row(i);
+        c.iter()
+            .zip(v)
+            .filter(|(&j, &x)| j != i && x.abs() >= theta * (diag[i] * diag[j]).abs().sqrt())
+            .map(|(&j, _)| j)
+            .collect()
+    };
+    let nbrs: Vec<Vec<usize>> = (0..n)
+        .into_par_iter()
+        .with_min_len(4096)
+        .map(strong)
+        .collect();
+    const NONE: usize = usize::MAX;
+    let mut agg = vec![NONE; n];
+    let mut count = 0;
+    // Pass 1: seeds whose whole strong neighbourhood is free.
+    for i in 0..n {
+        if agg[i] == NONE && nbrs[i].iter().all(|&j| agg[j] == NONE) {
+            agg[i] = count;
+            for &j in &nbrs[i] {
+                agg[j] = count;
+            }
+            count += 1;
+        }
+    }
+    // Pass 2: join a neighbouring aggregate from pass 1.
+    let pass1 = agg.clone();
+    for i in 0..n {
+        if agg[i] == NONE {
+            if let Some(&j) = nbrs[i].iter().find(|&&j| pass1[j] != NONE) {
+                agg[i] = pass1[j];
+            }
+        }
+    }
+    // Pass 3: whatever is left forms its own aggregates.
+    for i in 0..n {
+        if agg[i] == NONE {
+            agg[i] = count;
+            for &j in &nbrs[i] {
+                if agg[j] == NONE {
+                    agg[j] = count;
+                }
+            }
+            count += 1;
+        }
+    }
+    (agg, count)
+}
+
+/// Spectral radius of D^-1 A by power iteration (deterministic start).
+fn spectral_radius_dinv_a(a: &Csr, dinv: &[f64]) -> f64 {
+    let n = a.n_rows;
+    let mut x: Vec<f64> = (0..n)
+        .map(|i| 1.0 + ((i * 7919) % 101) as f64 / 101.0)
+        .collect();
+    let mut y = vec![0.0; n];
+    let mut rho = 0.0;
+    for _ in 0..15 {
+        let nx = x.iter().map(|v| v * v).sum::<f64>().sqrt();
+        x.iter_mut().for_each(|v| *v /= nx);
+        a.matvec(&x, &mut y);
+        y.iter_mut().zip(dinv).for_each(|(v, d)| *v *= d);
+        rho = y.iter().map(|v| v * v).sum::<f64>().sqrt();
+        std::mem::swap(&mut x, &mut y);
+    }
+    rho
+}
+
+impl Amg {
+    /// Builds the hierarchy for the SPD matrix `a`.
+    pub fn new(a: Csr, params: &AmgParams) -> Result<Amg> {
+        let mut levels = Vec::new();
+        let mut a = a;
+        while a.n_rows > params.max_coarse && levels.len() + 1 < params.max_levels {
+            let diag = a.diagonal();
+            if let Some(i) = diag.iter().position(|&d| !(d > 0.0)) {
+                return Err(Error::Solver(format!(
+                    "AMG: diagonal entry {i} of level {} is {} (matrix not SPD)",
+                    levels.len(),
+                    diag[i]
+                )));
+            }
+            // Strength threshold on the finest level only: it makes aggregates
+            // follow strong (anisotropic) couplings there, while theta = 0 on the
+            // coarser, denser levels keeps the operator complexity low.
+            let theta = if levels.is_empty() {
+                params.strength
+            } else {
+                0.0
+            };
+            let (agg, nagg) = aggregate(&a, &diag, theta);
+            if nagg >= a.n_rows {
+                break; // no coarsening possible
+            }
+            let mut size = vec![0usize; nagg];
+            for &g in &agg {
+                size[g] += 1;
+            }
+            let tentative = Csr {
+                n_rows: a.n_rows,
+                n_cols: nagg,
+                ptr: (0..=a.n_rows).collect(),
+                idx: agg.clone(),
+                val: agg.iter().map(|&g| 1.0 / (size[g] as f64).sqrt()).collect(),
+            };
+            let dinv: Vec<f64> = diag.iter().map(|d| 1.0 / d).collect();
+            let rho = spectral_radius_dinv_a(&a, &dinv);
+            let w = params.omega / rho;
+            // P = P_t - w D^-1 A P_t
+            let ap = a.matmul(&tentative);
+            let mut p = ap;
+            for i in 0..p.n_rows {
+                for k in p.ptr[i]..p.ptr[i + 1] {
+                    p.val[k] *= -w * dinv[i];
+                    if p.idx[k] == agg[i] {
+                        p.val[k] += tentative.val[i];
+                    }
+                }
+            }
+            let r = p.transpose();
+            let ac = r.matmul(&a.matmul(&p));
+            levels.push(Level { a, p, r });
+            a = ac;
+        }
+        let n = a.n_rows;
+        let mut dense = DMatrix::zeros(n, n);
+        for i in 0..n {
+            let (c, v) = a.row(i);
+            for (&j, &x) in c.iter().zip(v) {
+                dense[(i, j)] = x;
+            }
+        }
+        let coarse = dense
+            .cholesky()
+            .ok_or_else(|| Error::Solver("AMG: coarsest matrix is not positive definite".into()))?;
+        Ok(Amg {
+            levels,
+            sweeps: params.sweeps,
+            coarse_a: a,
+            coarse,
+        })
+    }
+
+    /// (rows, nonzeros) of each level, finest first.
+    pub fn level_sizes(&self) -> Vec<(usize, usize)> {
+        let mut v: Vec<(usize, usize)> = self
+            .levels
+            .iter()
+            .map(|l| (l.a.n_rows, l.a.nnz()))
+            .collect();
+        v.push((self.coarse_a.n_rows, self.coarse_a.nnz()));
+        v
+    }
+
+    pub fn n_levels(&self) -> usize {
+        self.levels.len() + 1
+    }
+
+    /// Operator complexity: total nonzeros of all levels over those of the finest.
+    pub fn operator_complexity(&self) -> f64 {
+        let fine = self
+            .levels
+            .first()
+            .map(|l| l.a.nnz())
+            .unwrap_or(self.coarse_a.nnz()) as f64;
+        let total: usize =
+            self.levels.iter().map(|l| l.a.nnz()).sum::<usize>() + self.coarse_a.nnz();
+        total as f64 / fine
+    }
+
+    /// Hybrid Gauss-Seidel: rows are cut into a fixed number of contiguous
+    /// blocks (independent of the thread count); Gauss-Seidel inside a block,
+    /// Jacobi (values from before the sweep) across blocks. Blocks run in
+    /// parallel and the result is the same for any number of threads. The
+    /// backward sweep is the transpose of the forward one, so a forward
+    /// pre-smoothing and backward post-smoothing keep the V-cycle symmetric.
+    fn gauss_seidel(a: &Csr, b: &[f64], x: &mut [f64], forward: bool) {
+        let n = a.n_rows;
+        let block = n.div_ceil(SMOOTHER_BLOCKS).max(MIN_BLOCK_ROWS);
+        let old = x.to_vec();
+        x.par_chunks_mut(block).enumerate().for_each(|(bi, xb)| {
+            let start = bi * block;
+            let end = start + xb.len();
+            let mut step = |i: usize| {
+                let (c, v) = a.row(i);
+                let mut s = b[i];
+                let mut d = 0.0;
+                for (&j, &aij) in c.iter().zip(v) {
+                    if j == i {
+                        d = aij;
+                    } else if j >= start && j < end {
+                        s -= aij * xb[j - start];
+                    } else {
+                        s -= aij * old[j];
+                    }
+                }
+                xb[i - start] = s / d;
+            };
+            if forward {
+                (start..end).for_each(&mut step);
+            } else {
+                (start..end).rev().for_each(&mut step);
+            }
+        });
+    }
+
+    fn vcycle(&self, level: usize, b: &[f64], x: &mut [f64]) {
+        if level == self.levels.len() {
+            let sol = self.coarse.solve(&DVector::from_column_slice(b));
+            x.copy_from_slice(sol.as_slice());
+            return;
+        }
+        let l = &self.levels[level];
+        x.iter_mut().for_each(|v| *v = 0.0);
+        for _ in 0..self.sweeps {
+            Self::gauss_seidel(&l.a, b, x, true);
+        }
+        let mut ax = vec![0.0; l.a.n_rows];
+        l.a.matvec(x, &mut ax);
+        let r: Vec<f64> = b.iter().zip(&ax).map(|(b, a)| b - a).collect();
+        let mut bc = vec![0.0; l.r.n_rows];
+        l.r.matvec(&r, &mut bc);
+        let mut xc = vec![0.0; l.r.n_rows];
+        self.vcycle(level + 1, &bc, &mut xc);
+        let mut corr = vec![0.0; l.p.n_rows];
+        l.p.matvec(&xc, &mut corr);
+        x.iter_mut().zip(&corr).for_each(|(x, c)| *x += c);
+        for _ in 0..self.sweeps {
+            Self::gauss_seidel(&l.a, b, x, false);
+        }
+    }
+
+    /// z = M^-1 r: one V-cycle.
+    pub fn apply(&self, r: &[f64], z: &mut [f64]) {
+        self.vcycle(0, r, z);
+    }
+}
+
+/// Result of a CG solve.
+#[derive(Debug, Clone, Copy, serde::Serialize)]
+pub struct CgInfo {
+    pub iterations: usize,
+    pub relative_residual: f64,
+}
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+/// Preconditioned conjugate gradients [S3] from x = 0, stopping at
+/// ||b - A x|| <= rtol ||b||. Fails with the reached residual after `max_iter`.
+pub fn pcg(
+    a: &Csr,
+    b: &[f64],
+    amg: &Amg,
+    rtol: f64,
+    max_iter: usize,
+) -> Result<(Vec<f64>, CgInfo)> {
+    let n = b.len();
+    let bnorm = dot(b, b).sqrt();
+    let mut x = vec![0.0; n];
+    if bnorm == 0.0 {
+        return Ok((
+            x,
+            CgInfo {
+                iterations: 0,
+                relative_residual: 0.0,
+            },
+        ));
+    }
+    let mut r = b.to_vec();
+    let mut z = vec![0.0; n];
+    amg.apply(&r, &mut z);
+    let mut p = z.clone();
+    let mut rz = dot(&r, &z);
+    let mut q = vec![0.0; n];
+    for it in 1..=max_iter {
+        a.matvec(&p, &mut q);
+        let pq = dot(&p, &q);
+        if !(pq > 0.0) {
+            return Err(Error::Solver(format!(
+                "CG breakdown at iteration {it} (p^T A p = {pq:e}): matrix not SPD"
+            )));
+        }
+        let alpha = rz / pq;
+        x.iter_mut().zip(&p).for_each(|(x, p)| *x += alpha * p);
+        r.iter_mut().zip(&q).for_each(|(r, q)| *r -= alpha * q);
+        let rel = dot(&r, &r).sqrt() / bnorm;
+        if rel <= rtol {
+            return Ok((
+                x,
+                CgInfo {
+                    iterations: it,
+                    relative_residual: rel,
+                },
+            ));
+        }
+        amg.apply(&r, &mut z);
+        let rz_new = dot(&r, &z);
+        let beta = rz_new / rz;
+        rz = rz_new;
+        p.iter_mut().zip(&z).for_each(|(p, z)| *p = z + beta * *p);
+    }
+    let rel = dot(&r, &r).sqrt() / bnorm;
+    Err(Error::Solver(format!(
+        "AMG-CG did not reach {rtol:e} in {max_iter} iterations (relative residual {rel:e})"
+    )))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// 2D 5-point Laplacian on an m x m grid (Dirichlet), CSR.
+    fn laplacian(m: usize) -> Csr {
+        let n = m * m;
+        let mut ptr = vec![0];
+        let mut idx = Vec::new();
+        let mut val = Vec::new();
+        for j in 0..m {
+            for i in 0..m {
+                let k = i + m * j;
+                let mut row = vec![(k, 4.0)];
+                if i > 0 {
+                    row.push((k - 1, -1.0));
+                }
+                if i + 1 < m {
+                    row.push((k + 1, -1.0));
+                }
+                if j > 0 {
+                    row.push((k - m, -1.0));
+                }
+                if j + 1 < m {
+                    row.push((k + m, -1.0));
+                }
+                row.sort_by_key(|e| e.0);
+                for (c, v) in row {
+                    idx.push(c);
+                    val.push(v);
+                }
+                ptr.push(idx.len());
+            }
+        }
+        Csr {
+            n_rows: n,
+            n_cols: n,
+            ptr,
+            idx,
+            val,
+        }
+    }
+
+    #[test]
+    fn amg_cg_solves_poisson_in_few_iterations() {
+        let a = laplacian(100);
+        let b: Vec<f64> = (0..a.n_rows).map(|i| ((i % 17) as f64) - 8.0).collect();
+        let amg = Amg::new(a.clone(), &AmgParams::default()).unwrap();
+        assert!(amg.n_levels() >= 3);
+        let (x, info) = pcg(&a, &b, &amg, 1e-10, 100).unwrap();
+        let mut ax = vec![0.0; a.n_rows];
+        a.matvec(&x, &mut ax);
+        let res = ax
+            .iter()
+            .zip(&b)
+            .map(|(p, q)| (p - q).powi(2))
+            .sum::<f64>()
+            .sqrt()
+            / dot(&b, &b).sqrt();
+        assert!(res <= 1e-10, "{res}");
+        assert!(info.iterations <= 25, "{} iterations", info.iterations);
+    }
+
+    #[test]
+    fn matmul_and_transpose_agree_with_dense() {
+        let a = laplacian(4);
+        let at = a.transpose();
+        let c = a.matmul(&at);
+        let dense = |m: &Csr| {
+            let mut d = DMatrix::zeros(m.n_rows, m.n_cols);
+            for i in 0..m.n_rows {
+                for k in m.ptr[i]..m.ptr[i + 1] {
+                    d[(i, m.idx[k])] = m.val[k];
+                }
+            }
+            d
+        };
+        let da = dense(&a);
+        assert!((dense(&c) - &da * da.transpose()).abs().max() < 1e-12);
+    }
+}
