@@ -238,6 +238,32 @@ fn aggregate(a: &Csr, diag: &[f64], theta: f64) -> (Vec<usize>, usize) {
     (agg, count)
 }
 
+/// A with couplings weaker than theta removed and added to the diagonal.
+fn filtered(a: &Csr, diag: &[f64], theta: f64) -> Csr {
+    if theta == 0.0 {
+        return a.clone();
+    }
+    let mut f = a.clone();
+    for i in 0..a.n_rows {
+        let (lo, hi) = (a.ptr[i], a.ptr[i + 1]);
+        let mut lumped = 0.0;
+        let mut dpos = None;
+        for k in lo..hi {
+            let j = a.idx[k];
+            if j == i {
+                dpos = Some(k);
+            } else if a.val[k].abs() < theta * (diag[i] * diag[j]).abs().sqrt() {
+                lumped += a.val[k];
+                f.val[k] = 0.0;
+            }
+        }
+        if let Some(k) = dpos {
+            f.val[k] += lumped;
+        }
+    }
+    f
+}
+
 /// Spectral radius of D^-1 A by power iteration (deterministic start).
 fn spectral_radius_dinv_a(a: &Csr, dinv: &[f64]) -> f64 {
     let n = a.n_rows;
@@ -294,11 +320,15 @@ impl Amg {
                 idx: agg.clone(),
                 val: agg.iter().map(|&g| 1.0 / (size[g] as f64).sqrt()).collect(),
             };
-            let dinv: Vec<f64> = diag.iter().map(|d| 1.0 / d).collect();
-            let rho = spectral_radius_dinv_a(&a, &dinv);
+            // Smooth with the filtered matrix A_F: weak couplings dropped and
+            // lumped onto the diagonal (Vanek et al. 1996), so that the
+            // prolongator does not smear across weak (anisotropic) directions.
+            let af = filtered(&a, &diag, theta);
+            let dinv: Vec<f64> = af.diagonal().iter().map(|d| 1.0 / d).collect();
+            let rho = spectral_radius_dinv_a(&af, &dinv);
             let w = params.omega / rho;
-            // P = P_t - w D^-1 A P_t
-            let ap = a.matmul(&tentative);
+            // P = P_t - w D_F^-1 A_F P_t
+            let ap = af.matmul(&tentative);
             let mut p = ap;
             for i in 0..p.n_rows {
                 for k in p.ptr[i]..p.ptr[i + 1] {
