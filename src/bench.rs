@@ -12,6 +12,8 @@ use std::time::Instant;
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct DarcyBench {
     pub case: String,
+    /// Anisotropy ratio or coefficient jump, for the cases that have one.
+    pub contrast: Option<f64>,
     pub method: String,
     pub solver: String,
     pub mesh: String,
@@ -66,9 +68,18 @@ pub fn darcy_case(
     n: usize,
     method: Method,
     mesh_file: Option<&str>,
+    contrast: Option<f64>,
     params: &SolverParams,
 ) -> Result<DarcyBench> {
-    let case = Case::from_name(case_name)?;
+    let mut case = Case::from_name(case_name)?;
+    if let Some(c) = contrast {
+        if !(c >= 1.0 && c.is_finite()) {
+            return Err(crate::Error::problem(format!(
+                "contrast must be a finite number >= 1, got {c}"
+            )));
+        }
+        case = case.with_contrast(c);
+    }
     let t0 = Instant::now();
     let mesh = match mesh_file {
         Some(f) => gmsh::read(f)?,
@@ -78,6 +89,7 @@ pub fn darcy_case(
     let (e, info, _) = run_on_mesh(case, &mesh, method, params)?;
     Ok(DarcyBench {
         case: case.name().into(),
+        contrast,
         method: method.name().into(),
         solver: format!("{:?}", params.solver),
         mesh: mesh_file

@@ -14,21 +14,23 @@ use std::f64::consts::PI;
 pub const CASE_NAMES: [&str; 5] = ["fvca5-1", "fvca6-1", "aniso-rot", "aniso-rot-3d", "layered"];
 
 /// A benchmark case.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Case {
     /// [C1] FVCA5 test 1: K = [[1.5,0.5],[0.5,1.5]], p = 16 x(1-x) y(1-y).
     Fvca5Test1,
     /// [C2] FVCA6 test 1: K = [[1,.5,0],[.5,1,.5],[0,.5,1]],
     /// p = 1 + sin(pi x) sin(pi(y+1/2)) sin(pi(z+1/3)).
     Fvca6Test1,
-    /// [C3] K with eigenvalues 1 and 1e-3, principal axis at 30 degrees;
-    /// p = sin(pi x) sin(pi y).
-    AnisoRot,
-    /// [C4] K with eigenvalues 1, 1e-3, 1e-3 along a rotated frame; p = sin(pi x) sin(pi y) sin(pi z).
-    AnisoRot3d,
-    /// [C5] Two layers split at x = 1/2, K_1 = [[1,.5],[.5,1]], K_2 = [[1e3,.5],[.5,10]];
-    /// p = sin(pi y) (1 + (x - 1/2)/K_xx,i): continuous pressure and normal flux.
-    Layered,
+    /// [C3] K with eigenvalues 1 and 1/ratio (default ratio 1e3), principal
+    /// axis at 30 degrees; p = sin(pi x) sin(pi y).
+    AnisoRot { ratio: f64 },
+    /// [C4] K with eigenvalues 1, 1/ratio, 1/ratio (default 1e3) along a
+    /// rotated frame; p = sin(pi x) sin(pi y) sin(pi z).
+    AnisoRot3d { ratio: f64 },
+    /// [C5] Two layers split at x = 1/2, K_1 = [[1,.5],[.5,1]], K_2 = [[jump,.5],[.5,10]]
+    /// (default jump 1e3); p = sin(pi y) (1 + (x - 1/2)/K_xx,i): continuous
+    /// pressure and normal flux.
+    Layered { jump: f64 },
 }
 
 fn rotation_3d() -> Matrix3<f64> {
@@ -45,9 +47,9 @@ impl Case {
         match name {
             "fvca5-1" => Ok(Case::Fvca5Test1),
             "fvca6-1" => Ok(Case::Fvca6Test1),
-            "aniso-rot" => Ok(Case::AnisoRot),
-            "aniso-rot-3d" => Ok(Case::AnisoRot3d),
-            "layered" => Ok(Case::Layered),
+            "aniso-rot" => Ok(Case::AnisoRot { ratio: 1e3 }),
+            "aniso-rot-3d" => Ok(Case::AnisoRot3d { ratio: 1e3 }),
+            "layered" => Ok(Case::Layered { jump: 1e3 }),
             other => Err(Error::problem(format!(
                 "unknown case '{other}' (known: {CASE_NAMES:?})"
             ))),
@@ -57,14 +59,14 @@ impl Case {
         match self {
             Case::Fvca5Test1 => "fvca5-1",
             Case::Fvca6Test1 => "fvca6-1",
-            Case::AnisoRot => "aniso-rot",
-            Case::AnisoRot3d => "aniso-rot-3d",
-            Case::Layered => "layered",
+            Case::AnisoRot { .. } => "aniso-rot",
+            Case::AnisoRot3d { .. } => "aniso-rot-3d",
+            Case::Layered { .. } => "layered",
         }
     }
     pub fn dim(self) -> usize {
         match self {
-            Case::Fvca6Test1 | Case::AnisoRot3d => 3,
+            Case::Fvca6Test1 | Case::AnisoRot3d { .. } => 3,
             _ => 2,
         }
     }
@@ -75,23 +77,35 @@ impl Case {
             Case::Fvca6Test1 => {
                 Permeability::from_row_major(3, &[1.0, 0.5, 0.0, 0.5, 1.0, 0.5, 0.0, 0.5, 1.0])
             }
-            Case::AnisoRot => Permeability::principal_2d(1.0, 1e-3, PI / 6.0),
-            Case::AnisoRot3d => Permeability::principal_3d([1.0, 1e-3, 1e-3], rotation_3d()),
-            Case::Layered => {
+            Case::AnisoRot { ratio } => Permeability::principal_2d(1.0, 1.0 / ratio, PI / 6.0),
+            Case::AnisoRot3d { ratio } => {
+                Permeability::principal_3d([1.0, 1.0 / ratio, 1.0 / ratio], rotation_3d())
+            }
+            Case::Layered { jump } => {
                 if x.x < 0.5 {
                     Permeability::from_row_major(2, &[1.0, 0.5, 0.5, 1.0])
                 } else {
-                    Permeability::from_row_major(2, &[1e3, 0.5, 0.5, 10.0])
+                    Permeability::from_row_major(2, &[jump, 0.5, 0.5, 10.0])
                 }
             }
         };
         k.expect("catalogue tensors are SPD")
     }
-    fn layered_kxx(x: &Vec3) -> f64 {
+    fn layered_kxx(jump: f64, x: &Vec3) -> f64 {
         if x.x < 0.5 {
             1.0
         } else {
-            1e3
+            jump
+        }
+    }
+    /// The case with its contrast (anisotropy ratio or coefficient jump) set;
+    /// cases without one are returned unchanged.
+    pub fn with_contrast(self, c: f64) -> Case {
+        match self {
+            Case::AnisoRot { .. } => Case::AnisoRot { ratio: c },
+            Case::AnisoRot3d { .. } => Case::AnisoRot3d { ratio: c },
+            Case::Layered { .. } => Case::Layered { jump: c },
+            other => other,
         }
     }
     /// Exact pressure.
@@ -102,9 +116,9 @@ impl Case {
             Case::Fvca6Test1 => {
                 1.0 + sx * (PI * (x.y + 0.5)).sin() * (PI * (x.z + 1.0 / 3.0)).sin()
             }
-            Case::AnisoRot => sx * sy,
-            Case::AnisoRot3d => sx * sy * sz,
-            Case::Layered => sy * (1.0 + (x.x - 0.5) / Self::layered_kxx(x)),
+            Case::AnisoRot { .. } => sx * sy,
+            Case::AnisoRot3d { .. } => sx * sy * sz,
+            Case::Layered { jump } => sy * (1.0 + (x.x - 0.5) / Self::layered_kxx(jump, x)),
         }
     }
     /// Exact gradient of the pressure.
@@ -123,10 +137,12 @@ impl Case {
                 let (b, cb) = (PI * (x.z + 1.0 / 3.0)).sin_cos();
                 Vec3::new(PI * cx * a * b, PI * sx * ca * b, PI * sx * a * cb)
             }
-            Case::AnisoRot => Vec3::new(PI * cx * sy, PI * sx * cy, 0.0),
-            Case::AnisoRot3d => Vec3::new(PI * cx * sy * sz, PI * sx * cy * sz, PI * sx * sy * cz),
-            Case::Layered => {
-                let k = Self::layered_kxx(x);
+            Case::AnisoRot { .. } => Vec3::new(PI * cx * sy, PI * sx * cy, 0.0),
+            Case::AnisoRot3d { .. } => {
+                Vec3::new(PI * cx * sy * sz, PI * sx * cy * sz, PI * sx * sy * cz)
+            }
+            Case::Layered { jump } => {
+                let k = Self::layered_kxx(jump, x);
                 Vec3::new(sy / k, PI * cy * (1.0 + (x.x - 0.5) / k), 0.0)
             }
         }
@@ -159,8 +175,8 @@ impl Case {
                     p2 * sx * ca * cb,
                 )
             }
-            Case::AnisoRot => sym(-p2 * sx * sy, -p2 * sx * sy, 0.0, p2 * cx * cy, 0.0, 0.0),
-            Case::AnisoRot3d => {
+            Case::AnisoRot { .. } => sym(-p2 * sx * sy, -p2 * sx * sy, 0.0, p2 * cx * cy, 0.0, 0.0),
+            Case::AnisoRot3d { .. } => {
                 let p = sx * sy * sz;
                 sym(
                     -p2 * p,
@@ -171,8 +187,8 @@ impl Case {
                     p2 * sx * cy * cz,
                 )
             }
-            Case::Layered => {
-                let k = Self::layered_kxx(x);
+            Case::Layered { jump } => {
+                let k = Self::layered_kxx(jump, x);
                 sym(
                     0.0,
                     -p2 * sy * (1.0 + (x.x - 0.5) / k),

@@ -58,6 +58,9 @@ enum Bench {
         /// Run the case on a Gmsh MSH 4.1 mesh instead of a generated one.
         #[arg(long)]
         mesh_file: Option<String>,
+        /// Anisotropy ratio (aniso-rot, aniso-rot-3d) or coefficient jump (layered).
+        #[arg(long)]
+        contrast: Option<f64>,
         /// Print one JSON object (default: a one-line summary).
         #[arg(long)]
         json: bool,
@@ -65,9 +68,6 @@ enum Bench {
 }
 
 fn main() -> ExitCode {
-    if let Ok(spec) = std::env::var("SEEPAGE_SWEEP") {
-        return sweep(&spec);
-    }
     let cli = Cli::parse();
     let result: seepage::Result<()> = (|| match cli.command {
         Command::Run { scene, out } => {
@@ -106,6 +106,7 @@ fn main() -> ExitCode {
                     method,
                     solver,
                     mesh_file,
+                    contrast,
                     json,
                 },
         } => {
@@ -114,7 +115,7 @@ fn main() -> ExitCode {
                 solver: solver.parse::<LinearSolver>()?,
                 ..Default::default()
             };
-            let r = darcy_case(&case, &mesh, n, m, mesh_file.as_deref(), &params)?;
+            let r = darcy_case(&case, &mesh, n, m, mesh_file.as_deref(), contrast, &params)?;
             if json {
                 println!(
                     "{}",
@@ -141,35 +142,4 @@ fn main() -> ExitCode {
             ExitCode::FAILURE
         }
     }
-}
-
-fn sweep(spec: &str) -> ExitCode {
-    let a: Vec<&str> = spec.split(' ').collect();
-    let m: Method = a[3].parse().unwrap();
-    for n in a[2].split(',') {
-        match darcy_case(
-            a[0],
-            a[1],
-            n.parse().unwrap(),
-            m,
-            None,
-            &SolverParams::default(),
-        ) {
-            Ok(r) => println!(
-                "{} {} {} n={} cells={} h={:.3e} ep={:.3e} ef={:.3e} ev={:.3e} t={:.2}",
-                r.case,
-                r.mesh,
-                r.method,
-                r.n,
-                r.cells,
-                r.h,
-                r.err_p,
-                r.err_flux,
-                r.err_vel,
-                r.t_total_s
-            ),
-            Err(e) => println!("error {e}"),
-        }
-    }
-    ExitCode::SUCCESS
 }

@@ -80,6 +80,7 @@ fn catalogue_cases_run_on_gmsh_meshes() {
             0,
             method,
             Some(p.to_str().unwrap()),
+            None,
             &Default::default(),
         )
         .unwrap();

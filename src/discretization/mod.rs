@@ -56,7 +56,20 @@ pub struct LocalWarnings {
     /// TPFA half transmissibilities that were not positive (K-orthogonality badly
     /// violated); their absolute value is used, as in MRST.
     pub tpfa_nonpositive_half_transmissibilities: usize,
+    /// Largest 1-norm condition estimate ||M_K||_1 ||M_K^-1||_1 of a local mass
+    /// matrix, and its cell (hybridized solvers only; 0 when not computed).
+    pub max_local_condition: f64,
+    pub worst_condition_cell: usize,
+    /// Cells whose local condition exceeds `CONDITION_WARN` (slivers, extreme
+    /// anisotropy): the solve goes on, with fewer correct digits.
+    pub ill_conditioned_cells: usize,
 }
+
+/// Local condition above which a cell is counted as ill-conditioned.
+pub const CONDITION_WARN: f64 = 1e8;
+/// Local condition above which a solve is refused: the cell's fluxes would
+/// carry fewer than ~3 correct digits in double precision.
+pub const CONDITION_REFUSE: f64 = 1e13;
 
 /// The local mass matrix of cell `c` for `method`, with viscosity `mu`.
 pub fn local_mass(

@@ -17,7 +17,7 @@
 //! equations, balance and continuity) restores the balance to round-off.
 
 use super::amg::{pcg, Amg, AmgParams, Csr};
-use crate::discretization::{local_mass, LocalWarnings, Method};
+use crate::discretization::{local_mass, LocalWarnings, Method, CONDITION_REFUSE, CONDITION_WARN};
 use crate::error::{Error, Result};
 use crate::problem::{FaceCondition, Problem};
 use crate::tensor::Vec3;
@@ -180,7 +180,7 @@ impl FaceSolver {
 /// the thread count).
 fn local_matrices(problem: &Problem, method: Method) -> Result<(Vec<Local>, LocalWarnings)> {
     let mesh = problem.mesh;
-    let out: Vec<Result<(Local, usize)>> = (0..mesh.n_cells())
+    let out: Vec<Result<(Local, usize, f64)>> = (0..mesh.n_cells())
         .into_par_iter()
         .map(|c| {
             let mut w = LocalWarnings::default();
@@ -199,6 +199,15 @@ fn local_matrices(problem: &Problem, method: Method) -> Result<(Vec<Local>, Loca
             })?;
             let wv: DVector<f64> = minv.column_sum();
             let alpha = wv.sum();
+            let norm1 = |a: &DMatrix<f64>| a.column_iter().map(|c| c.abs().sum()).fold(0.0, f64::max);
+            let cond = norm1(&m) * norm1(&minv);
+            if !(cond <= CONDITION_REFUSE) {
+                return Err(Error::Solver(format!(
+                    "cell {c} is too degenerate to solve accurately: local mass matrix condition {cond:.1e} \
+                     (aspect ratio {:.1e}); fix or refine the mesh there",
+                    mesh.cell_diameter(c) / mesh.cell_volume(c).powf(1.0 / mesh.dim() as f64)
+                )));
+            }
             Ok((
                 Local {
                     m,
@@ -207,14 +216,22 @@ fn local_matrices(problem: &Problem, method: Method) -> Result<(Vec<Local>, Loca
                     alpha,
                 },
                 w.tpfa_nonpositive_half_transmissibilities,
+                cond,
             ))
         })
         .collect();
     let mut cells = Vec::with_capacity(out.len());
     let mut warnings = LocalWarnings::default();
-    for r in out {
-        let (l, k) = r?;
+    for (c, r) in out.into_iter().enumerate() {
+        let (l, k, cond) = r?;
         warnings.tpfa_nonpositive_half_transmissibilities += k;
+        if cond > warnings.max_local_condition {
+            warnings.max_local_condition = cond;
+            warnings.worst_condition_cell = c;
+        }
+        if cond > CONDITION_WARN {
+            warnings.ill_conditioned_cells += 1;
+        }
         cells.push(l);
     }
     Ok((cells, warnings))
