@@ -389,9 +389,9 @@ impl Amg {
         total as f64 / fine
     }
 
-    /// Hybrid Gauss-Seidel: rows are cut into a fixed number of contiguous
+    /// Hybrid l1 Gauss-Seidel: rows are cut into a fixed number of contiguous
     /// blocks (independent of the thread count); Gauss-Seidel inside a block,
-    /// Jacobi (values from before the sweep) across blocks. Blocks run in
+    /// l1-scaled Jacobi (values from before the sweep) across blocks. Blocks run in
     /// parallel and the result is the same for any number of threads. The
     /// backward sweep is the transpose of the forward one, so a forward
     /// pre-smoothing and backward post-smoothing keep the V-cycle symmetric.
@@ -406,6 +406,7 @@ impl Amg {
                 let (c, v) = a.row(i);
                 let mut s = b[i];
                 let mut d = 0.0;
+                let mut l1 = 0.0;
                 for (&j, &aij) in c.iter().zip(v) {
                     if j == i {
                         d = aij;
@@ -413,9 +414,13 @@ impl Amg {
                         s -= aij * xb[j - start];
                     } else {
                         s -= aij * old[j];
+                        l1 += aij.abs();
                     }
                 }
-                xb[i - start] = s / d;
+                // l1 scaling of the couplings to other blocks (Baker, Falgout,
+                // Kolev & Yang 2011) keeps the hybrid sweep convergent for any
+                // SPD matrix, also far from diagonal dominance (Kershaw cells).
+                xb[i - start] += (s - d * xb[i - start]) / (d + l1);
             };
             if forward {
                 (start..end).for_each(&mut step);
