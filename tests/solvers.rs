@@ -238,3 +238,26 @@ fn amg_cg_matches_cholesky_and_converges_fast_under_anisotropy() {
     );
     assert!(s.info.cg_iterations > 0);
 }
+
+#[test]
+fn amg_setup_stays_finite_under_strong_anisotropy() {
+    // Regression: lumping weak couplings of either sign onto the diagonal once
+    // made a coarse diagonal NaN (tet RT0, rotated K with ratio 1e3).
+    let mesh = generate::named("tet", 3, 12).unwrap();
+    let case = seepage::cases::Case::AnisoRot3d { ratio: 1e3 };
+    let pb = case.problem(&mesh).unwrap();
+    let s = solve(
+        &pb,
+        Method::Rt0,
+        &SolverParams {
+            solver: LinearSolver::HybridAmgCg,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    assert!(
+        s.info.relative_residual < 1e-10 && s.info.mass_balance_max < 1e-12,
+        "{:?}",
+        s.info
+    );
+}

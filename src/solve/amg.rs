@@ -257,8 +257,12 @@ fn filtered(a: &Csr, diag: &[f64], theta: f64) -> Csr {
                 f.val[k] = 0.0;
             }
         }
+        // Lump only where the diagonal stays safely positive (entries of either
+        // sign appear in these face systems); elsewhere just drop them.
         if let Some(k) = dpos {
-            f.val[k] += lumped;
+            if f.val[k] + lumped > 0.1 * f.val[k] {
+                f.val[k] += lumped;
+            }
         }
     }
     f

@@ -71,6 +71,7 @@ fn panel<DB: DrawingBackend>(
     title: &str,
     xlabel: &str,
     ylabel: &str,
+    legend: SeriesLabelPosition,
 ) -> Res<()>
 where
     DB::ErrorType: 'static,
@@ -103,28 +104,35 @@ where
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK)
         .label_font(("DejaVu Sans", 13))
-        .position(SeriesLabelPosition::UpperRight)
+        .position(legend)
         .draw()?;
     Ok(())
 }
 
-fn draw_pair<DB: DrawingBackend>(root: DrawingArea<DB, plotters::coord::Shift>, a: (&Series, &str, &str, &str), b: (&Series, &str, &str, &str)) -> Res<()>
+type PanelSpec<'a> = (&'a Series, &'a str, &'a str, &'a str);
+
+fn draw_pair<DB: DrawingBackend>(
+    root: DrawingArea<DB, plotters::coord::Shift>,
+    a: PanelSpec,
+    b: PanelSpec,
+    legend: SeriesLabelPosition,
+) -> Res<()>
 where
     DB::ErrorType: 'static,
 {
     root.fill(&WHITE)?;
     let halves = root.split_evenly((1, 2));
-    panel(&halves[0], a.0, a.1, a.2, a.3)?;
-    panel(&halves[1], b.0, b.1, b.2, b.3)?;
+    panel(&halves[0], a.0, a.1, a.2, a.3, legend.clone())?;
+    panel(&halves[1], b.0, b.1, b.2, b.3, legend)?;
     root.present()?;
     Ok(())
 }
 
-fn both(name: &str, docs: &Path, a: (&Series, &str, &str, &str), b: (&Series, &str, &str, &str)) -> Res<()> {
+fn both(name: &str, docs: &Path, a: PanelSpec, b: PanelSpec, legend: SeriesLabelPosition) -> Res<()> {
     let svg = docs.join(format!("{name}.svg"));
-    draw_pair(SVGBackend::new(&svg, (1400, 600)).into_drawing_area(), a, b)?;
+    draw_pair(SVGBackend::new(&svg, (1400, 600)).into_drawing_area(), a, b, legend.clone())?;
     let png = docs.join(format!("{name}.png"));
-    draw_pair(BitMapBackend::new(&png, (1400, 600)).into_drawing_area(), a, b)?;
+    draw_pair(BitMapBackend::new(&png, (1400, 600)).into_drawing_area(), a, b, legend)?;
     println!("wrote {} and {}", svg.display(), png.display());
     Ok(())
 }
@@ -136,6 +144,12 @@ fn main() -> Res<()> {
     let font: &'static [u8] = Box::leak(font.into_boxed_slice());
     plotters::style::register_font("DejaVu Sans", FontStyle::Normal, font).map_err(|_| "bad font file")?;
     let docs = root.join("docs");
+    let data = root.join("docs/data");
+    std::fs::create_dir_all(&data)?;
+    // Keep the data behind the charts next to them.
+    for f in ["workprecision.csv", "scaling.csv"] {
+        std::fs::copy(root.join("benchmarks/out").join(f), data.join(f))?;
+    }
     let wp = Table::read(&root.join("benchmarks/out/workprecision.csv"))?;
     let sp = series(&wp, &["method", "solver", "mesh"], "t_total_s", "err_p")?;
     let sf = series(&wp, &["method", "solver", "mesh"], "t_total_s", "err_flux")?;
@@ -144,6 +158,7 @@ fn main() -> Res<()> {
         &docs,
         (&sp, "FVCA6 test 1: pressure error vs time", "wall time [s]", "relative L2 pressure error"),
         (&sf, "FVCA6 test 1: flux error vs time", "wall time [s]", "relative L2 flux error"),
+        SeriesLabelPosition::LowerLeft,
     )?;
     let sc = Table::read(&root.join("benchmarks/out/scaling.csv"))?;
     let st = series(&sc, &["method", "solver", "mesh"], "cells", "t_total_s")?;
@@ -153,6 +168,7 @@ fn main() -> Res<()> {
         &docs,
         (&st, "FVCA6 test 1: time vs size", "cells", "wall time [s]"),
         (&sm, "FVCA6 test 1: peak memory vs size", "cells", "peak resident memory [MB]"),
+        SeriesLabelPosition::UpperLeft,
     )?;
     Ok(())
 }
