@@ -128,6 +128,15 @@ fn reused_solver_matches_a_fresh_one() {
     for (a, b) in reused.pressure.iter().zip(&fresh.pressure) {
         assert_eq!(a, b);
     }
+    // Keeping the old factorization as a CG preconditioner gives the same answer.
+    let mut lazy = HybridSolver::new(&pb, Method::Mvem, FaceSolverKind::Cholesky).unwrap();
+    lazy.update_reusing_preconditioner(&pb2).unwrap();
+    let pre = lazy.solve_problem(&pb2, 3).unwrap();
+    assert!(pre.cg_iterations > 0);
+    let pmax = fresh.pressure.iter().fold(0.0f64, |a, p| a.max(p.abs()));
+    for (a, b) in pre.pressure.iter().zip(&fresh.pressure) {
+        assert!((a - b).abs() <= 1e-10 * pmax, "{a} vs {b}");
+    }
     // Changing which faces carry a pressure needs a new solver: refused clearly.
     let mut pb3 = Problem::new(&mesh, field(1.0), Fluid::default()).unwrap();
     pb3.set_pressure("xmin", |_| 1.0).unwrap();

@@ -459,11 +459,6 @@ impl Amg {
             Self::gauss_seidel(&l.a, b, x, false);
         }
     }
-
-    /// z = M^-1 r: one V-cycle.
-    pub fn apply(&self, r: &[f64], z: &mut [f64]) {
-        self.vcycle(0, r, z);
-    }
 }
 
 /// Result of a CG solve.
@@ -477,12 +472,24 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
+/// A symmetric positive definite approximation of A^-1.
+pub trait Preconditioner: Sync {
+    /// z = M^-1 r.
+    fn apply(&self, r: &[f64], z: &mut [f64]);
+}
+
+impl Preconditioner for Amg {
+    fn apply(&self, r: &[f64], z: &mut [f64]) {
+        self.vcycle(0, r, z);
+    }
+}
+
 /// Preconditioned conjugate gradients [S3] from x = 0, stopping at
 /// ||b - A x|| <= rtol ||b||. Fails with the reached residual after `max_iter`.
 pub fn pcg(
     a: &Csr,
     b: &[f64],
-    amg: &Amg,
+    amg: &dyn Preconditioner,
     rtol: f64,
     max_iter: usize,
 ) -> Result<(Vec<f64>, CgInfo)> {

@@ -16,7 +16,7 @@
 //! lambda lose digits; iterative refinement on the full hybrid system (local
 //! equations, balance and continuity) restores the balance to round-off.
 
-use super::amg::{pcg, Amg, AmgParams, Csr};
+use super::amg::{pcg, Amg, AmgParams, Csr, Preconditioner};
 use crate::discretization::{local_mass, LocalWarnings, Method, CONDITION_REFUSE, CONDITION_WARN};
 use crate::error::{Error, Result};
 use crate::problem::{FaceCondition, Problem};
@@ -88,6 +88,18 @@ pub enum FaceSolverKind {
     AmgCg { rtol: f64, max_iter: usize },
 }
 
+/// An older Cholesky factorization used as the preconditioner of a newer matrix.
+struct LltPreconditioner<'a>(&'a Llt<usize, f64>);
+
+impl Preconditioner for LltPreconditioner<'_> {
+    fn apply(&self, r: &[f64], z: &mut [f64]) {
+        let x = self.0.solve(&Mat::from_fn(r.len(), 1, |i, _| r[i]));
+        for (i, zi) in z.iter_mut().enumerate() {
+            *zi = x[(i, 0)];
+        }
+    }
+}
+
 /// Relative CG tolerance of a refinement correction: each step gains 4 digits.
 const CORRECTION_RTOL: f64 = 1e-4;
 
@@ -95,6 +107,9 @@ enum FaceSolver {
     Cholesky {
         symbolic: SymbolicLlt<usize>,
         llt: Llt<usize, f64>,
+        /// Set after `update_reusing_preconditioner`: the current matrix, solved
+        /// by CG with the (older) factorization as preconditioner.
+        stale: Option<Csr>,
     },
     AmgCg {
         csr: Csr,
@@ -124,7 +139,11 @@ impl FaceSolver {
                             "Cholesky of the hybridized system failed ({e:?}): not SPD"
                         ))
                     })?;
-                Ok(FaceSolver::Cholesky { symbolic, llt })
+                Ok(FaceSolver::Cholesky {
+                    symbolic,
+                    llt,
+                    stale: None,
+                })
             }
             FaceSolverKind::AmgCg { rtol, max_iter } => {
                 let csr = Csr::from_symmetric_csc(matrix);
@@ -144,9 +163,20 @@ impl FaceSolver {
     /// stops at `CORRECTION_RTOL`.
     fn solve(&self, b: &[f64], correction: bool) -> Result<(Vec<f64>, usize)> {
         match self {
-            FaceSolver::Cholesky { llt, .. } => {
+            FaceSolver::Cholesky {
+                llt, stale: None, ..
+            } => {
                 let x = llt.solve(&Mat::from_fn(b.len(), 1, |i, _| b[i]));
                 Ok(((0..b.len()).map(|i| x[(i, 0)]).collect(), 0))
+            }
+            FaceSolver::Cholesky {
+                llt,
+                stale: Some(csr),
+                ..
+            } => {
+                let tol = if correction { CORRECTION_RTOL } else { 1e-12 };
+                let (x, info) = pcg(csr, b, &LltPreconditioner(llt), tol, 500)?;
+                Ok((x, info.iterations))
             }
             FaceSolver::AmgCg {
                 csr,
@@ -159,7 +189,7 @@ impl FaceSolver {
                 } else {
                     *rtol
                 };
-                let (x, info) = pcg(csr, b, amg, tol, *max_iter)?;
+                let (x, info) = pcg(csr, b, amg.as_ref(), tol, *max_iter)?;
                 Ok((x, info.iterations))
             }
         }
@@ -312,6 +342,28 @@ impl HybridSolver {
     /// New tensors, fluid or boundary values on the same mesh with the same set
     /// of pressure faces: recomputes local matrices and the numeric factorization.
     pub fn update(&mut self, problem: &Problem) -> Result<()> {
+        let matrix = self.refill(problem)?;
+        self.face = FaceSolver::build(self.face.kind(), &matrix, Some(&self.face))?;
+        self.matrix = matrix;
+        Ok(())
+    }
+
+    /// Like `update`, but keeps the factorization (or AMG hierarchy) of the
+    /// previous matrix and uses it to precondition CG on the new one: much
+    /// cheaper when tensors change moderately between solves (the erosion
+    /// loop), and still solved to the same tolerance.
+    pub fn update_reusing_preconditioner(&mut self, problem: &Problem) -> Result<()> {
+        let matrix = self.refill(problem)?;
+        match &mut self.face {
+            FaceSolver::Cholesky { stale, .. } => *stale = Some(Csr::from_symmetric_csc(&matrix)),
+            FaceSolver::AmgCg { csr, .. } => *csr = Csr::from_symmetric_csc(&matrix),
+        }
+        self.matrix = matrix;
+        Ok(())
+    }
+
+    /// Checks the boundary pattern, recomputes cell matrices and refills the face matrix.
+    fn refill(&mut self, problem: &Problem) -> Result<SparseColMat<usize, f64>> {
         for f in 0..problem.mesh.n_faces() {
             let is_p = matches!(problem.face_condition[f], Some(FaceCondition::Pressure(_)));
             if is_p != (self.index[f] == usize::MAX) {
@@ -322,11 +374,9 @@ impl HybridSolver {
         }
         let (cells, warnings) = local_matrices(problem, self.method)?;
         let matrix = Self::fill(&cells, &self.entries, &self.symbolic, &self.argsort)?;
-        self.face = FaceSolver::build(self.face.kind(), &matrix, Some(&self.face))?;
         self.cells = cells;
         self.warnings = warnings;
-        self.matrix = matrix;
-        Ok(())
+        Ok(matrix)
     }
 
     /// Unknowns and stored nonzeros of the face system.
