@@ -45,6 +45,45 @@ impl Csr {
             val: r.val().to_vec(),
         }
     }
+    /// The (2d+1)-point finite-difference Laplacian (Dirichlet) on a grid with
+    /// `dims` points per axis, 1D to 3D: the standard AMG test matrix.
+    pub fn laplacian(dims: &[usize]) -> Csr {
+        let n: usize = dims.iter().product();
+        let mut stride = vec![1usize; dims.len()];
+        for a in 1..dims.len() {
+            stride[a] = stride[a - 1] * dims[a - 1];
+        }
+        let mut ptr = Vec::with_capacity(n + 1);
+        ptr.push(0);
+        let mut idx = Vec::with_capacity((2 * dims.len() + 1) * n);
+        let mut val = Vec::with_capacity((2 * dims.len() + 1) * n);
+        for k in 0..n {
+            let mut row = vec![(k, 2.0 * dims.len() as f64)];
+            for (a, &s) in stride.iter().enumerate() {
+                let coord = (k / s) % dims[a];
+                if coord > 0 {
+                    row.push((k - s, -1.0));
+                }
+                if coord + 1 < dims[a] {
+                    row.push((k + s, -1.0));
+                }
+            }
+            row.sort_by_key(|e| e.0);
+            for (c, v) in row {
+                idx.push(c);
+                val.push(v);
+            }
+            ptr.push(idx.len());
+        }
+        Csr {
+            n_rows: n,
+            n_cols: n,
+            ptr,
+            idx,
+            val,
+        }
+    }
+
     pub fn nnz(&self) -> usize {
         self.val.len()
     }
@@ -548,43 +587,8 @@ pub fn pcg(
 mod tests {
     use super::*;
 
-    /// 2D 5-point Laplacian on an m x m grid (Dirichlet), CSR.
     fn laplacian(m: usize) -> Csr {
-        let n = m * m;
-        let mut ptr = vec![0];
-        let mut idx = Vec::new();
-        let mut val = Vec::new();
-        for j in 0..m {
-            for i in 0..m {
-                let k = i + m * j;
-                let mut row = vec![(k, 4.0)];
-                if i > 0 {
-                    row.push((k - 1, -1.0));
-                }
-                if i + 1 < m {
-                    row.push((k + 1, -1.0));
-                }
-                if j > 0 {
-                    row.push((k - m, -1.0));
-                }
-                if j + 1 < m {
-                    row.push((k + m, -1.0));
-                }
-                row.sort_by_key(|e| e.0);
-                for (c, v) in row {
-                    idx.push(c);
-                    val.push(v);
-                }
-                ptr.push(idx.len());
-            }
-        }
-        Csr {
-            n_rows: n,
-            n_cols: n,
-            ptr,
-            idx,
-            val,
-        }
+        Csr::laplacian(&[m, m])
     }
 
     #[test]
