@@ -91,7 +91,7 @@ pub fn darcy_case(
         case: case.name().into(),
         contrast,
         method: method.name().into(),
-        solver: format!("{:?}", params.solver),
+        solver: format!("{:?}", info.solver),
         mesh: mesh_file
             .map(|s| s.to_string())
             .unwrap_or_else(|| mesh_kind.into()),

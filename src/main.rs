@@ -52,8 +52,8 @@ enum Bench {
         /// rt0, mvem or tpfa
         #[arg(long, default_value = "rt0")]
         method: String,
-        /// hybrid-cholesky (default) or sparse-lu (the saddle-point system)
-        #[arg(long, default_value = "hybrid-cholesky")]
+        /// auto (default), hybrid-cholesky, amg-cg or sparse-lu (the saddle-point system)
+        #[arg(long, default_value = "auto")]
         solver: String,
         /// Run the case on a Gmsh MSH 4.1 mesh instead of a generated one.
         #[arg(long)]

@@ -145,7 +145,7 @@ pub struct MediumSpec {
 pub struct SolverSpec {
     #[serde(default = "default_method")]
     pub method: Method,
-    /// "hybrid-cholesky" (default) or "sparse-lu".
+    /// "auto" (default), "hybrid-cholesky", "hybrid-amg-cg" or "sparse-lu".
     #[serde(default = "default_solver")]
     pub solver: LinearSolver,
     #[serde(default = "default_tol")]
@@ -155,7 +155,7 @@ fn default_method() -> Method {
     Method::Mvem
 }
 fn default_solver() -> LinearSolver {
-    LinearSolver::HybridCholesky
+    LinearSolver::Auto
 }
 fn default_tol() -> f64 {
     1e-9
