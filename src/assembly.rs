@@ -128,3 +128,92 @@ pub fn matvec(a: &SparseColMat<usize, f64>, x: &[f64]) -> Vec<f64> {
     }
     y
 }
+
+/// ||b - A x|| and ||b|| of the saddle-point system [E2] for x = [q, p],
+/// computed cell by cell without assembling A (same definition as
+/// `assemble`: known-flux columns moved to b, their rows q_f = g_f).
+/// Cells are processed in parallel chunks and scattered in a fixed order.
+pub fn residual_norms(
+    problem: &Problem,
+    method: Method,
+    flux: &[f64],
+    pressure: &[f64],
+) -> Result<(f64, f64)> {
+    use rayon::prelude::*;
+    let mesh = problem.mesh;
+    let (nf, nc) = (mesh.n_faces(), mesh.n_cells());
+    let known: Vec<Option<f64>> = (0..nf)
+        .map(|f| match problem.face_condition[f] {
+            Some(FaceCondition::OutwardFlux(g)) if mesh.is_boundary_face(f) => Some(g),
+            None if mesh.is_boundary_face(f) => Some(0.0),
+            _ => None,
+        })
+        .collect();
+    let rho_g = Vec3::from(problem.fluid.gravity) * problem.fluid.density;
+    let mu = problem.fluid.viscosity;
+    let mut ax = vec![0.0; nf + nc];
+    let mut b = vec![0.0; nf + nc];
+    const CHUNK: usize = 1 << 15;
+    for start in (0..nc).step_by(CHUNK) {
+        let end = (start + CHUNK).min(nc);
+        // Per cell: (face, ax contribution, b contribution) for its free faces.
+        let parts: Vec<Result<Vec<(usize, f64, f64)>>> = (start..end)
+            .into_par_iter()
+            .map(|c| {
+                let mut w = LocalWarnings::default();
+                let m = local_mass(mesh, c, &problem.permeability[c], mu, method, &mut w)?;
+                let faces = mesh.cell_faces(c);
+                let xc = mesh.cell_centroid(c);
+                let mut out = Vec::with_capacity(faces.len());
+                for (i, &(f, sf)) in faces.iter().enumerate() {
+                    if known[f].is_some() {
+                        continue;
+                    }
+                    let mut a = -sf * pressure[c];
+                    let mut bb = sf * rho_g.dot(&(mesh.face_centroid(f) - xc));
+                    for (j, &(g, sg)) in faces.iter().enumerate() {
+                        let v = sf * sg * m[(i, j)];
+                        match known[g] {
+                            Some(q) => bb -= v * q,
+                            None => a += v * flux[g],
+                        }
+                    }
+                    out.push((f, a, bb));
+                }
+                Ok(out)
+            })
+            .collect();
+        for (k, part) in parts.into_iter().enumerate() {
+            let c = start + k;
+            for (f, a, bb) in part? {
+                ax[f] += a;
+                b[f] += bb;
+            }
+            b[nf + c] -= problem.cell_source[c];
+            for &(g, sg) in mesh.cell_faces(c) {
+                match known[g] {
+                    Some(q) => b[nf + c] += sg * q,
+                    None => ax[nf + c] -= sg * flux[g],
+                }
+            }
+        }
+    }
+    for f in 0..nf {
+        match (problem.face_condition[f], known[f]) {
+            (_, Some(q)) => {
+                ax[f] = flux[f];
+                b[f] = q;
+            }
+            (Some(FaceCondition::Pressure(p)), None) => b[f] -= p,
+            _ => {}
+        }
+    }
+    let r = ax
+        .iter()
+        .zip(&b)
+        .map(|(a, b)| (b - a).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    let bn = b.iter().map(|x| x * x).sum::<f64>().sqrt();
+    Ok((r, bn))
+}

@@ -270,3 +270,57 @@ fn amg_setup_stays_finite_under_strong_anisotropy() {
         s.info
     );
 }
+
+#[test]
+fn matrix_free_residual_equals_the_assembled_one() {
+    use seepage::assembly::{assemble, matvec, residual_norms};
+    let mesh = generate::named("tet-perturbed", 3, 4).unwrap();
+    for method in [Method::Rt0, Method::Mvem, Method::Tpfa] {
+        let k = vec![
+            Permeability::from_row_major(3, &[2.0, 0.3, 0.1, 0.3, 1.0, 0.2, 0.1, 0.2, 0.5])
+                .unwrap();
+            mesh.n_cells()
+        ];
+        let fluid = Fluid {
+            viscosity: 1e-3,
+            density: 1000.0,
+            gravity: [0.0, 0.0, -9.81],
+        };
+        let mut pb = Problem::new(&mesh, k, fluid).unwrap();
+        pb.set_pressure("xmin", |x| 1e4 + x.y).unwrap();
+        pb.set_pressure("xmax", |_| 0.0).unwrap();
+        pb.set_flux("ymin", -1e-3).unwrap();
+        pb.set_source(|x| x.x).unwrap();
+        let sys = assemble(&pb, method).unwrap();
+        // An arbitrary state that honours the known fluxes.
+        let nf = mesh.n_faces();
+        let mut x: Vec<f64> = (0..nf + mesh.n_cells())
+            .map(|i| ((i * 37) % 11) as f64 - 5.0)
+            .collect();
+        for (f, xf) in x.iter_mut().enumerate().take(nf) {
+            if mesh.is_boundary_face(f) {
+                let tagged_flux = mesh.face_tag(f) == Some("ymin");
+                let pressure = matches!(mesh.face_tag(f), Some("xmin") | Some("xmax"));
+                if tagged_flux {
+                    *xf = -1e-3 * mesh.face_area(f);
+                } else if !pressure {
+                    *xf = 0.0;
+                }
+            }
+        }
+        let ax = matvec(&sys.matrix, &x);
+        let r: f64 = sys
+            .rhs
+            .iter()
+            .zip(&ax)
+            .map(|(b, a)| (b - a).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        let b: f64 = sys.rhs.iter().map(|v| v * v).sum::<f64>().sqrt();
+        let (r2, b2) = residual_norms(&pb, method, &x[..nf], &x[nf..]).unwrap();
+        assert!(
+            (r - r2).abs() <= 1e-12 * r && (b - b2).abs() <= 1e-12 * b,
+            "{method:?}: {r} vs {r2}, {b} vs {b2}"
+        );
+    }
+}

@@ -9,7 +9,7 @@
 pub mod amg;
 pub mod hybrid;
 
-use crate::assembly::{assemble, matvec};
+use crate::assembly::{assemble, matvec, residual_norms};
 use crate::discretization::{LocalWarnings, Method};
 use crate::error::{Error, Result};
 use crate::problem::Problem;
@@ -148,22 +148,23 @@ pub fn resolve(solver: LinearSolver, problem: &Problem) -> LinearSolver {
 /// Discretizes `problem` with `method` and solves it.
 pub fn solve(problem: &Problem, method: Method, params: &SolverParams) -> Result<Solution> {
     let t0 = Instant::now();
-    let sys = assemble(problem, method)?;
-    let n = sys.rhs.len();
-    let bnorm = norm(&sys.rhs).max(f64::MIN_POSITIVE);
-    let residual = |x: &[f64]| -> Vec<f64> {
-        let ax = matvec(&sys.matrix, x);
-        sys.rhs.iter().zip(ax).map(|(b, a)| b - a).collect()
-    };
+    let nf = problem.mesh.n_faces();
     let max_mb = |x: &[f64]| {
-        mass_balance(problem, &x[..sys.n_faces])
+        mass_balance(problem, &x[..nf])
             .into_iter()
             .fold(0.0f64, f64::max)
     };
     let resolved = resolve(params.solver, problem);
     let mut cg_iterations = 0;
-    let (x, t_assemble_s, t1, unknowns, nonzeros, steps, warnings) = match resolved {
+    let (x, rel, t_assemble_s, t1, unknowns, nonzeros, steps, warnings) = match resolved {
         LinearSolver::SparseLu => {
+            let sys = assemble(problem, method)?;
+            let n = sys.rhs.len();
+            let bnorm = norm(&sys.rhs).max(f64::MIN_POSITIVE);
+            let residual = |x: &[f64]| -> Vec<f64> {
+                let ax = matvec(&sys.matrix, x);
+                sys.rhs.iter().zip(ax).map(|(b, a)| b - a).collect()
+            };
             let t_assemble_s = t0.elapsed().as_secs_f64();
             let t1 = Instant::now();
             let lu = sys
@@ -198,7 +199,16 @@ pub fn solve(problem: &Problem, method: Method, params: &SolverParams) -> Result
                 mb = mbt;
             }
             let nnz = sys.matrix.as_ref().val().len();
-            (x, t_assemble_s, t1, n, nnz, steps, sys.warnings.clone())
+            (
+                x,
+                rel,
+                t_assemble_s,
+                t1,
+                n,
+                nnz,
+                steps,
+                sys.warnings.clone(),
+            )
         }
         LinearSolver::HybridCholesky | LinearSolver::HybridAmgCg | LinearSolver::Auto => {
             let t1 = Instant::now();
@@ -212,10 +222,14 @@ pub fn solve(problem: &Problem, method: Method, params: &SolverParams) -> Result
             };
             let h = solve_hybrid(problem, method, kind, params.refinement_steps)?;
             cg_iterations = h.cg_iterations;
+            // Judged on the saddle-point system [E2], assembled cell by cell.
+            let (r, b) = residual_norms(problem, method, &h.flux, &h.pressure)?;
             let mut x = h.flux;
             x.extend_from_slice(&h.pressure);
+            let rel = r / b.max(f64::MIN_POSITIVE);
             (
                 x,
+                rel,
                 h.t_assemble_s,
                 t1,
                 h.unknowns,
@@ -226,7 +240,6 @@ pub fn solve(problem: &Problem, method: Method, params: &SolverParams) -> Result
         }
     };
     let t_solve_s = t1.elapsed().as_secs_f64();
-    let rel = norm(&residual(&x)) / bnorm;
     if !rel.is_finite() || x.iter().any(|v| !v.is_finite()) {
         return Err(Error::Solver(
             "the solution is not finite (singular system?)".into(),
@@ -239,8 +252,8 @@ pub fn solve(problem: &Problem, method: Method, params: &SolverParams) -> Result
         )));
     }
     let mass_balance_max = max_mb(&x);
-    let flux = x[..sys.n_faces].to_vec();
-    let pressure = x[sys.n_faces..].to_vec();
+    let flux = x[..nf].to_vec();
+    let pressure = x[nf..].to_vec();
     Ok(Solution {
         flux,
         pressure,
