@@ -18,6 +18,35 @@ use crate::error::{Error, Result};
 use crate::tensor::Vec3;
 use std::collections::{BTreeMap, HashMap};
 
+/// A fast non-cryptographic hasher for integer keys (FxHash's multiply-rotate
+/// step); the mesh maps hash millions of small integer arrays, where std's
+/// SipHash dominated the build time. Keys come from the mesh itself, not from
+/// an adversary.
+#[derive(Default, Clone, Copy)]
+struct FxHasher(u64);
+
+impl std::hash::Hasher for FxHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.write_u64(b as u64);
+        }
+    }
+    fn write_u64(&mut self, v: u64) {
+        self.0 = (self.0.rotate_left(5) ^ v).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
+    }
+    fn write_usize(&mut self, v: usize) {
+        self.write_u64(v as u64);
+    }
+    fn write_i64(&mut self, v: i64) {
+        self.write_u64(v as u64);
+    }
+}
+
+type FastMap<K, V> = HashMap<K, V, std::hash::BuildHasherDefault<FxHasher>>;
+
 /// Marker for "no cell" on the outer side of a boundary face.
 pub const NO_CELL: usize = usize::MAX;
 
@@ -205,8 +234,9 @@ impl Mesh {
         let mut cell_faces: Csr<(usize, f64)> = Csr::new();
         let mut face_nodes: Csr<usize> = Csr::new();
         let mut face_cells: Vec<[usize; 2]> = Vec::new();
-        let mut small: HashMap<[usize; 4], usize> = HashMap::new();
-        let mut large: HashMap<Vec<usize>, usize> = HashMap::new();
+        let mut small: FastMap<[usize; 4], usize> = FastMap::default();
+        small.reserve(cells.len() * 3);
+        let mut large: FastMap<Vec<usize>, usize> = FastMap::default();
         let mut used = vec![false; nodes.len()];
 
         for (c, spec) in cells.iter().enumerate() {
@@ -723,12 +753,15 @@ fn check_duplicate_nodes(nodes: &[Vec3]) -> Result<()> {
         let q = (p - lo) / tol;
         [q.x.floor() as i64, q.y.floor() as i64, q.z.floor() as i64]
     };
-    let mut grid: HashMap<[i64; 3], Vec<usize>> = HashMap::with_capacity(nodes.len());
+    let mut grid: FastMap<[i64; 3], Vec<usize>> = FastMap::default();
+    grid.reserve(nodes.len());
+    let flat_z = hi.z == lo.z;
     for (i, p) in nodes.iter().enumerate() {
         let k = key(p);
+        let zr = if flat_z { 0..=0 } else { -1..=1 };
         for dx in -1..=1 {
             for dy in -1..=1 {
-                for dz in -1..=1 {
+                for dz in zr.clone() {
                     if let Some(list) = grid.get(&[k[0] + dx, k[1] + dy, k[2] + dz]) {
                         for &j in list {
                             if (nodes[j] - p).norm() <= tol {
