@@ -14,6 +14,11 @@ fn tmpdir(name: &str) -> PathBuf {
     d
 }
 
+/// `seepage run SCENE --out DIR`.
+fn run_scene(scene: &Path, out: &Path) -> std::process::Output {
+    bin().arg("run").arg(scene).arg("--out").arg(out).output().unwrap()
+}
+
 fn repo(p: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join(p)
 }
@@ -51,13 +56,7 @@ fn default_scene_runs_and_writes_outputs() {
 fn example_scenes_run() {
     for scene in ["scenes/layers_gmsh.toml", "scenes/lshape_tri.toml"] {
         let dir = tmpdir("examples");
-        let out = bin()
-            .arg("run")
-            .arg(repo(scene))
-            .arg("--out")
-            .arg(&dir)
-            .output()
-            .unwrap();
+        let out = run_scene(&repo(scene), &dir);
         assert!(
             out.status.success(),
             "{scene}: {}",
@@ -130,13 +129,7 @@ fn run_scene_text(name: &str, text: &str) -> String {
     let dir = tmpdir(name);
     let f = dir.join("scene.toml");
     std::fs::write(&f, text).unwrap();
-    let out = bin()
-        .arg("run")
-        .arg(&f)
-        .arg("--out")
-        .arg(&dir)
-        .output()
-        .unwrap();
+    let out = run_scene(&f, &dir);
     std::fs::remove_dir_all(&dir).ok();
     assert!(!out.status.success(), "bad scene {name} was accepted");
     String::from_utf8_lossy(&out.stderr).to_string()
@@ -191,26 +184,14 @@ fn permeability_from_csv_names_bad_lines() {
         ),
     )
     .unwrap();
-    let out = bin()
-        .arg("run")
-        .arg(&scene)
-        .arg("--out")
-        .arg(&dir)
-        .output()
-        .unwrap();
+    let out = run_scene(&scene, &dir);
     assert!(
         out.status.success(),
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
     std::fs::write(&csv, text.replace("5,6,1.0,0.1", "5,-6,1.0,0.1")).unwrap();
-    let out = bin()
-        .arg("run")
-        .arg(&scene)
-        .arg("--out")
-        .arg(&dir)
-        .output()
-        .unwrap();
+    let out = run_scene(&scene, &dir);
     let e = String::from_utf8_lossy(&out.stderr);
     assert!(
         e.contains("cell 5") && e.contains("k.csv:7") && e.contains("eigenvalues"),
