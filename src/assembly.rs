@@ -24,6 +24,26 @@ pub struct SaddlePointSystem {
     pub warnings: LocalWarnings,
 }
 
+/// The prescribed outward flux of every boundary face without a pressure
+/// condition (no condition means no flow: in the mixed form a flux condition is
+/// essential and must be imposed explicitly, else the face would silently get
+/// p = 0); `None` elsewhere.
+pub fn known_fluxes(problem: &Problem) -> Result<Vec<Option<f64>>> {
+    let mesh = problem.mesh;
+    (0..mesh.n_faces())
+        .map(
+            |f| match (problem.face_condition[f], mesh.is_boundary_face(f)) {
+                (Some(FaceCondition::OutwardFlux(g)), true) => Ok(Some(g)),
+                (Some(FaceCondition::OutwardFlux(_)), false) => Err(Error::problem(format!(
+                    "flux condition on interior face {f}"
+                ))),
+                (None, true) => Ok(Some(0.0)),
+                _ => Ok(None),
+            },
+        )
+        .collect()
+}
+
 /// Assembles the mixed system for `problem` with `method`.
 pub fn assemble(problem: &Problem, method: Method) -> Result<SaddlePointSystem> {
     let mesh = problem.mesh;
@@ -37,19 +57,7 @@ pub fn assemble(problem: &Problem, method: Method) -> Result<SaddlePointSystem> 
             "no pressure boundary condition: the pressure would be determined only up to a constant",
         ));
     }
-    let known_flux: Vec<Option<f64>> = (0..nf)
-        .map(|f| match problem.face_condition[f] {
-            Some(FaceCondition::OutwardFlux(g)) => {
-                let s = if mesh.is_boundary_face(f) { 1.0 } else { 0.0 };
-                Some(s * g)
-            }
-            // No condition on a boundary face means no flow; in the mixed form a
-            // flux condition is essential, so it must be imposed explicitly
-            // (left free, the face would silently get p = 0).
-            None if mesh.is_boundary_face(f) => Some(0.0),
-            _ => None,
-        })
-        .collect();
+    let known_flux = known_fluxes(problem)?;
     let rho_g = Vec3::from(problem.fluid.gravity) * problem.fluid.density;
     let mu = problem.fluid.viscosity;
     let mut warnings = LocalWarnings::default();
@@ -142,13 +150,7 @@ pub fn residual_norms(
     use rayon::prelude::*;
     let mesh = problem.mesh;
     let (nf, nc) = (mesh.n_faces(), mesh.n_cells());
-    let known: Vec<Option<f64>> = (0..nf)
-        .map(|f| match problem.face_condition[f] {
-            Some(FaceCondition::OutwardFlux(g)) if mesh.is_boundary_face(f) => Some(g),
-            None if mesh.is_boundary_face(f) => Some(0.0),
-            _ => None,
-        })
-        .collect();
+    let known = known_fluxes(problem)?;
     let rho_g = Vec3::from(problem.fluid.gravity) * problem.fluid.density;
     let mu = problem.fluid.viscosity;
     let mut ax = vec![0.0; nf + nc];

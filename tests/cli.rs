@@ -16,7 +16,13 @@ fn tmpdir(name: &str) -> PathBuf {
 
 /// `seepage run SCENE --out DIR`.
 fn run_scene(scene: &Path, out: &Path) -> std::process::Output {
-    bin().arg("run").arg(scene).arg("--out").arg(out).output().unwrap()
+    bin()
+        .arg("run")
+        .arg(scene)
+        .arg("--out")
+        .arg(out)
+        .output()
+        .unwrap()
 }
 
 fn repo(p: &str) -> PathBuf {
