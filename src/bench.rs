@@ -73,12 +73,7 @@ pub fn darcy_case(
 ) -> Result<DarcyBench> {
     let mut case = Case::from_name(case_name)?;
     if let Some(c) = contrast {
-        if !(c >= 1.0 && c.is_finite()) {
-            return Err(crate::Error::problem(format!(
-                "contrast must be a finite number >= 1, got {c}"
-            )));
-        }
-        case = case.with_contrast(c);
+        case = case.with_contrast(c)?;
     }
     let t0 = Instant::now();
     let mesh = match mesh_file {

@@ -98,14 +98,23 @@ impl Case {
             jump
         }
     }
-    /// The case with its contrast (anisotropy ratio or coefficient jump) set;
-    /// cases without one are returned unchanged.
-    pub fn with_contrast(self, c: f64) -> Case {
+    /// The case with its contrast (anisotropy ratio or coefficient jump) set,
+    /// 1 <= c <= 1e12 (beyond, 1/c is below what a double-precision SPD check
+    /// can tell from zero); cases without a contrast are an error.
+    pub fn with_contrast(self, c: f64) -> Result<Case> {
+        if !(1.0..=1e12).contains(&c) {
+            return Err(Error::problem(format!(
+                "contrast must lie in [1, 1e12], got {c}"
+            )));
+        }
         match self {
-            Case::AnisoRot { .. } => Case::AnisoRot { ratio: c },
-            Case::AnisoRot3d { .. } => Case::AnisoRot3d { ratio: c },
-            Case::Layered { .. } => Case::Layered { jump: c },
-            other => other,
+            Case::AnisoRot { .. } => Ok(Case::AnisoRot { ratio: c }),
+            Case::AnisoRot3d { .. } => Ok(Case::AnisoRot3d { ratio: c }),
+            Case::Layered { .. } => Ok(Case::Layered { jump: c }),
+            other => Err(Error::problem(format!(
+                "case {} has no contrast to set",
+                other.name()
+            ))),
         }
     }
     /// Exact pressure.

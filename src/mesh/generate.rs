@@ -243,8 +243,26 @@ pub fn unstructured_polygon(polygon: &[[f64; 2]], max_area: f64) -> Result<Mesh>
     let pts: Vec<Point2<f64>> = polygon.iter().map(|p| Point2::new(p[0], p[1])).collect();
     let m = pts.len();
     let edges: Vec<[usize; 2]> = (0..m).map(|i| [i, (i + 1) % m]).collect();
-    let mut cdt = ConstrainedDelaunayTriangulation::<Point2<f64>>::bulk_load_cdt(pts, edges)
+    if let Some(i) = polygon
+        .iter()
+        .position(|p| !(p[0].is_finite() && p[1].is_finite()))
+    {
+        return Err(Error::mesh(format!("polygon vertex {i} is not finite")));
+    }
+    let mut conflict = None;
+    let mut cdt =
+        ConstrainedDelaunayTriangulation::<Point2<f64>>::try_bulk_load_cdt(pts, edges, |e| {
+            conflict.get_or_insert(e);
+        })
         .map_err(|e| Error::mesh(format!("polygon triangulation failed: {e:?}")))?;
+    if let Some([a, b]) = conflict {
+        return Err(Error::mesh(format!(
+            "polygon side {a}-{b} crosses another side (the polygon must be simple)"
+        )));
+    }
+    if cdt.num_vertices() != m {
+        return Err(Error::mesh("polygon has duplicate vertices"));
+    }
     let result = cdt.refine(
         RefinementParameters::<f64>::new()
             .with_max_allowed_area(max_area)
@@ -390,6 +408,15 @@ mod tests {
                 .sum();
             assert_eq!(tagged, m.boundary_faces().count());
         }
+    }
+
+    #[test]
+    fn bad_polygons_are_errors_not_panics() {
+        let bowtie = [[0.0, 0.0], [1.0, 1.0], [1.0, 0.0], [0.0, 1.0]];
+        let e = unstructured_polygon(&bowtie, 0.01).unwrap_err().to_string();
+        assert!(e.contains("crosses"), "{e}");
+        let dup = [[0.0, 0.0], [1.0, 0.0], [1.0, 0.0], [0.0, 1.0]];
+        assert!(unstructured_polygon(&dup, 0.01).is_err());
     }
 
     #[test]
