@@ -122,6 +122,9 @@ pub struct BoundarySpec {
     pub pressure: Option<f64>,
     /// Outward flux density [m/s] (negative: inflow).
     pub flux: Option<f64>,
+    /// Hydraulic head h [m]: p(x) = rho (|g| h + g . x), i.e. rho |g| (h - z)
+    /// for gravity along -z [E1]. Needs fluid.density and fluid.gravity.
+    pub head: Option<f64>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -464,10 +467,28 @@ impl LoadedScene {
                     ),
                 );
             }
-            let r = match (b.pressure, b.flux) {
-                (Some(p), None) => pb.set_pressure(b.tag.get_ref(), |_| p),
-                (None, Some(q)) => pb.set_flux(b.tag.get_ref(), q),
-                _ => return self.err(b.tag.span(), &key, "give exactly one of pressure, flux"),
+            let rho = pb.fluid.density;
+            let g = crate::tensor::Vec3::from(pb.fluid.gravity);
+            let r = match (b.pressure, b.flux, b.head) {
+                (Some(p), None, None) => pb.set_pressure(b.tag.get_ref(), |_| p),
+                (None, Some(q), None) => pb.set_flux(b.tag.get_ref(), q),
+                (None, None, Some(h)) => {
+                    if !(rho > 0.0 && g.norm() > 0.0) {
+                        return self.err(
+                            b.tag.span(),
+                            &key,
+                            "a head needs fluid.density > 0 and fluid.gravity",
+                        );
+                    }
+                    pb.set_pressure(b.tag.get_ref(), |x| rho * (g.norm() * h + g.dot(x)))
+                }
+                _ => {
+                    return self.err(
+                        b.tag.span(),
+                        &key,
+                        "give exactly one of pressure, flux, head",
+                    )
+                }
             };
             r.or_else(|e| self.err(b.tag.span(), &key, e))?;
         }

@@ -205,3 +205,35 @@ fn permeability_from_csv_names_bad_lines() {
     );
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn hydraulic_heads_give_hydrostatics_and_darcy_flow() {
+    let dir = tmpdir("head");
+    let scene = |h_left: f64| {
+        format!(
+            "[mesh]\ngenerator = \"box\"\ncells = [6, 4, 4]\nupper = [3.0, 1.0, 2.0]\n\n[fluid]\nviscosity = 1e-3\ndensity = 1000.0\ngravity = [0.0, 0.0, -9.81]\n\n[permeability.default]\nisotropic = 1e-12\n\n[[boundary]]\ntag = \"xmin\"\nhead = {h_left}\n\n[[boundary]]\ntag = \"xmax\"\nhead = 5.0\n\n[output]\nname = \"head\"\n"
+        )
+    };
+    let run = |h_left: f64| -> Value {
+        let f = dir.join("scene.toml");
+        std::fs::write(&f, scene(h_left)).unwrap();
+        let out = run_scene(&f, &dir);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        serde_json::from_str(&std::fs::read_to_string(dir.join("head.json")).unwrap()).unwrap()
+    };
+    // Equal heads: hydrostatic, no flow anywhere (to round-off of the 1e4 Pa scale).
+    let still = run(5.0);
+    let q = still["boundary_outflow"]["xmax"].as_f64().unwrap();
+    let scale = 1e-12 / 1e-3 * 1000.0 * 9.81 * 2.0; // K/mu rho g times the face area
+    assert!(q.abs() < 1e-10 * scale, "hydrostatic outflow {q:e}");
+    // A head drop of 1 m over 3 m: Darcy's law Q = K/mu rho g (dh/L) A.
+    let flowing = run(6.0);
+    let q = flowing["boundary_outflow"]["xmax"].as_f64().unwrap();
+    let expect = 1e-12 / 1e-3 * 1000.0 * 9.81 * (1.0 / 3.0) * 2.0;
+    assert!((q - expect).abs() < 1e-10 * expect, "{q:e} vs {expect:e}");
+    std::fs::remove_dir_all(&dir).ok();
+}
