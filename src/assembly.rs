@@ -12,7 +12,6 @@
 use crate::discretization::{local_mass, LocalWarnings, Method};
 use crate::error::{Error, Result};
 use crate::problem::{FaceCondition, Problem};
-use crate::tensor::Vec3;
 use faer::sparse::{SparseColMat, Triplet};
 
 /// The assembled system; unknowns are [q_0..q_{nf-1}, p_0..p_{nc-1}].
@@ -48,17 +47,8 @@ pub fn known_fluxes(problem: &Problem) -> Result<Vec<Option<f64>>> {
 pub fn assemble(problem: &Problem, method: Method) -> Result<SaddlePointSystem> {
     let mesh = problem.mesh;
     let (nf, nc) = (mesh.n_faces(), mesh.n_cells());
-    if !problem
-        .face_condition
-        .iter()
-        .any(|c| matches!(c, Some(FaceCondition::Pressure(_))))
-    {
-        return Err(Error::problem(
-            "no pressure boundary condition: the pressure would be determined only up to a constant",
-        ));
-    }
+    problem.require_pressure_condition()?;
     let known_flux = known_fluxes(problem)?;
-    let rho_g = Vec3::from(problem.fluid.gravity) * problem.fluid.density;
     let mu = problem.fluid.viscosity;
     let mut warnings = LocalWarnings::default();
     let mut rhs = vec![0.0; nf + nc];
@@ -67,7 +57,6 @@ pub fn assemble(problem: &Problem, method: Method) -> Result<SaddlePointSystem> 
     for c in 0..nc {
         let faces = mesh.cell_faces(c);
         let m = local_mass(mesh, c, &problem.permeability[c], mu, method, &mut warnings)?;
-        let xc = mesh.cell_centroid(c);
         for (i, &(f, sf)) in faces.iter().enumerate() {
             if known_flux[f].is_some() {
                 continue;
@@ -79,9 +68,7 @@ pub fn assemble(problem: &Problem, method: Method) -> Result<SaddlePointSystem> 
                     None => trip.push(Triplet::new(f, g, v)),
                 }
             }
-            if rho_g != Vec3::zeros() {
-                rhs[f] += sf * rho_g.dot(&(mesh.face_centroid(f) - xc));
-            }
+            rhs[f] += sf * problem.gravity_load(c, f);
             trip.push(Triplet::new(f, nf + c, -sf));
             trip.push(Triplet::new(nf + c, f, -sf));
         }
@@ -151,7 +138,6 @@ pub fn residual_norms(
     let mesh = problem.mesh;
     let (nf, nc) = (mesh.n_faces(), mesh.n_cells());
     let known = known_fluxes(problem)?;
-    let rho_g = Vec3::from(problem.fluid.gravity) * problem.fluid.density;
     let mu = problem.fluid.viscosity;
     let mut ax = vec![0.0; nf + nc];
     let mut b = vec![0.0; nf + nc];
@@ -165,14 +151,13 @@ pub fn residual_norms(
                 let mut w = LocalWarnings::default();
                 let m = local_mass(mesh, c, &problem.permeability[c], mu, method, &mut w)?;
                 let faces = mesh.cell_faces(c);
-                let xc = mesh.cell_centroid(c);
                 let mut out = Vec::with_capacity(faces.len());
                 for (i, &(f, sf)) in faces.iter().enumerate() {
                     if known[f].is_some() {
                         continue;
                     }
                     let mut a = -sf * pressure[c];
-                    let mut bb = sf * rho_g.dot(&(mesh.face_centroid(f) - xc));
+                    let mut bb = sf * problem.gravity_load(c, f);
                     for (j, &(g, sg)) in faces.iter().enumerate() {
                         let v = sf * sg * m[(i, j)];
                         match known[g] {

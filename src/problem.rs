@@ -95,6 +95,29 @@ impl<'m> Problem<'m> {
         })
     }
 
+    /// The gravity term of face `f` seen from cell `c` (local outward basis),
+    /// rho g . (x_f - x_c) [E2]: exact for hydrostatic states on every method.
+    pub fn gravity_load(&self, c: usize, f: usize) -> f64 {
+        let rho_g = Vec3::from(self.fluid.gravity) * self.fluid.density;
+        rho_g.dot(&(self.mesh.face_centroid(f) - self.mesh.cell_centroid(c)))
+    }
+
+    /// Fails unless some face carries a pressure: otherwise the pressure is
+    /// determined only up to a constant.
+    pub fn require_pressure_condition(&self) -> Result<()> {
+        if self
+            .face_condition
+            .iter()
+            .any(|c| matches!(c, Some(FaceCondition::Pressure(_))))
+        {
+            Ok(())
+        } else {
+            Err(Error::problem(
+                "no pressure boundary condition: the pressure would be determined only up to a constant",
+            ))
+        }
+    }
+
     fn tagged_boundary(&self, tag: &str) -> Result<Vec<usize>> {
         let faces = self.mesh.faces_with_tag(tag);
         if faces.is_empty() {

@@ -694,12 +694,17 @@ impl Mesh {
         Ok(m)
     }
 
-    /// Largest ratio of cell diameter to the d-th root of the volume over all cells
-    /// (1-10 for good cells; slivers reach 1e3 and more).
+    /// Cell diameter over the d-th root of the volume (1-10 for good cells;
+    /// slivers reach 1e3 and more).
+    pub fn cell_aspect_ratio(&self, c: usize) -> f64 {
+        self.cell_diameter(c) / self.cell_volume[c].powf(1.0 / self.dim as f64)
+    }
+
+    /// The cell with the largest aspect ratio, and that ratio.
     pub fn max_aspect_ratio(&self) -> (usize, f64) {
         let mut worst = (0, 0.0);
         for c in 0..self.n_cells() {
-            let r = self.cell_diameter(c) / self.cell_volume[c].powf(1.0 / self.dim as f64);
+            let r = self.cell_aspect_ratio(c);
             if r > worst.1 {
                 worst = (c, r);
             }

@@ -20,7 +20,6 @@ use super::amg::{pcg, Amg, AmgParams, Csr, Preconditioner};
 use crate::discretization::{local_mass, LocalWarnings, Method, CONDITION_REFUSE, CONDITION_WARN};
 use crate::error::{Error, Result};
 use crate::problem::{FaceCondition, Problem};
-use crate::tensor::Vec3;
 use faer::prelude::*;
 use faer::sparse::linalg::solvers::{Llt, SymbolicLlt};
 use faer::sparse::{Argsort, Pair, SparseColMat, SymbolicSparseColMat};
@@ -74,7 +73,9 @@ pub struct HybridSolver {
     argsort: Argsort<usize>,
     /// For each pattern entry (in triplet order), the cell and local (i, j).
     entries: Vec<(u32, u8, u8)>,
-    matrix: SparseColMat<usize, f64>,
+    /// Stored nonzeros of the face matrix (the matrix itself lives in the
+    /// factorization or, for AMG-CG, as the CG operator).
+    nonzeros: usize,
     face: FaceSolver,
     warnings: LocalWarnings,
 }
@@ -235,7 +236,7 @@ fn local_matrices(problem: &Problem, method: Method) -> Result<(Vec<Local>, Loca
                 return Err(Error::Solver(format!(
                     "cell {c} is too degenerate to solve accurately: local mass matrix condition {cond:.1e} \
                      (aspect ratio {:.1e}); fix or refine the mesh there",
-                    mesh.cell_diameter(c) / mesh.cell_volume(c).powf(1.0 / mesh.dim() as f64)
+                    mesh.cell_aspect_ratio(c)
                 )));
             }
             Ok((
@@ -280,11 +281,7 @@ impl HybridSolver {
                 n += 1;
             }
         }
-        if n == nf {
-            return Err(Error::problem(
-                "no pressure boundary condition: the pressure would be determined only up to a constant",
-            ));
-        }
+        problem.require_pressure_condition()?;
         let mut pairs = Vec::with_capacity(mesh.n_cells() * 36);
         let mut entries = Vec::with_capacity(mesh.n_cells() * 36);
         for c in 0..mesh.n_cells() {
@@ -306,6 +303,7 @@ impl HybridSolver {
         let (cells, warnings) = local_matrices(problem, method)?;
         let matrix = Self::fill(&cells, &entries, &symbolic, &argsort)?;
         let face = FaceSolver::build(kind, &matrix, None)?;
+        let nonzeros = matrix.as_ref().val().len();
         Ok(HybridSolver {
             method,
             index,
@@ -314,7 +312,7 @@ impl HybridSolver {
             symbolic,
             argsort,
             entries,
-            matrix,
+            nonzeros,
             face,
             warnings,
         })
@@ -344,7 +342,6 @@ impl HybridSolver {
     pub fn update(&mut self, problem: &Problem) -> Result<()> {
         let matrix = self.refill(problem)?;
         self.face = FaceSolver::build(self.face.kind(), &matrix, Some(&self.face))?;
-        self.matrix = matrix;
         Ok(())
     }
 
@@ -358,7 +355,6 @@ impl HybridSolver {
             FaceSolver::Cholesky { stale, .. } => *stale = Some(Csr::from_symmetric_csc(&matrix)),
             FaceSolver::AmgCg { csr, .. } => *csr = Csr::from_symmetric_csc(&matrix),
         }
-        self.matrix = matrix;
         Ok(())
     }
 
@@ -381,7 +377,7 @@ impl HybridSolver {
 
     /// Unknowns and stored nonzeros of the face system.
     pub fn size(&self) -> (usize, usize) {
-        (self.n, self.matrix.as_ref().val().len())
+        (self.n, self.nonzeros)
     }
 
     fn lambda_of(&self, problem: &Problem, c: usize, lambda: &[f64]) -> DVector<f64> {
@@ -544,16 +540,12 @@ impl HybridSolver {
     ) -> Result<HybridOutput> {
         let h = self;
         let mesh = problem.mesh;
-        let rho_g = Vec3::from(problem.fluid.gravity) * problem.fluid.density;
         let g_local: Vec<DVector<f64>> = (0..mesh.n_cells())
             .map(|c| {
-                let xc = mesh.cell_centroid(c);
                 let faces = mesh.cell_faces(c);
                 DVector::from_iterator(
                     faces.len(),
-                    faces
-                        .iter()
-                        .map(|&(f, _)| rho_g.dot(&(mesh.face_centroid(f) - xc))),
+                    faces.iter().map(|&(f, _)| problem.gravity_load(c, f)),
                 )
             })
             .collect();
@@ -635,7 +627,7 @@ impl HybridSolver {
             refinement_steps: steps,
             cg_iterations: iterations,
             unknowns: h.n,
-            nonzeros: h.matrix.as_ref().val().len(),
+            nonzeros: h.nonzeros,
             warnings: h.warnings.clone(),
             t_assemble_s: 0.0,
         })
