@@ -416,6 +416,11 @@ impl Amg {
         v
     }
 
+    /// The matrix the hierarchy was built for.
+    pub fn fine_matrix(&self) -> &Csr {
+        self.levels.first().map(|l| &l.a).unwrap_or(&self.coarse_a)
+    }
+
     pub fn n_levels(&self) -> usize {
         self.levels.len() + 1
     }

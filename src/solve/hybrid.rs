@@ -113,7 +113,9 @@ enum FaceSolver {
         stale: Option<Csr>,
     },
     AmgCg {
-        csr: Csr,
+        /// The CG operator when it differs from the hierarchy's finest matrix
+        /// (after `update_reusing_preconditioner`); `None`: that matrix itself.
+        operator: Option<Csr>,
         amg: Box<Amg>,
         rtol: f64,
         max_iter: usize,
@@ -147,10 +149,12 @@ impl FaceSolver {
                 })
             }
             FaceSolverKind::AmgCg { rtol, max_iter } => {
-                let csr = Csr::from_symmetric_csc(matrix);
-                let amg = Box::new(Amg::new(csr.clone(), &AmgParams::default())?);
+                let amg = Box::new(Amg::new(
+                    Csr::from_symmetric_csc(matrix),
+                    &AmgParams::default(),
+                )?);
                 Ok(FaceSolver::AmgCg {
-                    csr,
+                    operator: None,
                     amg,
                     rtol,
                     max_iter,
@@ -180,7 +184,7 @@ impl FaceSolver {
                 Ok((x, info.iterations))
             }
             FaceSolver::AmgCg {
-                csr,
+                operator,
                 amg,
                 rtol,
                 max_iter,
@@ -190,7 +194,8 @@ impl FaceSolver {
                 } else {
                     *rtol
                 };
-                let (x, info) = pcg(csr, b, amg.as_ref(), tol, *max_iter)?;
+                let a = operator.as_ref().unwrap_or_else(|| amg.fine_matrix());
+                let (x, info) = pcg(a, b, amg.as_ref(), tol, *max_iter)?;
                 Ok((x, info.iterations))
             }
         }
@@ -353,7 +358,9 @@ impl HybridSolver {
         let matrix = self.refill(problem)?;
         match &mut self.face {
             FaceSolver::Cholesky { stale, .. } => *stale = Some(Csr::from_symmetric_csc(&matrix)),
-            FaceSolver::AmgCg { csr, .. } => *csr = Csr::from_symmetric_csc(&matrix),
+            FaceSolver::AmgCg { operator, .. } => {
+                *operator = Some(Csr::from_symmetric_csc(&matrix))
+            }
         }
         Ok(())
     }
