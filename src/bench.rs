@@ -41,14 +41,13 @@ pub fn mesh_size(mesh: &Mesh) -> f64 {
         .fold(0.0, f64::max)
 }
 
-/// Solves `case` on the mesh and returns errors and timings.
+/// Solves `case` on the mesh and returns the errors and the solve info (with timings).
 pub fn run_on_mesh(
     case: Case,
     mesh: &Mesh,
     method: Method,
     params: &SolverParams,
-) -> Result<(Errors, SolveInfo, f64)> {
-    let t = Instant::now();
+) -> Result<(Errors, SolveInfo)> {
     let pb = case.problem(mesh)?;
     let sol = solve(&pb, method, params)?;
     let e = errors(
@@ -58,7 +57,7 @@ pub fn run_on_mesh(
         |x| case.pressure(x),
         |x| case.velocity(x),
     );
-    Ok((e, sol.info, t.elapsed().as_secs_f64()))
+    Ok((e, sol.info))
 }
 
 /// Runs `case` on the named mesh family at resolution `n`, or on a Gmsh file.
@@ -81,7 +80,7 @@ pub fn darcy_case(
         None => generate::named(mesh_kind, case.dim(), n)?,
     };
     let t_mesh_s = t0.elapsed().as_secs_f64();
-    let (e, info, _) = run_on_mesh(case, &mesh, method, params)?;
+    let (e, info) = run_on_mesh(case, &mesh, method, params)?;
     Ok(DarcyBench {
         case: case.name().into(),
         contrast,
