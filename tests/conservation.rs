@@ -36,16 +36,7 @@ fn wild_field(mesh: &Mesh) -> Vec<Permeability> {
 }
 
 fn check(mesh: &Mesh, method: Method) {
-    let g = if mesh.dim() == 2 {
-        [0.0, -9.81, 0.0]
-    } else {
-        [0.0, 0.0, -9.81]
-    };
-    let fluid = Fluid {
-        viscosity: 1e-3,
-        density: 1000.0,
-        gravity: g,
-    };
+    let fluid = common::water(mesh.dim());
     let mut pb = Problem::new(mesh, wild_field(mesh), fluid).unwrap();
     pb.set_pressure("xmin", |x| 1e4 * (1.0 + x.y)).unwrap();
     pb.set_pressure("xmax", |_| 0.0).unwrap();

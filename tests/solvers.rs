@@ -22,16 +22,7 @@ fn compare(mesh: &Mesh, method: Method) {
             }
         })
         .collect();
-    let g = if mesh.dim() == 2 {
-        [0.0, -9.81, 0.0]
-    } else {
-        [0.0, 0.0, -9.81]
-    };
-    let fluid = Fluid {
-        viscosity: 1e-3,
-        density: 1000.0,
-        gravity: g,
-    };
+    let fluid = common::water(mesh.dim());
     let mut pb = Problem::new(mesh, k, fluid).unwrap();
     pb.set_pressure("xmin", |x| 2e4 + 1e3 * x.y).unwrap();
     pb.set_pressure("xmax", |_| 0.0).unwrap();

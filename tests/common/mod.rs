@@ -137,3 +137,17 @@ pub fn polyhedron_mesh(n: usize) -> Mesh {
         .collect();
     Mesh::new(3, nodes, cells).unwrap()
 }
+
+/// Water (mu = 1e-3 Pa s, rho = 1000 kg/m^3) with gravity along -y (2D) or -z (3D).
+pub fn water(dim: usize) -> seepage::problem::Fluid {
+    let gravity = if dim == 2 {
+        [0.0, -9.81, 0.0]
+    } else {
+        [0.0, 0.0, -9.81]
+    };
+    seepage::problem::Fluid {
+        viscosity: 1e-3,
+        density: 1000.0,
+        gravity,
+    }
+}
