@@ -106,3 +106,72 @@ pub fn darcy_case(
         info,
     })
 }
+
+/// CPU time of this process (all threads), seconds: what the Delaunay and DEM
+/// targets are stated in, as opposed to wall time on a shared machine.
+pub fn process_cpu_seconds() -> f64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime writes one timespec through a valid pointer.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_PROCESS_CPUTIME_ID, &mut ts) };
+    if rc != 0 {
+        return f64::NAN;
+    }
+    ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9
+}
+
+/// Result of `seepage bench delaunay`.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct DelaunayBench {
+    pub points: usize,
+    pub lattice: bool,
+    pub tetrahedra: usize,
+    /// Tetrahedra of exactly zero volume.
+    pub flat: usize,
+    pub t_cpu_s: f64,
+    pub t_wall_s: f64,
+}
+
+/// Points for the Delaunay benchmark: `n` uniform random points in the unit
+/// cube (fixed seed), or the simple cubic lattice with round(n^(1/3)) points a side.
+pub fn delaunay_points(n: usize, lattice: bool) -> Vec<[f64; 3]> {
+    if lattice {
+        let m = (n as f64).cbrt().round() as usize;
+        let mut p = Vec::with_capacity(m * m * m);
+        for k in 0..m {
+            for j in 0..m {
+                for i in 0..m {
+                    p.push([i as f64, j as f64, k as f64]);
+                }
+            }
+        }
+        p
+    } else {
+        let mut s: u64 = 0x853c_49e6_748f_ea9b;
+        let mut u = move || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        (0..n).map(|_| [u(), u(), u()]).collect()
+    }
+}
+
+/// Times `delaunay::tetrahedralize` on `delaunay_points(n, lattice)`.
+pub fn delaunay_bench(n: usize, lattice: bool) -> Result<DelaunayBench> {
+    let pts = delaunay_points(n, lattice);
+    let (c0, w0) = (process_cpu_seconds(), Instant::now());
+    let t = crate::delaunay::tetrahedralize(&pts)?;
+    let (t_cpu_s, t_wall_s) = (process_cpu_seconds() - c0, w0.elapsed().as_secs_f64());
+    Ok(DelaunayBench {
+        points: pts.len(),
+        lattice,
+        tetrahedra: t.tets.len(),
+        flat: t.flat,
+        t_cpu_s,
+        t_wall_s,
+    })
+}

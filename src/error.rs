@@ -28,6 +28,9 @@ pub enum Error {
     /// A scene file is invalid; names the key and, where known, the line.
     #[error("scene {file}: {message}")]
     Scene { file: String, message: String },
+    /// Particle or pore-network input is invalid; names the particle, point or pore.
+    #[error("pore network: {0}")]
+    Pnm(String),
     /// A requested feature is not implemented yet.
     #[error("not implemented: {0}")]
     NotImplemented(String),

@@ -14,6 +14,7 @@
 pub mod assembly;
 pub mod bench;
 pub mod cases;
+pub mod delaunay;
 pub mod discretization;
 pub mod error;
 pub mod mesh;

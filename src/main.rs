@@ -65,6 +65,23 @@ enum Bench {
         #[arg(long)]
         json: bool,
     },
+    /// Time the 3D Delaunay tetrahedralization of random or lattice points.
+    Delaunay {
+        #[arg(long)]
+        points: usize,
+        /// A simple cubic lattice of round(points^(1/3)) points a side instead.
+        #[arg(long)]
+        lattice: bool,
+        /// Print one JSON object (the only output format).
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+fn print_json(v: &impl serde::Serialize) -> seepage::Result<()> {
+    let s = serde_json::to_string(v).map_err(|e| seepage::Error::problem(e.to_string()))?;
+    println!("{s}");
+    Ok(())
 }
 
 fn main() -> ExitCode {
@@ -130,6 +147,11 @@ fn main() -> ExitCode {
             }
             Ok(())
         }
+        Command::Bench {
+            which: Bench::Delaunay {
+                points, lattice, ..
+            },
+        } => print_json(&seepage::bench::delaunay_bench(points, lattice)?),
         Command::DefaultScene => {
             print!("{DEFAULT_SCENE}");
             Ok(())
