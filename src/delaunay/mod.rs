@@ -15,6 +15,7 @@
 //! zero-volume tetrahedron that is Delaunay for the unperturbed points, and it
 //! does not depend on the order of the input.
 
+mod exact;
 mod hilbert;
 
 pub use hilbert::brio_order;
@@ -191,6 +192,7 @@ struct Builder<'a> {
     boundary: Vec<(u32, u8, u32)>,
     /// Edge-matching table: (edge key, tetrahedron, face, stamp).
     edge_table: Vec<(u64, u32, u32, u32)>,
+    scratch: exact::Scratch,
 }
 
 impl<'a> Builder<'a> {
@@ -209,6 +211,7 @@ impl<'a> Builder<'a> {
             cavity: Vec::new(),
             boundary: Vec::new(),
             edge_table: Vec::new(),
+            scratch: exact::Scratch::default(),
         }
     }
 
@@ -307,14 +310,18 @@ impl<'a> Builder<'a> {
 
     /// Conflict of the finite tetrahedron `t` with point `q` under the
     /// symbolic perturbation (see the module comment).
-    fn finite_conflict(&self, t: u32, q: u32) -> bool {
+    fn finite_conflict(&mut self, t: u32, q: u32) -> bool {
         let w = self.v[t as usize];
-        let s = insphere(
-            self.pt(w[0]),
-            self.pt(w[1]),
-            self.pt(w[2]),
-            self.pt(w[3]),
-            self.pt(q),
+        let p = self.p;
+        let pt = |i: u32| &p[i as usize];
+        // Our orientation is opposite to Shewchuk's, hence the minus sign.
+        let s = -exact::insphere(
+            &mut self.scratch,
+            pt(w[0]),
+            pt(w[1]),
+            pt(w[2]),
+            pt(w[3]),
+            pt(q),
         );
         if s != 0.0 {
             return s > 0.0;
@@ -324,19 +331,21 @@ impl<'a> Builder<'a> {
         // lexicographic order) whose coefficient is non-zero. For vertex i the
         // coefficient is orient(t with vertex i replaced by q); for q itself it
         // is -orient(t) < 0 (outside).
-        let mut five = [(w[0], 0usize), (w[1], 1), (w[2], 2), (w[3], 3), (q, 4)];
-        five.sort_unstable_by(|a, b| {
-            if lex_less(self.pt(a.0), self.pt(b.0)) {
-                std::cmp::Ordering::Greater
-            } else {
-                std::cmp::Ordering::Less
+        // Visit the five points from lexicographically largest down.
+        let five = [w[0], w[1], w[2], w[3], q];
+        let mut done = [false; 5];
+        for _ in 0..5 {
+            let mut best = usize::MAX;
+            for k in 0..5 {
+                if !done[k] && (best == usize::MAX || lex_less(pt(five[best]), pt(five[k]))) {
+                    best = k;
+                }
             }
-        });
-        for (_, i) in five {
-            if i == 4 {
+            done[best] = true;
+            if best == 4 {
                 return false;
             }
-            let o = self.orient_with(t, i, q);
+            let o = self.orient_with(t, best, q);
             if o != 0.0 {
                 return o > 0.0;
             }
