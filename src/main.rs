@@ -33,6 +33,45 @@ enum Command {
         #[command(subcommand)]
         which: Bench,
     },
+    /// Per-cell permeability tensors from a particle packing (pore-network
+    /// model, Cao et al. section 2). Writes DIR/tensors.csv, DIR/network.vtu
+    /// and DIR/cells.vtu; prints one JSON report with --json.
+    Pnm {
+        /// Particle file: x y z r per line (2D: x y r), whitespace or commas.
+        #[arg(long)]
+        particles: PathBuf,
+        /// Cell grid box X0,Y0,Z0,X1,Y1,Z1 (2D: X0,Y0,X1,Y1).
+        #[arg(long = "box")]
+        bbox: String,
+        /// Cell counts NX,NY,NZ (2D: NX,NY); their number sets the dimension.
+        #[arg(long)]
+        cells: String,
+        #[arg(long, default_value = "seepage-out/pnm")]
+        out: PathBuf,
+        #[arg(long)]
+        json: bool,
+        /// Drop Delaunay simplices with sphericity below this (paper Eq. 1).
+        #[arg(long, default_value_t = 0.1)]
+        sphericity: f64,
+        /// Build the network from particles of at least this radius only.
+        #[arg(long)]
+        network_radius_min: Option<f64>,
+        /// Extra radius-0 network points (wall contacts): D coordinates a line.
+        #[arg(long)]
+        extra_points: Option<PathBuf>,
+        /// overlap (exact sphere-cell volumes) or centroid.
+        #[arg(long, default_value = "overlap")]
+        porosity: String,
+        /// global or cell: the mean radius in Kozeny-Carman.
+        #[arg(long, default_value = "global")]
+        mean_radius: String,
+        /// BACON curvature exponent n for unequal pores.
+        #[arg(long, default_value_t = 1.0)]
+        bacon_n: f64,
+        /// BACON angle beta in degrees.
+        #[arg(long, default_value_t = 45.0)]
+        bacon_beta_deg: f64,
+    },
     /// Print the embedded default scene.
     DefaultScene,
 }
@@ -76,6 +115,72 @@ enum Bench {
         #[arg(long)]
         json: bool,
     },
+}
+
+/// Runs the PNM tensor builder on files and writes its outputs; returns the
+/// report with the peak memory added.
+fn pnm_job<const D: usize>(
+    particles: &std::path::Path,
+    extra: Option<&std::path::Path>,
+    grid: &seepage::pnm::FluidCells,
+    params: &seepage::pnm::PnmParams,
+    out: &std::path::Path,
+) -> seepage::Result<serde_json::Value> {
+    use seepage::pnm::{build, files};
+    let t0 = std::time::Instant::now();
+    let packing = files::read_packing::<D>(particles)?;
+    let extra = match extra {
+        Some(p) => files::read_points::<D>(p)?,
+        None => Vec::new(),
+    };
+    let t_read = t0.elapsed().as_secs_f64();
+    let res = build(&packing, &extra, grid, params)?;
+    std::fs::create_dir_all(out).map_err(|e| seepage::Error::io(out, e))?;
+    seepage::vtu::write_atomic(
+        out.join("tensors.csv"),
+        files::tensors_csv(D, &res.cells).as_bytes(),
+    )?;
+    seepage::vtu::write_network_vtu(out.join("network.vtu"), &res.network)?;
+    let seepage::pnm::FluidCells::Grid { lo, hi, n } = grid else {
+        unreachable!("the CLI builds a grid")
+    };
+    let mesh = seepage::mesh::generate::structured(
+        &n[..D],
+        &lo[..D],
+        &hi[..D],
+        seepage::mesh::generate::Filling::Boxes,
+        seepage::mesh::generate::Distortion::None,
+    )?;
+    let k: Vec<nalgebra::Matrix3<f64>> = res.cells.iter().map(|c| c.k).collect();
+    seepage::vtu::write_vtu(
+        out.join("cells.vtu"),
+        &mesh,
+        &[
+            seepage::vtu::CellField::matrices("permeability", &k),
+            seepage::vtu::CellField::scalar("porosity", res.cells.iter().map(|c| c.phi).collect()),
+            seepage::vtu::CellField::scalar("kbar", res.cells.iter().map(|c| c.kbar).collect()),
+            seepage::vtu::CellField::scalar("pipes", res.cells.iter().map(|c| c.pipes).collect()),
+        ],
+    )?;
+    let mut v =
+        serde_json::to_value(&res.report).map_err(|e| seepage::Error::problem(e.to_string()))?;
+    v["t_read_s"] = t_read.into();
+    v["t_job_s"] = t0.elapsed().as_secs_f64().into();
+    v["peak_rss_mib"] = peak_rss_mib().into();
+    Ok(v)
+}
+
+/// Peak resident memory of this process (Linux), MiB; NaN elsewhere.
+fn peak_rss_mib() -> f64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("VmHWM:"))
+                .and_then(|l| l.split_whitespace().nth(1)?.parse::<f64>().ok())
+        })
+        .map(|kib| kib / 1024.0)
+        .unwrap_or(f64::NAN)
 }
 
 fn print_json(v: &impl serde::Serialize) -> seepage::Result<()> {
@@ -152,6 +257,98 @@ fn main() -> ExitCode {
                 points, lattice, ..
             },
         } => print_json(&seepage::bench::delaunay_bench(points, lattice)?),
+        Command::Pnm {
+            particles,
+            bbox,
+            cells,
+            out,
+            json,
+            sphericity,
+            network_radius_min,
+            extra_points,
+            porosity,
+            mean_radius,
+            bacon_n,
+            bacon_beta_deg,
+        } => {
+            let parse = |s: &str, what: &str| -> seepage::Result<Vec<f64>> {
+                s.split(',')
+                    .map(|v| {
+                        v.trim().parse::<f64>().map_err(|_| {
+                            seepage::Error::problem(format!("--{what}: '{v}' is not a number"))
+                        })
+                    })
+                    .collect()
+            };
+            let b = parse(&bbox, "box")?;
+            let n = parse(&cells, "cells")?;
+            let dim = n.len();
+            if !(dim == 2 || dim == 3) || b.len() != 2 * dim {
+                return Err(seepage::Error::problem(format!(
+                    "--cells needs 2 or 3 counts and --box twice as many bounds (got {} and {})",
+                    n.len(),
+                    b.len()
+                )));
+            }
+            let mut params = seepage::pnm::PnmParams::default();
+            params.network.sphericity_min = sphericity;
+            params.network.bacon.n = bacon_n;
+            params.network.bacon.beta = bacon_beta_deg.to_radians();
+            params.network_radius_min = network_radius_min;
+            params.porosity = match porosity.as_str() {
+                "overlap" => seepage::pnm::PorosityMethod::Overlap,
+                "centroid" => seepage::pnm::PorosityMethod::Centroid,
+                o => {
+                    return Err(seepage::Error::problem(format!(
+                        "--porosity {o}: use overlap or centroid"
+                    )))
+                }
+            };
+            params.mean_radius = match mean_radius.as_str() {
+                "global" => seepage::pnm::MeanRadius::Global,
+                "cell" => seepage::pnm::MeanRadius::Cell,
+                o => {
+                    return Err(seepage::Error::problem(format!(
+                        "--mean-radius {o}: use global or cell"
+                    )))
+                }
+            };
+            let mut lo = [0.0; 3];
+            let mut hi = [0.0; 3];
+            let mut nc = [1usize; 3];
+            for k in 0..dim {
+                lo[k] = b[k];
+                hi[k] = b[dim + k];
+                if !(n[k] >= 1.0 && n[k].fract() == 0.0) {
+                    return Err(seepage::Error::problem(format!(
+                        "--cells: {} is not a positive integer",
+                        n[k]
+                    )));
+                }
+                nc[k] = n[k] as usize;
+            }
+            let grid = seepage::pnm::FluidCells::Grid { lo, hi, n: nc };
+            let report = if dim == 3 {
+                pnm_job::<3>(&particles, extra_points.as_deref(), &grid, &params, &out)?
+            } else {
+                pnm_job::<2>(&particles, extra_points.as_deref(), &grid, &params, &out)?
+            };
+            if json {
+                print_json(&report)
+            } else {
+                println!(
+                    "{} particles -> {} simplices ({} flat removed), {} pores ({} merged), {} pipes A + {} B; {} cells ({} fallback) in {:.3} s",
+                    report["particles"], report["tetrahedra"], report["flat_removed"], report["pores"],
+                    report["merged_c"], report["pipes_a"], report["pipes_b"], report["cells"],
+                    report["cells_fallback"], report["t_total_s"].as_f64().unwrap_or(f64::NAN)
+                );
+                for w in report["warnings"].as_array().into_iter().flatten() {
+                    println!("warning: {}", w.as_str().unwrap_or_default());
+                }
+                println!("wrote {}", out.display());
+                Ok(())
+            }
+        }
         Command::DefaultScene => {
             print!("{DEFAULT_SCENE}");
             Ok(())

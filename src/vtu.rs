@@ -119,6 +119,11 @@ pub fn write_vtu(path: impl AsRef<Path>, mesh: &Mesh, fields: &[CellField]) -> R
             cell: cell_attrs,
         },
     };
+    write_piece(path, piece)
+}
+
+/// Encodes one unstructured piece as zlib-compressed XML and writes it atomically.
+fn write_piece(path: &Path, piece: UnstructuredGridPiece) -> Result<()> {
     let vtk = Vtk {
         version: Version::new_xml(1, 0),
         title: String::from("seepage"),
@@ -157,4 +162,80 @@ pub fn write_atomic(path: impl AsRef<Path>, contents: &[u8]) -> Result<()> {
     let tmp = path.with_extension("tmp");
     std::fs::write(&tmp, contents).map_err(|e| Error::io(&tmp, e))?;
     std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
+}
+
+/// Writes a pore network as VTU: one vertex cell per pore and one line cell
+/// per pipe. Point data `radius` (pore radius); cell data `kind` (0 pore,
+/// 1 pipe A, 2 pipe B), `volume` (pore ball or pipe volume; areas in 2D),
+/// `throat_radius`, and the vector `throat` (pipe throat or centroid; the
+/// pore centre for pores).
+pub fn write_network_vtu<const D: usize>(
+    path: impl AsRef<Path>,
+    net: &crate::pnm::Network<D>,
+) -> Result<()> {
+    use crate::pnm::PipeKind;
+    let np = net.pores.len();
+    let pad = |v: &nalgebra::SVector<f64, D>| {
+        let mut p = [0.0; 3];
+        p[..D].copy_from_slice(v.as_slice());
+        p
+    };
+    let mut connectivity: Vec<u64> = (0..np as u64).collect();
+    let mut offsets: Vec<u64> = (1..=np as u64).collect();
+    let mut types = vec![CellType::Vertex; np];
+    let mut kind = vec![0i64; np];
+    let ball = |r: f64| {
+        if D == 3 {
+            4.0 / 3.0 * std::f64::consts::PI * r.powi(3)
+        } else {
+            std::f64::consts::PI * r * r
+        }
+    };
+    let mut volume: Vec<f64> = net.pores.iter().map(|p| ball(p.radius)).collect();
+    let mut throat_radius: Vec<f64> = net.pores.iter().map(|p| p.radius).collect();
+    let mut throat: Vec<f64> = net.pores.iter().flat_map(|p| pad(&p.center)).collect();
+    for p in &net.pipes {
+        connectivity.extend([p.pores[0] as u64, p.pores[1] as u64]);
+        offsets.push(connectivity.len() as u64);
+        types.push(CellType::Line);
+        kind.push(if p.kind == PipeKind::A { 1 } else { 2 });
+        volume.push(p.geometry.volume);
+        throat_radius.push(p.geometry.throat_radius);
+        throat.extend(pad(&p.point));
+    }
+    let piece = UnstructuredGridPiece {
+        points: IOBuffer::F64(net.pores.iter().flat_map(|p| pad(&p.center)).collect()),
+        cells: Cells {
+            cell_verts: VertexNumbers::XML {
+                connectivity,
+                offsets,
+            },
+            types,
+        },
+        data: Attributes {
+            point: vec![Attribute::scalars("radius", 1)
+                .with_data(IOBuffer::F64(net.pores.iter().map(|p| p.radius).collect()))],
+            cell: vec![
+                Attribute::scalars("kind", 1).with_data(IOBuffer::I64(kind)),
+                Attribute::scalars("volume", 1).with_data(IOBuffer::F64(volume)),
+                Attribute::scalars("throat_radius", 1).with_data(IOBuffer::F64(throat_radius)),
+                Attribute::vectors("throat").with_data(IOBuffer::F64(throat)),
+            ],
+        },
+    };
+    write_piece(path.as_ref(), piece)
+}
+
+impl CellField {
+    /// Row-major 3x3 matrices as a tensor field.
+    pub fn matrices(name: &str, k: &[nalgebra::Matrix3<f64>]) -> Self {
+        CellField {
+            name: name.into(),
+            components: 9,
+            values: k
+                .iter()
+                .flat_map(|m| (0..9).map(move |i| m[(i / 3, i % 3)]))
+                .collect(),
+        }
+    }
 }

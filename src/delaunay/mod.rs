@@ -17,6 +17,7 @@
 
 mod exact;
 mod hilbert;
+pub mod planar;
 
 pub use hilbert::brio_order;
 

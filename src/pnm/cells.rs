@@ -1,0 +1,386 @@
+//! From the network to one permeability tensor per fluid cell (Cao et al.
+//! 2024, sections 2.3-2.4 and Eq. 25): pipes assigned to cells by their
+//! throat or centroid (the particle centroid method), cell porosity,
+//! Kozeny-Carman mean permeability [N7] and the pipe-weighted tensor [N9].
+
+use super::network::Pipe;
+use super::overlap::{ball_box, disk_rectangle};
+use crate::error::{Error, Result};
+use crate::mesh::Mesh;
+use crate::tensor::Vec3;
+use nalgebra::{Matrix3, SVector};
+use rayon::prelude::*;
+
+/// The fluid cells.
+#[derive(Debug, Clone, Copy)]
+pub enum FluidCells<'a> {
+    /// Axis-aligned Cartesian grid (first D entries used), cells numbered
+    /// x fastest. Exact overlap porosity; a point on a cell face (to a
+    /// relative 1e-9 of the cell size) is shared equally by the cells that
+    /// meet there, so that symmetric packings give symmetric tensors.
+    Grid {
+        lo: [f64; 3],
+        hi: [f64; 3],
+        n: [usize; 3],
+    },
+    /// Any Darcy mesh of the same dimension: point location in its (convex)
+    /// cells; porosity from particle centres only.
+    Mesh(&'a Mesh),
+}
+
+/// How the cell porosity is computed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PorosityMethod {
+    /// Exact volume of each particle inside each cell (default).
+    Overlap,
+    /// Whole particle volume in the cell that holds its centre.
+    Centroid,
+}
+
+/// Which particle radius enters Kozeny-Carman.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum MeanRadius {
+    /// Mean radius of all particles (the paper and PFC).
+    Global,
+    /// Mean radius of the particles centred in the cell (global if none).
+    Cell,
+}
+
+/// Permeability of one fluid cell.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CellTensor {
+    pub phi: f64,
+    pub kbar: f64,
+    /// Full tensor; in 2D the third row and column are zero.
+    pub k: Matrix3<f64>,
+    /// Number of pipes assigned (fractional where a throat lies on a face).
+    pub pipes: f64,
+    /// No pipe in the cell: K = kbar I.
+    pub fallback: bool,
+}
+
+/// Kozeny-Carman mean permeability [N7] (paper Eq. 25d):
+/// kbar = phi^3 (2 r_e)^2 / (180 (1 - phi)^2), with phi capped at `cap`.
+pub fn kozeny_carman(phi: f64, r_e: f64, cap: f64) -> f64 {
+    let p = phi.min(cap);
+    p.powi(3) * (2.0 * r_e).powi(2) / (180.0 * (1.0 - p).powi(2))
+}
+
+/// Relative tolerance for a point on a grid face.
+const FACE_TOL: f64 = 1e-9;
+
+impl FluidCells<'_> {
+    pub fn n_cells(&self, dim: usize) -> usize {
+        match self {
+            FluidCells::Grid { n, .. } => n[..dim].iter().product(),
+            FluidCells::Mesh(m) => m.n_cells(),
+        }
+    }
+
+    pub fn cell_volume(&self, dim: usize, c: usize) -> f64 {
+        match self {
+            FluidCells::Grid { lo, hi, n } => {
+                (0..dim).map(|k| (hi[k] - lo[k]) / n[k] as f64).product()
+            }
+            FluidCells::Mesh(m) => m.cell_volume(c),
+        }
+    }
+
+    /// Checks the grid against the dimension.
+    pub fn validate(&self, dim: usize) -> Result<()> {
+        match self {
+            FluidCells::Grid { lo, hi, n } => {
+                for k in 0..dim {
+                    if !(hi[k] > lo[k]) || !lo[k].is_finite() || !hi[k].is_finite() || n[k] == 0 {
+                        return Err(Error::Pnm(format!(
+                            "cell grid axis {k}: box [{}, {}] with {} cells is empty",
+                            lo[k], hi[k], n[k]
+                        )));
+                    }
+                }
+                Ok(())
+            }
+            FluidCells::Mesh(m) if m.dim() != dim => Err(Error::Pnm(format!(
+                "the mesh is {}D but the particles are {dim}D",
+                m.dim()
+            ))),
+            FluidCells::Mesh(_) => Ok(()),
+        }
+    }
+
+    /// Cell box of grid cell `c`.
+    fn grid_box(
+        lo: &[f64; 3],
+        hi: &[f64; 3],
+        n: &[usize; 3],
+        dim: usize,
+        c: usize,
+    ) -> ([f64; 3], [f64; 3]) {
+        let mut idx = [0usize; 3];
+        let mut rest = c;
+        for k in 0..dim {
+            idx[k] = rest % n[k];
+            rest /= n[k];
+        }
+        let mut a = [0.0; 3];
+        let mut b = [0.0; 3];
+        for k in 0..dim {
+            let h = (hi[k] - lo[k]) / n[k] as f64;
+            a[k] = lo[k] + h * idx[k] as f64;
+            b[k] = if idx[k] + 1 == n[k] {
+                hi[k]
+            } else {
+                lo[k] + h * (idx[k] + 1) as f64
+            };
+        }
+        (a, b)
+    }
+}
+
+/// Cells holding point `x` with weights summing to 1 (several on a grid
+/// face); empty when the point is outside all cells.
+pub(crate) fn locate(
+    cells: &FluidCells,
+    loc: Option<&MeshLocator>,
+    dim: usize,
+    x: &[f64],
+) -> Vec<(usize, f64)> {
+    match cells {
+        FluidCells::Grid { lo, hi, n } => {
+            let mut axes: Vec<Vec<usize>> = Vec::with_capacity(dim);
+            for k in 0..dim {
+                let s = (x[k] - lo[k]) / (hi[k] - lo[k]) * n[k] as f64;
+                let i = s.floor();
+                let f = s - i;
+                let i = i as i64;
+                let mut cand = vec![i];
+                if f < FACE_TOL {
+                    cand.push(i - 1);
+                } else if 1.0 - f < FACE_TOL {
+                    cand.push(i + 1);
+                }
+                let ok: Vec<usize> = cand
+                    .into_iter()
+                    .filter(|&j| j >= 0 && (j as usize) < n[k])
+                    .map(|j| j as usize)
+                    .collect();
+                if ok.is_empty() {
+                    return Vec::new();
+                }
+                axes.push(ok);
+            }
+            let mut out = vec![(0usize, 1.0)];
+            let mut stride = 1;
+            for (k, ax) in axes.iter().enumerate() {
+                let w = 1.0 / ax.len() as f64;
+                out = out
+                    .iter()
+                    .flat_map(|&(c, cw)| ax.iter().map(move |&j| (c + j * stride, cw * w)))
+                    .collect();
+                stride *= n[k];
+            }
+            out
+        }
+        FluidCells::Mesh(m) => loc
+            .and_then(|l| l.find(m, x))
+            .map(|c| vec![(c, 1.0)])
+            .unwrap_or_default(),
+    }
+}
+
+/// Point location in a mesh of convex cells: a uniform bucket grid of cell
+/// bounding boxes, then the face half-space test.
+pub(crate) struct MeshLocator {
+    lo: Vec3,
+    h: Vec3,
+    n: [usize; 3],
+    buckets: Vec<Vec<u32>>,
+}
+
+impl MeshLocator {
+    pub fn new(m: &Mesh) -> Self {
+        let (lo, hi) = m.bounding_box();
+        let dim = m.dim();
+        let per = (m.n_cells() as f64).powf(1.0 / dim as f64).ceil().max(1.0) as usize;
+        let mut n = [1usize; 3];
+        let mut h = Vec3::new(1.0, 1.0, 1.0);
+        for k in 0..dim {
+            n[k] = per;
+            h[k] = ((hi[k] - lo[k]) / per as f64).max(f64::MIN_POSITIVE);
+        }
+        let mut buckets = vec![Vec::new(); n[0] * n[1] * n[2]];
+        for c in 0..m.n_cells() {
+            let mut a = [0usize; 3];
+            let mut b = [0usize; 3];
+            for k in 0..dim {
+                let xs = m.cell_nodes(c).iter().map(|&v| m.nodes()[v][k]);
+                let (mn, mx) = xs.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+                    (a.min(v), b.max(v))
+                });
+                a[k] = (((mn - lo[k]) / h[k]).floor().max(0.0) as usize).min(n[k] - 1);
+                b[k] = (((mx - lo[k]) / h[k]).floor().max(0.0) as usize).min(n[k] - 1);
+            }
+            for i in a[0]..=b[0] {
+                for j in a[1]..=b[1] {
+                    for l in a[2]..=b[2] {
+                        buckets[i + n[0] * (j + n[1] * l)].push(c as u32);
+                    }
+                }
+            }
+        }
+        MeshLocator { lo, h, n, buckets }
+    }
+
+    fn find(&self, m: &Mesh, x: &[f64]) -> Option<usize> {
+        let mut p = Vec3::zeros();
+        let mut b = [0usize; 3];
+        for k in 0..m.dim() {
+            p[k] = x[k];
+            let s = ((x[k] - self.lo[k]) / self.h[k]).floor();
+            if s < -1.0 || s > self.n[k] as f64 {
+                return None;
+            }
+            b[k] = (s.max(0.0) as usize).min(self.n[k] - 1);
+        }
+        self.buckets[b[0] + self.n[0] * (b[1] + self.n[1] * b[2])]
+            .iter()
+            .map(|&c| c as usize)
+            .find(|&c| {
+                let tol = 1e-12 * m.cell_diameter(c);
+                m.cell_faces(c)
+                    .iter()
+                    .all(|&(f, s)| (p - m.face_centroid(f)).dot(&m.face_normal(f)) * s <= tol)
+            })
+    }
+}
+
+/// Per-cell inputs gathered from the particles.
+pub(crate) struct CellSolids {
+    pub solid: Vec<f64>,
+    pub radius_sum: Vec<f64>,
+    pub count: Vec<usize>,
+    pub r_max: Vec<f64>,
+}
+
+/// Solid volume, radius sums and largest radius per cell.
+pub(crate) fn cell_solids<const D: usize>(
+    cells: &FluidCells,
+    loc: Option<&MeshLocator>,
+    x: &[SVector<f64, D>],
+    r: &[f64],
+    porosity: PorosityMethod,
+) -> Result<CellSolids> {
+    let nc = cells.n_cells(D);
+    let ball_volume = |r: f64| {
+        if D == 3 {
+            4.0 / 3.0 * std::f64::consts::PI * r.powi(3)
+        } else {
+            std::f64::consts::PI * r * r
+        }
+    };
+    if porosity == PorosityMethod::Overlap && matches!(cells, FluidCells::Mesh(_)) {
+        return Err(Error::NotImplemented(
+            "overlap porosity on a general mesh; use porosity = \"centroid\" or a Cartesian cell grid".into(),
+        ));
+    }
+    let zero = || CellSolids {
+        solid: vec![0.0; nc],
+        radius_sum: vec![0.0; nc],
+        count: vec![0; nc],
+        r_max: vec![0.0; nc],
+    };
+    let acc = (0..x.len())
+        .into_par_iter()
+        .fold(zero, |mut acc, p| {
+            let xp = x[p].as_slice();
+            // The centre's cell(s): radius statistics and centroid porosity.
+            for (c, w) in locate(cells, loc, D, xp) {
+                acc.radius_sum[c] += w * r[p];
+                acc.count[c] += 1;
+                acc.r_max[c] = acc.r_max[c].max(r[p]);
+                if porosity == PorosityMethod::Centroid {
+                    acc.solid[c] += w * ball_volume(r[p]);
+                }
+            }
+            if porosity == PorosityMethod::Overlap {
+                if let FluidCells::Grid { lo, hi, n } = cells {
+                    let mut a = [0usize; 3];
+                    let mut b = [0usize; 3];
+                    for k in 0..D {
+                        let h = (hi[k] - lo[k]) / n[k] as f64;
+                        let i0 = ((xp[k] - r[p] - lo[k]) / h).floor().max(0.0) as usize;
+                        let i1 =
+                            (((xp[k] + r[p] - lo[k]) / h).floor().max(0.0) as usize).min(n[k] - 1);
+                        a[k] = i0.min(n[k] - 1);
+                        b[k] = i1;
+                    }
+                    let (kmax, kmin) = if D == 3 { (b[2], a[2]) } else { (0, 0) };
+                    for kk in kmin..=kmax {
+                        for j in a[1]..=b[1] {
+                            for i in a[0]..=b[0] {
+                                let c = i + n[0] * (j + n[1] * kk);
+                                let (bl, bh) = FluidCells::grid_box(lo, hi, n, D, c);
+                                acc.solid[c] += if D == 3 {
+                                    ball_box([xp[0], xp[1], xp[2]], r[p], bl, bh)
+                                } else {
+                                    disk_rectangle(
+                                        [xp[0], xp[1]],
+                                        r[p],
+                                        [bl[0], bl[1]],
+                                        [bh[0], bh[1]],
+                                    )
+                                };
+                            }
+                        }
+                    }
+                }
+            }
+            acc
+        })
+        .reduce(zero, |mut a, b| {
+            for c in 0..nc {
+                a.solid[c] += b.solid[c];
+                a.radius_sum[c] += b.radius_sum[c];
+                a.count[c] += b.count[c];
+                a.r_max[c] = a.r_max[c].max(b.r_max[c]);
+            }
+            a
+        });
+    Ok(acc)
+}
+
+/// Weighted sums of pipe volumes per cell: (sum w V, sum w V n n^T, sum w).
+pub(crate) fn pipe_sums<const D: usize>(
+    cells: &FluidCells,
+    loc: Option<&MeshLocator>,
+    pipes: &[Pipe<D>],
+) -> (Vec<f64>, Vec<Matrix3<f64>>, Vec<f64>, usize) {
+    let nc = cells.n_cells(D);
+    let mut v = vec![0.0; nc];
+    let mut vnn = vec![Matrix3::zeros(); nc];
+    let mut count = vec![0.0; nc];
+    let mut outside = 0;
+    let located: Vec<Vec<(usize, f64)>> = pipes
+        .par_iter()
+        .map(|p| locate(cells, loc, D, p.point.as_slice()))
+        .collect();
+    for (p, cs) in pipes.iter().zip(&located) {
+        if cs.is_empty() {
+            outside += 1;
+        }
+        let mut nn = Matrix3::zeros();
+        for i in 0..D {
+            for j in 0..D {
+                nn[(i, j)] = p.direction[i] * p.direction[j];
+            }
+        }
+        for &(c, w) in cs {
+            v[c] += w * p.geometry.volume;
+            vnn[c] += nn * (w * p.geometry.volume);
+            count[c] += w;
+        }
+    }
+    (v, vnn, count, outside)
+}

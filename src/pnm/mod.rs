@@ -1,0 +1,301 @@
+//! Pore-network model: from particle centres and radii to one anisotropic
+//! permeability tensor per fluid cell (Cao et al. 2024, section 2, with the
+//! corrections listed in docs/theory.md, [N0]-[N9]).
+//!
+//! Pipeline: Delaunay simplices of the (selected) particle centres plus extra
+//! radius-0 points -> sphericity filter -> pore ball per simplex -> merge
+//! nested and coincident pores -> pipes A/B between neighbouring pores ->
+//! pipes to cells by throat/centroid -> porosity, Kozeny-Carman kbar ->
+//! K = d kbar / (sum V) sum V n n^T per cell.
+//!
+//! The same code runs in 2D (disks, triangles, 2x2 tensors with trace 2 kbar)
+//! and 3D through the const dimension `D`; a 2D run builds no 3D structure.
+
+pub mod cells;
+pub mod files;
+pub mod network;
+pub mod overlap;
+pub mod pipe;
+pub mod pore;
+
+pub use cells::{CellTensor, FluidCells, MeanRadius, PorosityMethod};
+pub use network::{Network, NetworkParams, NetworkStats, Pipe};
+pub use pipe::{BaconParams, PipeKind};
+pub use pore::Ball;
+
+use crate::error::{Error, Result};
+use nalgebra::{Matrix3, SVector};
+
+/// All parameters of the tensor builder.
+#[derive(Debug, Clone, Copy, serde::Serialize, serde::Deserialize)]
+pub struct PnmParams {
+    pub network: NetworkParams,
+    pub porosity: PorosityMethod,
+    pub mean_radius: MeanRadius,
+    /// Porosity cap of Kozeny-Carman (paper: 0.7).
+    pub phi_cap: f64,
+    /// Build the network from particles with radius >= this only (the
+    /// coarse skeleton of a gap-graded mixture); porosity still counts all.
+    pub network_radius_min: Option<f64>,
+}
+
+impl Default for PnmParams {
+    fn default() -> Self {
+        PnmParams {
+            network: NetworkParams::default(),
+            porosity: PorosityMethod::Overlap,
+            mean_radius: MeanRadius::Global,
+            phi_cap: 0.7,
+            network_radius_min: None,
+        }
+    }
+}
+
+/// Particles: centres and radii, in D dimensions.
+#[derive(Debug, Clone)]
+pub struct Packing<const D: usize> {
+    pub centers: Vec<SVector<f64, D>>,
+    pub radii: Vec<f64>,
+}
+
+impl<const D: usize> Packing<D> {
+    /// Checks finiteness and positive radii; errors name the particle.
+    pub fn validate(&self) -> Result<()> {
+        if self.centers.len() != self.radii.len() {
+            return Err(Error::Pnm(format!(
+                "{} centres but {} radii",
+                self.centers.len(),
+                self.radii.len()
+            )));
+        }
+        for (i, (c, &r)) in self.centers.iter().zip(&self.radii).enumerate() {
+            if c.iter().any(|v| !v.is_finite()) {
+                return Err(Error::Pnm(format!(
+                    "particle {i}: non-finite centre {:?}",
+                    c.as_slice()
+                )));
+            }
+            if !(r > 0.0) || !r.is_finite() {
+                return Err(Error::Pnm(format!(
+                    "particle {i}: radius {r} is not positive"
+                )));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// What the builder reports (printed as JSON by `seepage pnm`).
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct PnmReport {
+    pub dim: usize,
+    pub particles: usize,
+    /// Points the network was built on (selected particles + extra points).
+    pub network_points: usize,
+    /// Delaunay simplices: tetrahedra in 3D, triangles in 2D.
+    pub tetrahedra: usize,
+    pub flat_removed: usize,
+    pub pore_failures: usize,
+    pub pores: usize,
+    pub pipes_a: usize,
+    pub pipes_b: usize,
+    pub merged_c: usize,
+    pub throats_clamped: usize,
+    /// Pipes whose throat/centroid lies outside every cell (not assigned).
+    pub pipes_outside: usize,
+    pub cells: usize,
+    pub cells_fallback: usize,
+    pub kbar_min: f64,
+    pub kbar_max: f64,
+    pub phi_min: f64,
+    pub phi_max: f64,
+    /// Violations of the cell-size rule (paper Eq. 11) and similar notes.
+    pub warnings: Vec<String>,
+    pub t_delaunay_s: f64,
+    pub t_total_s: f64,
+}
+
+/// Network, per-cell tensors and report.
+#[derive(Debug, Clone)]
+pub struct PnmResult<const D: usize> {
+    pub network: Network<D>,
+    pub cells: Vec<CellTensor>,
+    pub report: PnmReport,
+}
+
+/// Runs the whole pipeline. `extra_points` (for example particle-wall
+/// contact points) join the network as radius-0 points.
+pub fn build<const D: usize>(
+    packing: &Packing<D>,
+    extra_points: &[SVector<f64, D>],
+    fluid: &FluidCells,
+    params: &PnmParams,
+) -> Result<PnmResult<D>> {
+    let t0 = std::time::Instant::now();
+    assert!(D == 2 || D == 3, "the pore network is 2D or 3D");
+    packing.validate()?;
+    fluid.validate(D)?;
+    if let Some(i) = extra_points
+        .iter()
+        .position(|p| p.iter().any(|v| !v.is_finite()))
+    {
+        return Err(Error::Pnm(format!("extra point {i} is not finite")));
+    }
+    if !(params.phi_cap > 0.0 && params.phi_cap < 1.0) {
+        return Err(Error::Pnm(format!(
+            "phi_cap {} is not in (0, 1)",
+            params.phi_cap
+        )));
+    }
+    // Network points: the selected particles, then the extra points.
+    let mut x = Vec::new();
+    let mut r = Vec::new();
+    for (c, &rad) in packing.centers.iter().zip(&packing.radii) {
+        if params.network_radius_min.is_none_or(|m| rad >= m) {
+            x.push(*c);
+            r.push(rad);
+        }
+    }
+    x.extend_from_slice(extra_points);
+    r.extend(std::iter::repeat_n(0.0, extra_points.len()));
+    let network = network::build(&x, &r, &params.network)?;
+
+    let loc = match fluid {
+        FluidCells::Mesh(m) => Some(cells::MeshLocator::new(m)),
+        FluidCells::Grid { .. } => None,
+    };
+    let solids = cells::cell_solids(
+        fluid,
+        loc.as_ref(),
+        &packing.centers,
+        &packing.radii,
+        params.porosity,
+    )?;
+    let (v, vnn, count, pipes_outside) = cells::pipe_sums(fluid, loc.as_ref(), &network.pipes);
+    let r_global = packing.radii.iter().sum::<f64>() / packing.radii.len() as f64;
+    let nc = fluid.n_cells(D);
+    let mut out = Vec::with_capacity(nc);
+    for c in 0..nc {
+        let vol = fluid.cell_volume(D, c);
+        let phi = 1.0 - solids.solid[c] / vol;
+        if !(phi > 0.0) {
+            return Err(Error::Pnm(format!(
+                "cell {c}: porosity {phi:.4} <= 0 (solid volume {:.4e} in a cell of {vol:.4e}); \
+                 the particles overlap too much or the cells are too small (paper Eq. 11)",
+                solids.solid[c]
+            )));
+        }
+        let r_e = match params.mean_radius {
+            MeanRadius::Cell if solids.count[c] > 0 => {
+                solids.radius_sum[c] / solids.count[c] as f64
+            }
+            _ => r_global,
+        };
+        let kbar = cells::kozeny_carman(phi, r_e, params.phi_cap);
+        let fallback = !(v[c] > 0.0);
+        // [N9] K = d kbar / (sum V) sum V n n^T, so trace K = d kbar.
+        let k = if fallback {
+            let mut m = Matrix3::zeros();
+            for i in 0..D {
+                m[(i, i)] = kbar;
+            }
+            m
+        } else {
+            vnn[c] * (D as f64 * kbar / v[c])
+        };
+        out.push(CellTensor {
+            phi,
+            kbar,
+            k,
+            pipes: count[c],
+            fallback,
+        });
+    }
+    let warnings = eq11_warnings::<D>(fluid, &solids.r_max);
+    let fold = |f: fn(&CellTensor) -> f64| {
+        out.iter()
+            .map(f)
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+                (a.min(v), b.max(v))
+            })
+    };
+    let (kbar_min, kbar_max) = fold(|c| c.kbar);
+    let (phi_min, phi_max) = fold(|c| c.phi);
+    let s = &network.stats;
+    let report = PnmReport {
+        dim: D,
+        particles: packing.centers.len(),
+        network_points: x.len(),
+        tetrahedra: s.simplices,
+        flat_removed: s.flat_removed,
+        pore_failures: s.pore_failures,
+        pores: network.pores.len(),
+        pipes_a: s.pipes_a,
+        pipes_b: s.pipes_b,
+        merged_c: s.merged_c,
+        throats_clamped: s.throats_clamped,
+        pipes_outside,
+        cells: nc,
+        cells_fallback: out.iter().filter(|c| c.fallback).count(),
+        kbar_min,
+        kbar_max,
+        phi_min,
+        phi_max,
+        warnings,
+        t_delaunay_s: s.t_delaunay_s,
+        t_total_s: t0.elapsed().as_secs_f64(),
+    };
+    Ok(PnmResult {
+        network,
+        cells: out,
+        report,
+    })
+}
+
+/// The cell-size rule of the particle centroid method (paper Eq. 11):
+/// (a) d_c / dx > 5, the domain at least five cells wide; (b) dx / (2 r) > 3,
+/// cells at least three largest particle diameters wide.
+fn eq11_warnings<const D: usize>(fluid: &FluidCells, r_max: &[f64]) -> Vec<String> {
+    let mut w = Vec::new();
+    let (dx_min, dx_max, d_c) = match fluid {
+        FluidCells::Grid { lo, hi, n } => {
+            let h: Vec<f64> = (0..D).map(|k| (hi[k] - lo[k]) / n[k] as f64).collect();
+            let width = (0..D).map(|k| hi[k] - lo[k]).fold(f64::INFINITY, f64::min);
+            (
+                h.iter().copied().fold(f64::INFINITY, f64::min),
+                h.iter().copied().fold(0.0, f64::max),
+                width,
+            )
+        }
+        FluidCells::Mesh(m) => {
+            let (lo, hi) = m.bounding_box();
+            let width = (0..D).map(|k| hi[k] - lo[k]).fold(f64::INFINITY, f64::min);
+            let sizes: Vec<f64> = (0..m.n_cells())
+                .map(|c| m.cell_volume(c).powf(1.0 / D as f64))
+                .collect();
+            (
+                sizes.iter().copied().fold(f64::INFINITY, f64::min),
+                sizes.iter().copied().fold(0.0, f64::max),
+                width,
+            )
+        }
+    };
+    if !(d_c / dx_max > 5.0) {
+        w.push(format!(
+            "paper Eq. 11a violated: the domain is {:.2} cells wide (should be > 5)",
+            d_c / dx_max
+        ));
+    }
+    let bad = r_max
+        .iter()
+        .filter(|&&r| r > 0.0 && !(dx_min / (2.0 * r) > 3.0))
+        .count();
+    if bad > 0 {
+        let rm = r_max.iter().copied().fold(0.0, f64::max);
+        w.push(format!(
+            "paper Eq. 11b violated in {bad} cells: cell size {dx_min:.4e} is not > 3 particle diameters (largest {:.4e})",
+            2.0 * rm
+        ));
+    }
+    w
+}

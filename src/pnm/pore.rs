@@ -1,0 +1,211 @@
+//! The pore ball of a Delaunay simplex: the largest ball tangent to the D+1
+//! vertex balls (Cao et al. 2024, section 2.1(2), "largest standard tangent
+//! sphere"; the paper iterates a nonlinear system, we solve it in closed form).
+//!
+//! |c - x_k| = r_k + rho for k = 0..D. Subtracting equation 0 from equation k
+//! leaves D linear equations, so c = x_0 + u - rho w; substituting into
+//! equation 0 gives a quadratic in rho [N1]. Of its roots the admissible one
+//! has rho > 0 and its centre inside the simplex, or nearest to it; Newton's
+//! method on the D+1 original equations then polishes it to round-off.
+
+use nalgebra::SVector;
+
+/// A pore: centre and radius.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Ball<const D: usize> {
+    pub center: SVector<f64, D>,
+    pub radius: f64,
+}
+
+/// Solves the n x n system a y = b (n <= 4) by Gaussian elimination with
+/// partial pivoting; None when singular.
+fn solve_small(n: usize, mut a: [[f64; 4]; 4], mut b: [f64; 4]) -> Option<[f64; 4]> {
+    for col in 0..n {
+        let piv = (col..n).max_by(|&i, &j| a[i][col].abs().total_cmp(&a[j][col].abs()))?;
+        if a[piv][col] == 0.0 || !a[piv][col].is_finite() {
+            return None;
+        }
+        a.swap(col, piv);
+        b.swap(col, piv);
+        for row in col + 1..n {
+            let f = a[row][col] / a[col][col];
+            for k in col..n {
+                a[row][k] -= f * a[col][k];
+            }
+            b[row] -= f * b[col];
+        }
+    }
+    let mut y = [0.0; 4];
+    for row in (0..n).rev() {
+        let s: f64 = (row + 1..n).map(|k| a[row][k] * y[k]).sum();
+        y[row] = (b[row] - s) / a[row][row];
+    }
+    Some(y)
+}
+
+/// Matrix with rows x_k - x_0, k = 1..=D.
+fn edge_rows<const D: usize>(x: &[SVector<f64, D>]) -> [[f64; 4]; 4] {
+    let mut a = [[0.0; 4]; 4];
+    for k in 0..D {
+        for i in 0..D {
+            a[k][i] = x[k + 1][i] - x[0][i];
+        }
+    }
+    a
+}
+
+/// Barycentric coordinates of `c` in the simplex `x`; None if degenerate.
+fn barycentric<const D: usize>(x: &[SVector<f64, D>], c: &SVector<f64, D>) -> Option<Vec<f64>> {
+    // c - x_0 = sum_k l_k (x_k - x_0): solve the transposed system.
+    let rows = edge_rows(x);
+    let mut at = [[0.0; 4]; 4];
+    for i in 0..D {
+        for k in 0..D {
+            at[i][k] = rows[k][i];
+        }
+    }
+    let mut rhs = [0.0; 4];
+    for i in 0..D {
+        rhs[i] = c[i] - x[0][i];
+    }
+    let l = solve_small(D, at, rhs)?;
+    let mut b = vec![1.0 - l[..D].iter().sum::<f64>()];
+    b.extend(&l[..D]);
+    Some(b)
+}
+
+/// Distance-like measure of how far `c` is outside the simplex (0 inside).
+fn outside<const D: usize>(x: &[SVector<f64, D>], c: &SVector<f64, D>) -> f64 {
+    barycentric(x, c)
+        .map(|b| b.iter().map(|&v| (-v).max(0.0)).sum())
+        .unwrap_or(f64::INFINITY)
+}
+
+/// Largest ball tangent to the balls (x_k, r_k), k = 0..=D [N1].
+/// `x` has D+1 points; radii may be zero (then this is the circumsphere).
+/// Returns None when no tangent ball with positive radius exists (the vertex
+/// balls overlap too much) or the simplex is degenerate.
+pub fn pore_ball<const D: usize>(x: &[SVector<f64, D>], r: &[f64]) -> Option<Ball<D>> {
+    debug_assert!(x.len() == D + 1 && r.len() == D + 1);
+    // Rows y_k = x_k - x_0: y_k . c' = (|y_k|^2 - r_k^2 + r_0^2)/2 - rho (r_k - r_0).
+    let a = edge_rows(x);
+    let mut b = [0.0; 4];
+    let mut e = [0.0; 4];
+    for k in 0..D {
+        b[k] = 0.5 * ((x[k + 1] - x[0]).norm_squared() - r[k + 1] * r[k + 1] + r[0] * r[0]);
+        e[k] = r[k + 1] - r[0];
+    }
+    let u = solve_small(D, a, b)?;
+    let w = solve_small(D, a, e)?;
+    let u = SVector::<f64, D>::from_fn(|k, _| u[k]);
+    let w = SVector::<f64, D>::from_fn(|k, _| w[k]);
+    // |u - rho w|^2 = (r_0 + rho)^2  ->  qa rho^2 + qb rho + qc = 0.
+    let qa = w.norm_squared() - 1.0;
+    let qb = -2.0 * (u.dot(&w) + r[0]);
+    let qc = u.norm_squared() - r[0] * r[0];
+    let mut roots = Vec::with_capacity(2);
+    if qa == 0.0 {
+        if qb != 0.0 {
+            roots.push(-qc / qb);
+        }
+    } else {
+        let disc = qb * qb - 4.0 * qa * qc;
+        if disc < 0.0 {
+            return None;
+        }
+        // Stable pair of roots: as qa -> 0 the second tends to -qc/qb and the
+        // first to infinity, so nearly linear cases need no special branch.
+        let s = -0.5 * (qb + qb.signum() * disc.sqrt());
+        if s != 0.0 {
+            roots.push(s / qa);
+            roots.push(qc / s);
+        }
+    }
+    let mut best: Option<(f64, Ball<D>)> = None;
+    for rho in roots {
+        if !(rho > 0.0) || !rho.is_finite() {
+            continue;
+        }
+        let c = x[0] + u - w * rho;
+        let ball = polish(
+            x,
+            r,
+            Ball {
+                center: c,
+                radius: rho,
+            },
+        );
+        if !(ball.radius > 0.0) {
+            continue;
+        }
+        let o = outside(x, &ball.center);
+        if best.as_ref().is_none_or(|(bo, bb)| {
+            o < *bo - 1e-12 || ((o - *bo).abs() <= 1e-12 && ball.radius > bb.radius)
+        }) {
+            best = Some((o, ball));
+        }
+    }
+    best.map(|(_, b)| b)
+}
+
+/// Newton's method on f_k = |c - x_k|^2 - (r_k + rho)^2 (two steps suffice
+/// from the closed form; stops when the update no longer decreases).
+fn polish<const D: usize>(x: &[SVector<f64, D>], r: &[f64], mut ball: Ball<D>) -> Ball<D> {
+    let resid = |b: &Ball<D>| -> f64 {
+        (0..=D)
+            .map(|k| ((b.center - x[k]).norm() - (r[k] + b.radius)).abs())
+            .fold(0.0, f64::max)
+    };
+    let mut res = resid(&ball);
+    for _ in 0..4 {
+        // Residual and Jacobian of the D+1 equations in (c, rho).
+        let n = D + 1;
+        let mut jac = [[0.0; 4]; 4];
+        let mut f = [0.0; 4];
+        for k in 0..n {
+            let d = ball.center - x[k];
+            f[k] = d.norm_squared() - (r[k] + ball.radius).powi(2);
+            for i in 0..D {
+                jac[k][i] = 2.0 * d[i];
+            }
+            jac[k][D] = -2.0 * (r[k] + ball.radius);
+        }
+        let Some(step) = solve_small(n, jac, f) else {
+            break;
+        };
+        let mut next = ball;
+        for i in 0..D {
+            next.center[i] -= step[i];
+        }
+        next.radius -= step[D];
+        let rn = resid(&next);
+        if !(rn < res) {
+            break;
+        }
+        ball = next;
+        res = rn;
+    }
+    ball
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Vector3;
+
+    #[test]
+    fn equal_radii_give_circumsphere_minus_radius() {
+        let x = [
+            Vector3::new(0.0, 0.0, 0.0),
+            Vector3::new(1.0, 0.0, 0.0),
+            Vector3::new(0.0, 1.0, 0.0),
+            Vector3::new(0.0, 0.0, 1.0),
+        ];
+        let b = pore_ball(&x, &[0.1; 4]).unwrap();
+        let cc = Vector3::new(0.5, 0.5, 0.5);
+        assert!((b.center - cc).norm() < 1e-14);
+        assert!((b.radius - (0.75f64.sqrt() - 0.1)).abs() < 1e-14);
+        let z = pore_ball(&x, &[0.0; 4]).unwrap();
+        assert!((z.radius - 0.75f64.sqrt()).abs() < 1e-14);
+    }
+}
