@@ -29,14 +29,24 @@ fn corner(a: f64, b: f64, r: f64) -> f64 {
     prim(xb) - prim(a) - b * (xb - a)
 }
 
-/// Area of {y >= b} inside the disk of radius `r` (a circular segment).
+/// sqrt(r^2 - x^2) as sqrt((r - x)(r + x)), accurate near |x| = r.
+fn half_chord(x: f64, r: f64) -> f64 {
+    ((r - x) * (r + x)).max(0.0).sqrt()
+}
+
+/// Area of {y >= b} inside the disk of radius `r` (a circular segment):
+/// r^2 acos(b/r) - b sqrt(r^2 - b^2), with acos(b/r) = atan2(c, b) for the
+/// half chord c, which stays accurate where the segment is thin.
 fn half_plane(b: f64, r: f64) -> f64 {
     if b >= r {
         0.0
     } else if b <= -r {
         std::f64::consts::PI * r * r
+    } else if b >= 0.0 {
+        let c = half_chord(b, r);
+        r * r * c.atan2(b) - b * c
     } else {
-        r * r * (b / r).acos() - b * (r * r - b * b).sqrt()
+        std::f64::consts::PI * r * r - half_plane(-b, r)
     }
 }
 
