@@ -213,6 +213,15 @@ fn main() -> ExitCode {
                 "pressure in [{:.4e}, {:.4e}], max |u| = {:.4e} m/s",
                 s.pressure_min, s.pressure_max, s.velocity_max
             );
+            if let Some(r) = &s.pnm {
+                println!(
+                    "pore network: {} particles, {} pores, {} pipes A + {} B, {} cells ({} without pipes)",
+                    r.particles, r.pores, r.pipes_a, r.pipes_b, r.cells, r.cells_fallback
+                );
+                for w in &r.warnings {
+                    println!("  warning: {w}");
+                }
+            }
             for (tag, q) in &s.boundary_outflow {
                 println!("  outflow through {tag}: {q:.6e} m^3/s");
             }

@@ -112,6 +112,27 @@ pub struct PermeabilitySpec {
     pub regions: Vec<RegionTensor>,
     /// CSV with a header: cell, kxx, kyy, kxy (2D) or cell, kxx, kyy, kzz, kxy, kxz, kyz (3D).
     pub file: Option<Spanned<String>>,
+    /// Tensors from a particle packing through the pore-network model; applied
+    /// after `default` and before `regions` and `file`.
+    pub pnm: Option<PnmSpec>,
+}
+
+/// `[permeability.pnm]`: the pore-network tensor builder on the Darcy mesh.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PnmSpec {
+    /// Particle file (x y z r, or x y r in 2D), relative to the scene.
+    pub particles: Spanned<String>,
+    /// Extra radius-0 network points (wall contacts), D coordinates a line.
+    pub extra_points: Option<Spanned<String>>,
+    pub sphericity_min: Option<f64>,
+    pub network_radius_min: Option<f64>,
+    /// "overlap" (default; needs an undistorted box mesh of hexes or quads) or "centroid".
+    pub porosity: Option<crate::pnm::PorosityMethod>,
+    /// "global" (default) or "cell".
+    pub mean_radius: Option<crate::pnm::MeanRadius>,
+    pub bacon_n: Option<f64>,
+    pub bacon_beta_deg: Option<f64>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -211,6 +232,8 @@ pub struct RunSummary {
     /// Net outward flux [m^3/s] through each boundary tag.
     pub boundary_outflow: BTreeMap<String, f64>,
     pub vtu: String,
+    /// The pore-network report when the tensors came from `[permeability.pnm]`.
+    pub pnm: Option<crate::pnm::PnmReport>,
 }
 
 /// A scene parsed with its source text (for line numbers) and directory (for relative paths).
@@ -219,6 +242,8 @@ pub struct LoadedScene {
     pub name: String,
     text: String,
     base: PathBuf,
+    /// PNM tensors and porosities, computed once per scene.
+    pnm_cache: std::cell::OnceCell<(Vec<Permeability>, Vec<f64>, crate::pnm::PnmReport)>,
 }
 
 fn line_of(text: &str, offset: usize) -> usize {
@@ -241,6 +266,7 @@ impl LoadedScene {
             name: name.into(),
             text: text.into(),
             base,
+            pnm_cache: std::cell::OnceCell::new(),
         })
     }
     fn err<T>(
@@ -411,6 +437,11 @@ impl LoadedScene {
             let kd = self.tensor(dim, t, "permeability.default")?;
             k.iter_mut().for_each(|x| *x = Some(kd));
         }
+        if let Some((kp, _, _)) = self.pnm(mesh)? {
+            for (c, t) in kp.iter().enumerate() {
+                k[c] = Some(*t);
+            }
+        }
         for (i, r) in spec.regions.iter().enumerate() {
             let key = format!("permeability.regions[{i}]");
             let kr = self.tensor(dim, &r.tensor, &key)?;
@@ -435,6 +466,109 @@ impl LoadedScene {
                 })
             })
             .collect()
+    }
+
+    /// The PNM tensors and porosities of `[permeability.pnm]`, if given.
+    /// An undistorted box mesh of hexes or quads is used as a Cartesian grid
+    /// (exact overlap porosity); any other mesh through point location.
+    #[allow(clippy::type_complexity)]
+    pub fn pnm(
+        &self,
+        mesh: &Mesh,
+    ) -> Result<Option<&(Vec<Permeability>, Vec<f64>, crate::pnm::PnmReport)>> {
+        let Some(spec) = &self.scene.permeability.pnm else {
+            return Ok(None);
+        };
+        if let Some(v) = self.pnm_cache.get() {
+            return Ok(Some(v));
+        }
+        use crate::pnm::{build, files, FluidCells, PnmParams};
+        let key = "permeability.pnm";
+        let mut params = PnmParams::default();
+        if let Some(v) = spec.sphericity_min {
+            params.network.sphericity_min = v;
+        }
+        if let Some(v) = spec.bacon_n {
+            params.network.bacon.n = v;
+        }
+        if let Some(v) = spec.bacon_beta_deg {
+            params.network.bacon.beta = v.to_radians();
+        }
+        params.network_radius_min = spec.network_radius_min;
+        if let Some(v) = spec.porosity {
+            params.porosity = v;
+        }
+        if let Some(v) = spec.mean_radius {
+            params.mean_radius = v;
+        }
+        let m = &self.scene.mesh;
+        let is_grid = m.generator.get_ref() == "box"
+            && m.cell_kind
+                .as_ref()
+                .is_none_or(|k| matches!(k.get_ref().as_str(), "hex" | "quad"))
+            && m.distortion.as_ref().is_none_or(|d| d.get_ref() == "none");
+        let dim = mesh.dim();
+        let fluid = if is_grid {
+            let cells = m.cells.clone().unwrap_or_default();
+            let (lo, hi) = mesh.bounding_box();
+            let mut n = [1usize; 3];
+            n[..dim].copy_from_slice(&cells[..dim]);
+            let mut l = [0.0; 3];
+            let mut h = [0.0; 3];
+            for k in 0..dim {
+                l[k] = lo[k];
+                h[k] = hi[k];
+            }
+            FluidCells::Grid { lo: l, hi: h, n }
+        } else {
+            FluidCells::Mesh(mesh)
+        };
+        let path = self.base.join(spec.particles.get_ref());
+        let extra = spec
+            .extra_points
+            .as_ref()
+            .map(|p| self.base.join(p.get_ref()));
+        let wrap = |e: Error| -> Error {
+            Error::Scene {
+                file: self.name.clone(),
+                message: format!(
+                    "line {}: {key}: {e}",
+                    line_of(&self.text, spec.particles.span().start)
+                ),
+            }
+        };
+        let (cells, report) = if dim == 3 {
+            let pk = files::read_packing::<3>(&path).map_err(wrap)?;
+            let ex = match &extra {
+                Some(p) => files::read_points::<3>(p).map_err(wrap)?,
+                None => Vec::new(),
+            };
+            let r = build(&pk, &ex, &fluid, &params).map_err(wrap)?;
+            (r.cells, r.report)
+        } else {
+            let pk = files::read_packing::<2>(&path).map_err(wrap)?;
+            let ex = match &extra {
+                Some(p) => files::read_points::<2>(p).map_err(wrap)?,
+                None => Vec::new(),
+            };
+            let r = build(&pk, &ex, &fluid, &params).map_err(wrap)?;
+            (r.cells, r.report)
+        };
+        let mut k = Vec::with_capacity(cells.len());
+        for (c, t) in cells.iter().enumerate() {
+            k.push(
+                Permeability::new(dim, t.k).map_err(|e| Error::Permeability {
+                    cell: c,
+                    reason: format!(
+                        "the pore-network tensor is not usable ({e}); phi = {:.4}, {} pipes",
+                        t.phi, t.pipes
+                    ),
+                })?,
+            );
+        }
+        let phi = cells.iter().map(|t| t.phi).collect();
+        let _ = self.pnm_cache.set((k, phi, report));
+        Ok(self.pnm_cache.get())
     }
 
     /// Builds the problem on `mesh`.
@@ -528,7 +662,17 @@ impl LoadedScene {
             CellField::vector("velocity", &vel),
             CellField::tensor("permeability", &pb.permeability),
         ];
-        if let Some(phi) = self.scene.medium.porosity {
+        if let Some((_, phi, _)) = self.pnm(&mesh)? {
+            // The pore-network porosity per cell, unless medium.porosity overrides it.
+            let phi = match self.scene.medium.porosity {
+                Some(p) => vec![p; mesh.n_cells()],
+                None => phi.clone(),
+            };
+            let iv = interstitial_velocities(&vel, &phi)
+                .or_else(|e| self.plain_err("medium.porosity", e))?;
+            fields.push(CellField::scalar("porosity", phi));
+            fields.push(CellField::vector("interstitial_velocity", &iv));
+        } else if let Some(phi) = self.scene.medium.porosity {
             let iv = interstitial_velocities(&vel, &vec![phi; mesh.n_cells()])
                 .or_else(|e| self.plain_err("medium.porosity", e))?;
             fields.push(CellField::vector("interstitial_velocity", &iv));
@@ -556,6 +700,7 @@ impl LoadedScene {
             boundary_outflow: outflow,
             vtu: vtu.display().to_string(),
             solve: sol.info,
+            pnm: self.pnm(&mesh)?.map(|(_, _, r)| r.clone()),
         };
         let json =
             serde_json::to_string_pretty(&summary).map_err(|e| Error::problem(e.to_string()))?;

@@ -60,7 +60,11 @@ fn default_scene_runs_and_writes_outputs() {
 
 #[test]
 fn example_scenes_run() {
-    for scene in ["scenes/layers_gmsh.toml", "scenes/lshape_tri.toml"] {
+    for scene in [
+        "scenes/layers_gmsh.toml",
+        "scenes/lshape_tri.toml",
+        "scenes/pnm_stretched.toml",
+    ] {
         let dir = tmpdir("examples");
         let out = run_scene(&repo(scene), &dir);
         assert!(
@@ -236,4 +240,147 @@ fn hydraulic_heads_give_hydrostatics_and_darcy_flow() {
     let expect = 1e-12 / 1e-3 * 1000.0 * 9.81 * (1.0 / 3.0) * 2.0;
     assert!((q - expect).abs() < 1e-10 * expect, "{q:e} vs {expect:e}");
     std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn pnm_command_writes_tensors_and_network_that_meshio_reads() {
+    let dir = tmpdir("pnm");
+    // 2D and 3D particle files: square and cubic lattices, comma and space separated.
+    let mut f3 = String::from("x y z r\n");
+    for k in 0..6 {
+        for j in 0..6 {
+            for i in 0..6 {
+                let c = |n: i32| 0.005 * (n as f64 + 0.5);
+                f3.push_str(&format!("{} {} {} 0.0025\n", c(i), c(j), c(k)));
+            }
+        }
+    }
+    std::fs::write(dir.join("p3.xyzr"), f3).unwrap();
+    let mut f2 = String::new();
+    for j in 0..8 {
+        for i in 0..8 {
+            f2.push_str(&format!(
+                "{},{},0.0025\n",
+                0.005 * (i as f64 + 0.5),
+                0.005 * (j as f64 + 0.5)
+            ));
+        }
+    }
+    std::fs::write(dir.join("p2.xyr"), f2).unwrap();
+    for (file, bx, cells, dim, cols) in [
+        ("p3.xyzr", "0,0,0,0.03,0.03,0.03", "3,3,3", 3, 11),
+        ("p2.xyr", "0,0,0.04,0.04", "4,4", 2, 8),
+    ] {
+        let out_dir = dir.join(format!("out{dim}"));
+        let out = bin()
+            .args(["pnm", "--particles"])
+            .arg(dir.join(file))
+            .args(["--box", bx, "--cells", cells, "--json", "--out"])
+            .arg(&out_dir)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+        for key in [
+            "particles",
+            "tetrahedra",
+            "flat_removed",
+            "pores",
+            "pipes_a",
+            "pipes_b",
+            "merged_c",
+            "cells",
+            "cells_fallback",
+            "t_delaunay_s",
+            "t_total_s",
+            "peak_rss_mib",
+        ] {
+            assert!(!v[key].is_null(), "missing {key} in {v}");
+        }
+        assert_eq!(v["dim"], dim);
+        let csv = std::fs::read_to_string(out_dir.join("tensors.csv")).unwrap();
+        let lines: Vec<&str> = csv.lines().collect();
+        assert_eq!(lines.len(), 1 + v["cells"].as_u64().unwrap() as usize);
+        assert!(lines[1..].iter().all(|l| l.split(',').count() == cols));
+        // The network file as a client reads it: pores as vertices, pipes as lines.
+        if std::env::var_os("SEEPAGE_SKIP_MESHIO").is_none() {
+            let script = repo("tests/meshio_read.py");
+            let r = Command::new("python3")
+                .arg(script)
+                .arg(out_dir.join("network.vtu"))
+                .output()
+                .unwrap();
+            assert!(
+                r.status.success(),
+                "meshio: {}",
+                String::from_utf8_lossy(&r.stderr)
+            );
+            let m: Value = serde_json::from_slice(&r.stdout).unwrap();
+            let kinds: Vec<&str> = m["cells"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|b| b[0].as_str().unwrap())
+                .collect();
+            assert_eq!(kinds, ["vertex", "line"]);
+            let pores = m["cells"][0][1].as_array().unwrap().len();
+            let pipes = m["cells"][1][1].as_array().unwrap().len();
+            assert_eq!(pores as u64, v["pores"].as_u64().unwrap());
+            assert_eq!(
+                pipes as u64,
+                v["pipes_a"].as_u64().unwrap() + v["pipes_b"].as_u64().unwrap()
+            );
+            let r = Command::new("python3")
+                .arg(repo("tests/meshio_read.py"))
+                .arg(out_dir.join("cells.vtu"))
+                .output()
+                .unwrap();
+            assert!(
+                r.status.success(),
+                "meshio: {}",
+                String::from_utf8_lossy(&r.stderr)
+            );
+        }
+    }
+    // Errors name the file line.
+    std::fs::write(dir.join("bad.xyzr"), "0 0 0 0.1\n1 1 1 oops\n").unwrap();
+    let out = bin()
+        .args(["pnm", "--particles"])
+        .arg(dir.join("bad.xyzr"))
+        .args(["--box", "0,0,0,1,1,1", "--cells", "1,1,1"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("bad.xyzr:2") && err.contains("oops"), "{err}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn bench_delaunay_prints_the_fields() {
+    for extra in [vec![], vec!["--lattice"]] {
+        let out = bin()
+            .args(["bench", "delaunay", "--points", "1000", "--json"])
+            .args(&extra)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+        for key in ["points", "tetrahedra", "flat", "t_cpu_s"] {
+            assert!(!v[key].is_null(), "missing {key} in {v}");
+        }
+        assert_eq!(v["flat"], 0);
+        if !extra.is_empty() {
+            assert_eq!(v["points"], 1000);
+            assert!(v["tetrahedra"].as_u64().unwrap() >= 5 * 729);
+        }
+    }
 }
