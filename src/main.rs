@@ -71,6 +71,9 @@ enum Command {
         /// BACON angle beta in degrees.
         #[arg(long, default_value_t = 45.0)]
         bacon_beta_deg: f64,
+        /// Skip DIR/network.vtu (large for millions of particles).
+        #[arg(long)]
+        no_network_vtu: bool,
     },
     /// Print the embedded default scene.
     DefaultScene,
@@ -125,6 +128,7 @@ fn pnm_job<const D: usize>(
     grid: &seepage::pnm::FluidCells,
     params: &seepage::pnm::PnmParams,
     out: &std::path::Path,
+    network_vtu: bool,
 ) -> seepage::Result<serde_json::Value> {
     use seepage::pnm::{build, files};
     let t0 = std::time::Instant::now();
@@ -135,12 +139,15 @@ fn pnm_job<const D: usize>(
     };
     let t_read = t0.elapsed().as_secs_f64();
     let res = build(&packing, &extra, grid, params)?;
+    let t_write = std::time::Instant::now();
     std::fs::create_dir_all(out).map_err(|e| seepage::Error::io(out, e))?;
     seepage::vtu::write_atomic(
         out.join("tensors.csv"),
         files::tensors_csv(D, &res.cells).as_bytes(),
     )?;
-    seepage::vtu::write_network_vtu(out.join("network.vtu"), &res.network)?;
+    if network_vtu {
+        seepage::vtu::write_network_vtu(out.join("network.vtu"), &res.network)?;
+    }
     let seepage::pnm::FluidCells::Grid { lo, hi, n } = grid else {
         unreachable!("the CLI builds a grid")
     };
@@ -165,6 +172,7 @@ fn pnm_job<const D: usize>(
     let mut v =
         serde_json::to_value(&res.report).map_err(|e| seepage::Error::problem(e.to_string()))?;
     v["t_read_s"] = t_read.into();
+    v["t_write_s"] = t_write.elapsed().as_secs_f64().into();
     v["t_job_s"] = t0.elapsed().as_secs_f64().into();
     v["peak_rss_mib"] = peak_rss_mib().into();
     Ok(v)
@@ -279,6 +287,7 @@ fn main() -> ExitCode {
             mean_radius,
             bacon_n,
             bacon_beta_deg,
+            no_network_vtu,
         } => {
             let parse = |s: &str, what: &str| -> seepage::Result<Vec<f64>> {
                 s.split(',')
@@ -338,9 +347,23 @@ fn main() -> ExitCode {
             }
             let grid = seepage::pnm::FluidCells::Grid { lo, hi, n: nc };
             let report = if dim == 3 {
-                pnm_job::<3>(&particles, extra_points.as_deref(), &grid, &params, &out)?
+                pnm_job::<3>(
+                    &particles,
+                    extra_points.as_deref(),
+                    &grid,
+                    &params,
+                    &out,
+                    !no_network_vtu,
+                )?
             } else {
-                pnm_job::<2>(&particles, extra_points.as_deref(), &grid, &params, &out)?
+                pnm_job::<2>(
+                    &particles,
+                    extra_points.as_deref(),
+                    &grid,
+                    &params,
+                    &out,
+                    !no_network_vtu,
+                )?
             };
             if json {
                 print_json(&report)
