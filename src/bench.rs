@@ -175,3 +175,88 @@ pub fn delaunay_bench(n: usize, lattice: bool) -> Result<DelaunayBench> {
         t_wall_s,
     })
 }
+
+/// Result of `seepage bench dem`.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct DemBench {
+    pub particles: usize,
+    pub steps: u64,
+    pub threads: usize,
+    pub dt: f64,
+    /// (particle-particle + particle-wall contacts) / particles at the end.
+    pub contacts_per_particle: f64,
+    /// Z = 2 N_c / N_p, particle-particle contacts only.
+    pub coordination_number: f64,
+    pub us_per_particle_step_cpu: f64,
+    pub us_per_particle_step_wall: f64,
+    pub particle_steps_per_s_wall: f64,
+    pub t_cpu_s: f64,
+    pub t_wall_s: f64,
+    pub kinetic_energy_end: f64,
+}
+
+/// The reference model of `shared/data/dem-bed-10k-settled.xyzr` (its README):
+/// linear spring-dashpot with tangential history, kn = 2e4 N/m, kt = 2/7 kn,
+/// gamma_n = 2391 1/s (force m_eff gamma_n v_n), gamma_t = gamma_n / 2,
+/// friction 0.5, density 2500, walls x = 0, 0.23, y = 0, 0.23, floor z = 0,
+/// open top, gravity, dt = 2e-5 s.
+pub fn reference_bed_config() -> crate::particles::EngineConfig {
+    use crate::particles::{ContactModel, ContactParams, Damping, EngineConfig, Stiffness, Wall};
+    let p = ContactParams {
+        stiffness: Stiffness::Direct {
+            kn: 2e4,
+            ks: 2.0 / 7.0 * 2e4,
+        },
+        damping: Damping::Rate {
+            normal: 2391.0,
+            shear: 2391.0 / 2.0,
+        },
+        friction: 0.5,
+        rolling: 0.0,
+    };
+    let mut cfg = EngineConfig::new(ContactModel {
+        particle_particle: p,
+        particle_wall: p,
+        pair_overrides: Vec::new(),
+        wall_overrides: Vec::new(),
+    });
+    cfg.walls = Wall::boxed([0.0; 3], [0.23, 0.23, 1.0], true);
+    cfg.dt = Some(2e-5);
+    cfg
+}
+
+/// Runs `steps` steps of the reference model on the bed in `path`
+/// (x y z r per line) with `threads` worker threads.
+pub fn dem_bench(path: &std::path::Path, steps: u64, threads: usize) -> Result<DemBench> {
+    use crate::particles::{specimen, Engine, ParticleBackend};
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| crate::Error::Particles(format!("thread pool: {e}")))?;
+    pool.install(|| {
+        let ps = specimen::read_csv(path, 2500.0)?;
+        let mut e = Engine::new(&ps, reference_bed_config())?;
+        let (c0, w0) = (process_cpu_seconds(), Instant::now());
+        for _ in 0..steps {
+            e.step()?;
+        }
+        let (t_cpu_s, t_wall_s) = (process_cpu_seconds() - c0, w0.elapsed().as_secs_f64());
+        let c = e.contacts();
+        let n = e.len();
+        let ps_count = (n as u64 * steps) as f64;
+        Ok(DemBench {
+            particles: n,
+            steps,
+            threads,
+            dt: e.dt(),
+            contacts_per_particle: (c.pairs.len() + c.walls.len()) as f64 / n as f64,
+            coordination_number: 2.0 * c.pairs.len() as f64 / n as f64,
+            us_per_particle_step_cpu: t_cpu_s / ps_count * 1e6,
+            us_per_particle_step_wall: t_wall_s / ps_count * 1e6,
+            particle_steps_per_s_wall: ps_count / t_wall_s,
+            t_cpu_s,
+            t_wall_s,
+            kinetic_energy_end: e.kinetic_energy(),
+        })
+    })
+}

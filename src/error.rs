@@ -31,6 +31,9 @@ pub enum Error {
     /// Particle or pore-network input is invalid; names the particle, point or pore.
     #[error("pore network: {0}")]
     Pnm(String),
+    /// Particle engine input or state is invalid; names the particle or wall.
+    #[error("particles: {0}")]
+    Particles(String),
     /// A requested feature is not implemented yet.
     #[error("not implemented: {0}")]
     NotImplemented(String),

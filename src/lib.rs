@@ -18,6 +18,7 @@ pub mod delaunay;
 pub mod discretization;
 pub mod error;
 pub mod mesh;
+pub mod particles;
 pub mod pnm;
 pub mod postprocess;
 pub mod problem;

@@ -107,6 +107,20 @@ enum Bench {
         #[arg(long)]
         json: bool,
     },
+    /// Time the built-in DEM engine on a settled bed with the reference model
+    /// of shared/data/README.md (kn = 2e4 N/m, dt = 2e-5 s, open box).
+    Dem {
+        /// Bed file: x y z r per line.
+        #[arg(long)]
+        bed: PathBuf,
+        #[arg(long, default_value_t = 1000)]
+        steps: u64,
+        #[arg(long, default_value_t = 1)]
+        threads: usize,
+        /// Print one JSON object (the only output format).
+        #[arg(long)]
+        json: bool,
+    },
     /// Time the 3D Delaunay tetrahedralization of random or lattice points.
     Delaunay {
         #[arg(long)]
@@ -381,6 +395,15 @@ fn main() -> ExitCode {
                 Ok(())
             }
         }
+        Command::Bench {
+            which:
+                Bench::Dem {
+                    bed,
+                    steps,
+                    threads,
+                    ..
+                },
+        } => print_json(&seepage::bench::dem_bench(&bed, steps, threads)?),
         Command::DefaultScene => {
             print!("{DEFAULT_SCENE}");
             Ok(())

@@ -5,12 +5,13 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 /// Layer rank of each top-level module: a module may use only lower ranks.
-const RANKS: [(&str, u32); 16] = [
+const RANKS: [(&str, u32); 17] = [
     ("error", 0),
     ("tensor", 0),
     ("mesh", 1),
     ("delaunay", 1),
     ("pnm", 2),
+    ("particles", 1),
     ("quadrature", 2),
     ("discretization", 3),
     ("problem", 3),

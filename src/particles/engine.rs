@@ -1,0 +1,911 @@
+//! The built-in soft-sphere DEM engine.
+//!
+//! Velocity Verlet [M5] (half kick, drift, forces, half kick; Allen &
+//! Tildesley 1987, sec. 3.2) for translation and rotation of spheres
+//! (I = 2/5 m r^2), contact forces by [M1]-[M4] on a Verlet list rebuilt when
+//! a particle has moved half the skin. Forces are computed per contact in
+//! parallel and summed per particle in a fixed order, so results do not
+//! depend on the number of threads. Time step: the critical estimate
+//! dt_c = sqrt(m_min / k_max) [M6] from the smallest mass and the stiffest
+//! possible contact; a requested dt above it is refused, and a state with an
+//! overlap above half a radius or a non-finite value stops the run.
+
+use super::contact::{evaluate, Coefficients, ContactForce, ContactParams, History, Kinematics};
+use super::neighbors::candidate_pairs;
+use super::vec3::*;
+use super::walls::Wall;
+use super::{AdvanceReport, Contacts, PairContact, ParticleBackend, Removed, WallContact};
+use crate::error::{Error, Result};
+use rayon::prelude::*;
+
+/// Contact parameters per material pair.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct ContactModel {
+    pub particle_particle: ContactParams,
+    pub particle_wall: ContactParams,
+    /// Particle-particle parameters for specific material pairs (a <= b).
+    #[serde(default)]
+    pub pair_overrides: Vec<(u16, u16, ContactParams)>,
+    /// Particle-wall parameters for specific particle materials.
+    #[serde(default)]
+    pub wall_overrides: Vec<(u16, ContactParams)>,
+}
+
+impl ContactModel {
+    fn pp(&self, a: u16, b: u16) -> &ContactParams {
+        let (a, b) = (a.min(b), a.max(b));
+        self.pair_overrides
+            .iter()
+            .find(|o| o.0 == a && o.1 == b)
+            .map(|o| &o.2)
+            .unwrap_or(&self.particle_particle)
+    }
+    fn pw(&self, a: u16) -> &ContactParams {
+        self.wall_overrides
+            .iter()
+            .find(|o| o.0 == a)
+            .map(|o| &o.1)
+            .unwrap_or(&self.particle_wall)
+    }
+}
+
+/// Engine settings.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct EngineConfig {
+    pub model: ContactModel,
+    pub walls: Vec<Wall>,
+    pub gravity: V3,
+    /// Time step; None: `dt_safety` times the critical estimate.
+    pub dt: Option<f64>,
+    pub dt_safety: f64,
+    /// Particles whose centre leaves this box are removed (eroded).
+    pub domain: Option<(V3, V3)>,
+    /// Verlet skin; None: 0.2 times the smallest radius.
+    pub skin: Option<f64>,
+    /// PFC's local (non-viscous) damping coefficient alpha [M7]: each force
+    /// and torque component is reduced by alpha |F| against the velocity.
+    /// 0 (default) for dynamics; PFC uses 0.7 for quasi-static settling.
+    #[serde(default)]
+    pub local_damping: f64,
+}
+
+impl EngineConfig {
+    pub fn new(model: ContactModel) -> Self {
+        EngineConfig {
+            model,
+            walls: Vec::new(),
+            gravity: [0.0, 0.0, -9.81],
+            dt: None,
+            dt_safety: 0.2,
+            domain: None,
+            skin: None,
+            local_damping: 0.0,
+        }
+    }
+}
+
+/// A contact list with its histories: (body a, body b) index pairs.
+pub(super) type ContactList = (Vec<(u32, u32)>, Vec<History>);
+
+/// One particle at the start.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ParticleInit {
+    pub id: u64,
+    pub position: V3,
+    pub radius: f64,
+    pub density: f64,
+    pub material: u16,
+    pub velocity: V3,
+}
+
+/// The engine state (structure of arrays).
+pub struct Engine {
+    cfg: EngineConfig,
+    dt: f64,
+    skin: f64,
+    time: f64,
+    steps: u64,
+    id: Vec<u64>,
+    x: Vec<V3>,
+    v: Vec<V3>,
+    w: Vec<V3>,
+    r: Vec<f64>,
+    m: Vec<f64>,
+    inv_i: Vec<f64>,
+    mat: Vec<u16>,
+    f_ext: Vec<V3>,
+    t_ext: Vec<V3>,
+    f: Vec<V3>,
+    t: Vec<V3>,
+    x_build: Vec<V3>,
+    pairs: Vec<(u32, u32)>,
+    pair_c: Vec<Coefficients>,
+    pair_h: Vec<History>,
+    pair_out: Vec<ContactForce>,
+    walls_l: Vec<(u32, u32)>,
+    wall_c: Vec<Coefficients>,
+    wall_h: Vec<History>,
+    wall_out: Vec<ContactForce>,
+    /// Per particle: contacts it takes part in, as 4 * index + kind
+    /// (0: pair as a, 1: pair as b, 2: wall).
+    inc_start: Vec<u32>,
+    inc: Vec<u32>,
+    max_overlap: (f64, usize),
+}
+
+const MAX_OVERLAP_RATIO: f64 = 0.5;
+
+impl Engine {
+    /// Builds the engine; errors name the offending particle or wall.
+    pub fn new(particles: &[ParticleInit], cfg: EngineConfig) -> Result<Engine> {
+        cfg.model
+            .particle_particle
+            .validate()
+            .and_then(|_| cfg.model.particle_wall.validate())
+            .map_err(|e| Error::Particles(format!("contact model: {e}")))?;
+        for (k, w) in cfg.walls.iter().enumerate() {
+            w.validate()
+                .map_err(|e| Error::Particles(format!("wall {k}: {e}")))?;
+        }
+        let mut seen = std::collections::HashSet::new();
+        for (i, p) in particles.iter().enumerate() {
+            let ok = p.position.iter().chain(&p.velocity).all(|v| v.is_finite())
+                && p.radius > 0.0
+                && p.radius.is_finite()
+                && p.density > 0.0
+                && p.density.is_finite();
+            if !ok {
+                return Err(Error::Particles(format!(
+                    "particle {} (index {i}): position, velocity, radius {} and density {} must be finite, radius and density positive",
+                    p.id, p.radius, p.density
+                )));
+            }
+            if !seen.insert(p.id) {
+                return Err(Error::Particles(format!(
+                    "particle id {} appears twice",
+                    p.id
+                )));
+            }
+        }
+        let n = particles.len();
+        let m: Vec<f64> = particles
+            .iter()
+            .map(|p| 4.0 / 3.0 * std::f64::consts::PI * p.radius.powi(3) * p.density)
+            .collect();
+        let rmin = particles
+            .iter()
+            .map(|p| p.radius)
+            .fold(f64::INFINITY, f64::min);
+        let mut e = Engine {
+            dt: 0.0,
+            skin: cfg.skin.unwrap_or(0.2 * rmin),
+            time: 0.0,
+            steps: 0,
+            id: particles.iter().map(|p| p.id).collect(),
+            x: particles.iter().map(|p| p.position).collect(),
+            v: particles.iter().map(|p| p.velocity).collect(),
+            w: vec![[0.0; 3]; n],
+            r: particles.iter().map(|p| p.radius).collect(),
+            inv_i: particles
+                .iter()
+                .zip(&m)
+                .map(|(p, &mi)| 1.0 / (0.4 * mi * p.radius * p.radius))
+                .collect(),
+            m,
+            mat: particles.iter().map(|p| p.material).collect(),
+            f_ext: vec![[0.0; 3]; n],
+            t_ext: vec![[0.0; 3]; n],
+            f: vec![[0.0; 3]; n],
+            t: vec![[0.0; 3]; n],
+            x_build: Vec::new(),
+            pairs: Vec::new(),
+            pair_c: Vec::new(),
+            pair_h: Vec::new(),
+            pair_out: Vec::new(),
+            walls_l: Vec::new(),
+            wall_c: Vec::new(),
+            wall_h: Vec::new(),
+            wall_out: Vec::new(),
+            inc_start: vec![0; n + 1],
+            inc: Vec::new(),
+            max_overlap: (0.0, 0),
+            cfg,
+        };
+        let dtc = e.critical_dt();
+        e.dt = match e.cfg.dt {
+            Some(dt) if !(dt > 0.0) => {
+                return Err(Error::Particles(format!("time step {dt} must be positive")))
+            }
+            Some(dt) if dt > dtc => {
+                return Err(Error::Particles(format!(
+                    "time step {dt:e} s exceeds the critical estimate {dtc:e} s (sqrt(m_min / k_max)); use at most {:e}",
+                    dtc * e.cfg.dt_safety.min(1.0)
+                )))
+            }
+            Some(dt) => dt,
+            None => e.cfg.dt_safety * dtc,
+        };
+        if !(0.0..1.0).contains(&e.cfg.local_damping) {
+            return Err(Error::Particles(format!(
+                "local damping {} must be in [0, 1)",
+                e.cfg.local_damping
+            )));
+        }
+        if !(e.skin > 0.0) {
+            return Err(Error::Particles(format!(
+                "skin {} must be positive",
+                e.skin
+            )));
+        }
+        e.rebuild();
+        e.compute_forces();
+        e.check_state()?;
+        Ok(e)
+    }
+
+    /// Critical time step estimate [M6]: sqrt(m_min / k_max) over the
+    /// stiffest particle-particle and particle-wall contacts possible.
+    pub fn critical_dt(&self) -> f64 {
+        if self.m.is_empty() {
+            return f64::INFINITY;
+        }
+        let rmax = self.r.iter().copied().fold(0.0, f64::max);
+        let mmin = self.m.iter().copied().fold(f64::INFINITY, f64::min);
+        let mut mats: Vec<u16> = self.mat.clone();
+        mats.sort_unstable();
+        mats.dedup();
+        let mut kmax: f64 = 0.0;
+        for &a in &mats {
+            for &b in &mats {
+                kmax = kmax.max(
+                    self.cfg
+                        .model
+                        .pp(a, b)
+                        .coefficients(rmax, Some(rmax), 1.0, Some(1.0))
+                        .kn,
+                );
+            }
+            kmax = kmax.max(self.cfg.model.pw(a).coefficients(rmax, None, 1.0, None).kn);
+        }
+        (mmin / kmax).sqrt()
+    }
+
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+    pub fn steps(&self) -> u64 {
+        self.steps
+    }
+    pub fn angular_velocities(&self) -> &[V3] {
+        &self.w
+    }
+    pub fn materials(&self) -> &[u16] {
+        &self.mat
+    }
+    pub fn walls(&self) -> &[Wall] {
+        &self.cfg.walls
+    }
+    /// Total force on each wall from the particles (sum of contact forces).
+    pub fn wall_forces(&self) -> Vec<V3> {
+        let mut out = vec![[0.0; 3]; self.cfg.walls.len()];
+        for (k, &(_, wl)) in self.walls_l.iter().enumerate() {
+            out[wl as usize] = add(out[wl as usize], self.wall_out[k].force);
+        }
+        out
+    }
+    /// Translational plus rotational kinetic energy.
+    pub fn kinetic_energy(&self) -> f64 {
+        (0..self.x.len())
+            .map(|i| {
+                0.5 * self.m[i] * dot(self.v[i], self.v[i])
+                    + 0.5 / self.inv_i[i] * dot(self.w[i], self.w[i])
+            })
+            .sum()
+    }
+    /// Largest overlap divided by the smaller radius, and the contact's first particle id.
+    pub fn max_overlap_ratio(&self) -> (f64, u64) {
+        let (r, i) = self.max_overlap;
+        (r, self.id.get(i).copied().unwrap_or(0))
+    }
+
+    fn wall_kinematics(&self, i: usize, wl: usize) -> Option<(f64, V3)> {
+        self.cfg.walls[wl].gap(self.x[i], self.r[i])
+    }
+
+    /// Rebuilds the Verlet lists, carrying contact histories over.
+    fn rebuild(&mut self) {
+        let n = self.x.len();
+        let new_pairs = candidate_pairs(&self.x, &self.r, self.skin);
+        let mut hist = vec![History::default(); new_pairs.len()];
+        let mut k = 0;
+        for (q, p) in new_pairs.iter().enumerate() {
+            while k < self.pairs.len() && self.pairs[k] < *p {
+                k += 1;
+            }
+            if k < self.pairs.len() && self.pairs[k] == *p {
+                hist[q] = self.pair_h[k];
+            }
+        }
+        let model = &self.cfg.model;
+        self.pair_c = new_pairs
+            .iter()
+            .map(|&(a, b)| {
+                let (a, b) = (a as usize, b as usize);
+                model.pp(self.mat[a], self.mat[b]).coefficients(
+                    self.r[a],
+                    Some(self.r[b]),
+                    self.m[a],
+                    Some(self.m[b]),
+                )
+            })
+            .collect();
+        self.pairs = new_pairs;
+        self.pair_h = hist;
+        self.pair_out = vec![ContactForce::default(); self.pairs.len()];
+        // Wall candidates.
+        let mut wl = Vec::new();
+        for i in 0..n {
+            for k in 0..self.cfg.walls.len() {
+                if let Some((g, _)) = self.wall_kinematics(i, k) {
+                    if g < self.r[i] + self.skin {
+                        wl.push((i as u32, k as u32));
+                    }
+                }
+            }
+        }
+        let mut whist = vec![History::default(); wl.len()];
+        let mut k = 0;
+        for (q, p) in wl.iter().enumerate() {
+            while k < self.walls_l.len() && self.walls_l[k] < *p {
+                k += 1;
+            }
+            if k < self.walls_l.len() && self.walls_l[k] == *p {
+                whist[q] = self.wall_h[k];
+            }
+        }
+        self.wall_c = wl
+            .iter()
+            .map(|&(i, _)| {
+                let i = i as usize;
+                model
+                    .pw(self.mat[i])
+                    .coefficients(self.r[i], None, self.m[i], None)
+            })
+            .collect();
+        self.walls_l = wl;
+        self.wall_h = whist;
+        self.wall_out = vec![ContactForce::default(); self.walls_l.len()];
+        // Incidence, in a fixed order.
+        let mut count = vec![0u32; n + 1];
+        for &(a, b) in &self.pairs {
+            count[a as usize + 1] += 1;
+            count[b as usize + 1] += 1;
+        }
+        for &(i, _) in &self.walls_l {
+            count[i as usize + 1] += 1;
+        }
+        for i in 0..n {
+            count[i + 1] += count[i];
+        }
+        let mut fill = count.clone();
+        let mut inc = vec![0u32; count[n] as usize];
+        for (k, &(a, b)) in self.pairs.iter().enumerate() {
+            inc[fill[a as usize] as usize] = 4 * k as u32;
+            fill[a as usize] += 1;
+            inc[fill[b as usize] as usize] = 4 * k as u32 + 1;
+            fill[b as usize] += 1;
+        }
+        for (k, &(i, _)) in self.walls_l.iter().enumerate() {
+            inc[fill[i as usize] as usize] = 4 * k as u32 + 2;
+            fill[i as usize] += 1;
+        }
+        self.inc_start = count;
+        self.inc = inc;
+        self.x_build = self.x.clone();
+    }
+
+    /// Contact forces [M1]-[M4], gravity and fluid forces into f and t.
+    fn compute_forces(&mut self) {
+        let dt = self.dt;
+        let (x, v, w, r) = (&self.x, &self.v, &self.w, &self.r);
+        let pair_max = self
+            .pairs
+            .par_iter()
+            .zip(&self.pair_c)
+            .zip(&mut self.pair_h)
+            .zip(&mut self.pair_out)
+            .map(|(((&(a, b), c), h), out)| {
+                let (a, b) = (a as usize, b as usize);
+                let d = sub(x[b], x[a]);
+                let dist = norm(d);
+                let overlap = r[a] + r[b] - dist;
+                if !(overlap > 0.0) || dist == 0.0 {
+                    *h = History::default();
+                    *out = ContactForce::default();
+                    return (0.0, a);
+                }
+                let k = Kinematics {
+                    overlap,
+                    n: scale(d, 1.0 / dist),
+                    arm_a: r[a] - 0.5 * overlap,
+                    arm_b: r[b] - 0.5 * overlap,
+                    va: v[a],
+                    vb: v[b],
+                    wa: w[a],
+                    wb: w[b],
+                };
+                *out = evaluate(&k, c, h, dt);
+                (overlap / r[a].min(r[b]), a)
+            })
+            .reduce(|| (0.0, 0), |p, q| if q.0 > p.0 { q } else { p });
+        let walls = &self.cfg.walls;
+        let wall_max = self
+            .walls_l
+            .par_iter()
+            .zip(&self.wall_c)
+            .zip(&mut self.wall_h)
+            .zip(&mut self.wall_out)
+            .map(|(((&(i, wl), c), h), out)| {
+                let i = i as usize;
+                let Some((gap, nw)) = walls[wl as usize].gap(x[i], r[i]) else {
+                    *h = History::default();
+                    *out = ContactForce::default();
+                    return (0.0, i);
+                };
+                let overlap = r[i] - gap;
+                // Body a = particle, body b = wall; the normal from a to b is -nw.
+                let k = Kinematics {
+                    overlap,
+                    n: scale(nw, -1.0),
+                    arm_a: r[i] - overlap,
+                    arm_b: 0.0,
+                    va: v[i],
+                    vb: [0.0; 3],
+                    wa: w[i],
+                    wb: [0.0; 3],
+                };
+                *out = evaluate(&k, c, h, dt);
+                (if overlap > 0.0 { overlap / r[i] } else { 0.0 }, i)
+            })
+            .reduce(|| (0.0, 0), |p, q| if q.0 > p.0 { q } else { p });
+        self.max_overlap = if wall_max.0 > pair_max.0 {
+            wall_max
+        } else {
+            pair_max
+        };
+        let g = self.cfg.gravity;
+        let (po, wo) = (&self.pair_out, &self.wall_out);
+        let (inc_start, inc) = (&self.inc_start, &self.inc);
+        let (m, fe, te) = (&self.m, &self.f_ext, &self.t_ext);
+        let alpha = self.cfg.local_damping;
+        self.f
+            .par_iter_mut()
+            .zip(&mut self.t)
+            .enumerate()
+            .for_each(|(i, (fi, ti))| {
+                let mut f = add(scale(g, m[i]), fe[i]);
+                let mut t = te[i];
+                for &e in &inc[inc_start[i] as usize..inc_start[i + 1] as usize] {
+                    let k = (e >> 2) as usize;
+                    match e & 3 {
+                        0 => {
+                            f = sub(f, po[k].force);
+                            t = add(t, po[k].torque_a);
+                        }
+                        1 => {
+                            f = add(f, po[k].force);
+                            t = add(t, po[k].torque_b);
+                        }
+                        _ => {
+                            f = sub(f, wo[k].force);
+                            t = add(t, wo[k].torque_a);
+                        }
+                    }
+                }
+                if alpha > 0.0 {
+                    // [M7] F_k -= alpha |F_k| sign(v_k), the same for torques.
+                    for k in 0..3 {
+                        f[k] -=
+                            alpha * f[k].abs() * v[i][k].signum() * (v[i][k] != 0.0) as u8 as f64;
+                        t[k] -=
+                            alpha * t[k].abs() * w[i][k].signum() * (w[i][k] != 0.0) as u8 as f64;
+                    }
+                }
+                *fi = f;
+                *ti = t;
+            });
+    }
+
+    fn check_state(&self) -> Result<()> {
+        let (ratio, i) = self.max_overlap;
+        if ratio > MAX_OVERLAP_RATIO {
+            return Err(Error::Particles(format!(
+                "blow-up at t = {:.6e} s: overlap of particle {} reached {:.2} of its radius (limit {MAX_OVERLAP_RATIO}); reduce the time step or the loading",
+                self.time, self.id[i], ratio
+            )));
+        }
+        if let Some(i) = (0..self.x.len()).find(|&i| {
+            !(self.x[i]
+                .iter()
+                .chain(&self.v[i])
+                .chain(&self.w[i])
+                .all(|c| c.is_finite()))
+        }) {
+            return Err(Error::Particles(format!(
+                "blow-up at t = {:.6e} s: particle {} has a non-finite state",
+                self.time, self.id[i]
+            )));
+        }
+        Ok(())
+    }
+
+    /// One velocity Verlet step [M5].
+    pub fn step(&mut self) -> Result<()> {
+        let dt = self.dt;
+        let half = 0.5 * dt;
+        let (m, inv_i) = (&self.m, &self.inv_i);
+        let (f, t) = (&self.f, &self.t);
+        let skin2 = 0.25 * self.skin * self.skin;
+        let xb = &self.x_build;
+        let r = &self.r;
+        let (moved, jump) = self
+            .x
+            .par_iter_mut()
+            .zip(&mut self.v)
+            .zip(&mut self.w)
+            .enumerate()
+            .map(|(i, ((x, v), w))| {
+                let a = 1.0 / m[i];
+                *v = add(*v, scale(f[i], half * a));
+                *w = add(*w, scale(t[i], half * inv_i[i]));
+                let dx = scale(*v, dt);
+                *x = add(*x, dx);
+                let d = sub(*x, xb[i]);
+                // A step longer than half a radius can tunnel through contacts.
+                let jump = if dot(dx, dx) > 0.25 * r[i] * r[i] {
+                    Some(i)
+                } else {
+                    None
+                };
+                (dot(d, d) > skin2, jump)
+            })
+            .reduce(
+                || (false, None),
+                |a, b| (a.0 || b.0, a.1.min(b.1).or(a.1).or(b.1)),
+            );
+        if let Some(i) = jump {
+            return Err(Error::Particles(format!(
+                "blow-up at t = {:.6e} s: particle {} moved {:.3e} m in one step (radius {:.3e} m, speed {:.3e} m/s); reduce the time step",
+                self.time,
+                self.id[i],
+                norm(self.v[i]) * dt,
+                self.r[i],
+                norm(self.v[i])
+            )));
+        }
+        if moved {
+            self.rebuild();
+        }
+        self.compute_forces();
+        let (m, inv_i) = (&self.m, &self.inv_i);
+        let (f, t) = (&self.f, &self.t);
+        self.v
+            .par_iter_mut()
+            .zip(&mut self.w)
+            .enumerate()
+            .for_each(|(i, (v, w))| {
+                *v = add(*v, scale(f[i], half / m[i]));
+                *w = add(*w, scale(t[i], half * inv_i[i]));
+            });
+        self.time += dt;
+        self.steps += 1;
+        self.check_state()
+    }
+
+    /// Removes particles whose centre left the domain; returns them.
+    fn remove_escaped(&mut self) -> Vec<Removed> {
+        let Some((lo, hi)) = self.cfg.domain else {
+            return Vec::new();
+        };
+        let out: Vec<usize> = (0..self.x.len())
+            .filter(|&i| (0..3).any(|k| self.x[i][k] < lo[k] || self.x[i][k] > hi[k]))
+            .collect();
+        if out.is_empty() {
+            return Vec::new();
+        }
+        let removed = out
+            .iter()
+            .map(|&i| Removed {
+                id: self.id[i],
+                mass: self.m[i],
+                position: self.x[i],
+                time: self.time,
+            })
+            .collect();
+        let n = self.x.len();
+        let mut keep = vec![true; n];
+        for &i in &out {
+            keep[i] = false;
+        }
+        let mut new_index = vec![u32::MAX; n];
+        let mut k = 0u32;
+        for i in 0..n {
+            if keep[i] {
+                new_index[i] = k;
+                k += 1;
+            }
+        }
+        fn compact<T: Copy>(v: &mut Vec<T>, keep: &[bool]) {
+            let mut j = 0;
+            for i in 0..v.len() {
+                if keep[i] {
+                    v[j] = v[i];
+                    j += 1;
+                }
+            }
+            v.truncate(j);
+        }
+        compact(&mut self.id, &keep);
+        compact(&mut self.x, &keep);
+        compact(&mut self.v, &keep);
+        compact(&mut self.w, &keep);
+        compact(&mut self.r, &keep);
+        compact(&mut self.m, &keep);
+        compact(&mut self.inv_i, &keep);
+        compact(&mut self.mat, &keep);
+        compact(&mut self.f_ext, &keep);
+        compact(&mut self.t_ext, &keep);
+        compact(&mut self.f, &keep);
+        compact(&mut self.t, &keep);
+        // Renumber the lists (order is preserved) and rebuild with histories.
+        let (mut pairs, mut hist) = (Vec::new(), Vec::new());
+        for (p, h) in self.pairs.iter().zip(&self.pair_h) {
+            let (a, b) = (new_index[p.0 as usize], new_index[p.1 as usize]);
+            if a != u32::MAX && b != u32::MAX {
+                pairs.push((a, b));
+                hist.push(*h);
+            }
+        }
+        self.pairs = pairs;
+        self.pair_h = hist;
+        let (mut wl, mut wh) = (Vec::new(), Vec::new());
+        for (p, h) in self.walls_l.iter().zip(&self.wall_h) {
+            let a = new_index[p.0 as usize];
+            if a != u32::MAX {
+                wl.push((a, p.1));
+                wh.push(*h);
+            }
+        }
+        self.walls_l = wl;
+        self.wall_h = wh;
+        self.rebuild();
+        self.compute_forces();
+        removed
+    }
+
+    /// Contact forces of the current state (for diagnostics and tests).
+    fn collect_contacts(&self) -> Contacts {
+        let mut c = Contacts::default();
+        for (k, &(a, b)) in self.pairs.iter().enumerate() {
+            let (a, b) = (a as usize, b as usize);
+            let d = sub(self.x[b], self.x[a]);
+            let dist = norm(d);
+            if dist > 0.0 && dist < self.r[a] + self.r[b] {
+                let overlap = self.r[a] + self.r[b] - dist;
+                c.pairs.push(PairContact {
+                    a: self.id[a],
+                    b: self.id[b],
+                    point: add(self.x[a], scale(d, (self.r[a] - 0.5 * overlap) / dist)),
+                    normal_force: self.pair_out[k].normal,
+                });
+            }
+        }
+        for (k, &(i, wl)) in self.walls_l.iter().enumerate() {
+            let i = i as usize;
+            if let Some((gap, nw)) = self.wall_kinematics(i, wl as usize) {
+                if gap < self.r[i] {
+                    c.walls.push(WallContact {
+                        particle: self.id[i],
+                        wall: wl as usize,
+                        point: sub(self.x[i], scale(nw, gap)),
+                        normal_force: self.wall_out[k].normal,
+                    });
+                }
+            }
+        }
+        c
+    }
+}
+
+impl ParticleBackend for Engine {
+    fn ids(&self) -> &[u64] {
+        &self.id
+    }
+    fn positions(&self) -> &[V3] {
+        &self.x
+    }
+    fn radii(&self) -> &[f64] {
+        &self.r
+    }
+    fn velocities(&self) -> &[V3] {
+        &self.v
+    }
+    fn masses(&self) -> &[f64] {
+        &self.m
+    }
+    fn time(&self) -> f64 {
+        self.time
+    }
+
+    fn set_fluid_forces(&mut self, forces: &[V3], torques: Option<&[V3]>) -> Result<()> {
+        let n = self.x.len();
+        if forces.len() != n || torques.is_some_and(|t| t.len() != n) {
+            return Err(Error::Particles(format!(
+                "{} forces{} for {n} particles",
+                forces.len(),
+                torques
+                    .map(|t| format!(" and {} torques", t.len()))
+                    .unwrap_or_default()
+            )));
+        }
+        if let Some(i) = (0..n).find(|&i| {
+            !forces[i].iter().all(|v| v.is_finite())
+                || torques.is_some_and(|t| !t[i].iter().all(|v| v.is_finite()))
+        }) {
+            return Err(Error::Particles(format!(
+                "fluid force on particle {} is not finite",
+                self.id[i]
+            )));
+        }
+        // Remove the old external load from the current forces, add the new.
+        for i in 0..n {
+            self.f[i] = add(sub(self.f[i], self.f_ext[i]), forces[i]);
+            self.f_ext[i] = forces[i];
+            let tn = torques.map_or([0.0; 3], |t| t[i]);
+            self.t[i] = add(sub(self.t[i], self.t_ext[i]), tn);
+            self.t_ext[i] = tn;
+        }
+        Ok(())
+    }
+
+    fn advance(&mut self, duration: f64) -> Result<AdvanceReport> {
+        if !(duration >= 0.0) || !duration.is_finite() {
+            return Err(Error::Particles(format!(
+                "advance duration {duration} must be >= 0"
+            )));
+        }
+        let n = (duration / self.dt - 1e-9).ceil().max(0.0) as u64;
+        let mut rep = AdvanceReport::default();
+        for _ in 0..n {
+            self.step()?;
+            rep.steps += 1;
+            if self.cfg.domain.is_some() {
+                rep.removed.extend(self.remove_escaped());
+            }
+        }
+        rep.time = self.time;
+        Ok(rep)
+    }
+
+    fn contacts(&self) -> Contacts {
+        self.collect_contacts()
+    }
+
+    fn checkpoint(&self) -> Result<Vec<u8>> {
+        super::engine_io::write(self)
+    }
+
+    fn restore(&mut self, bytes: &[u8]) -> Result<()> {
+        *self = super::engine_io::read(bytes)?;
+        Ok(())
+    }
+}
+
+/// Access for the checkpoint writer.
+pub(super) struct Parts<'a> {
+    pub cfg: &'a EngineConfig,
+    pub scalars: [f64; 3],
+    pub steps: u64,
+    pub id: &'a [u64],
+    pub mat: &'a [u16],
+    pub vecs: [&'a [V3]; 7],
+    pub scal: [&'a [f64]; 3],
+    pub pairs: &'a [(u32, u32)],
+    pub pair_h: &'a [History],
+    pub walls_l: &'a [(u32, u32)],
+    pub wall_h: &'a [History],
+}
+
+impl Engine {
+    pub(super) fn parts(&self) -> Parts<'_> {
+        Parts {
+            cfg: &self.cfg,
+            scalars: [self.dt, self.skin, self.time],
+            steps: self.steps,
+            id: &self.id,
+            mat: &self.mat,
+            vecs: [
+                &self.x,
+                &self.v,
+                &self.w,
+                &self.f_ext,
+                &self.t_ext,
+                &self.f,
+                &self.t,
+            ],
+            scal: [&self.r, &self.m, &self.inv_i],
+            pairs: &self.pairs,
+            pair_h: &self.pair_h,
+            walls_l: &self.walls_l,
+            wall_h: &self.wall_h,
+        }
+    }
+
+    /// Rebuilds an engine from checkpointed parts: lists and histories are
+    /// taken as saved, so the continuation is bit-identical.
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn from_parts(
+        cfg: EngineConfig,
+        scalars: [f64; 3],
+        steps: u64,
+        id: Vec<u64>,
+        mat: Vec<u16>,
+        vecs: [Vec<V3>; 8],
+        scal: [Vec<f64>; 3],
+        pairs: ContactList,
+        walls: ContactList,
+    ) -> Result<Engine> {
+        let [x, v, w, f_ext, t_ext, f, t, x_build] = vecs;
+        let [r, m, inv_i] = scal;
+        let n = x.len();
+        let mut e = Engine {
+            cfg,
+            dt: scalars[0],
+            skin: scalars[1],
+            time: scalars[2],
+            steps,
+            id,
+            x,
+            v,
+            w,
+            r,
+            m,
+            inv_i,
+            mat,
+            f_ext,
+            t_ext,
+            f,
+            t,
+            x_build: Vec::new(),
+            pairs: pairs.0,
+            pair_c: Vec::new(),
+            pair_h: pairs.1,
+            pair_out: Vec::new(),
+            walls_l: walls.0,
+            wall_c: Vec::new(),
+            wall_h: walls.1,
+            wall_out: Vec::new(),
+            inc_start: vec![0; n + 1],
+            inc: Vec::new(),
+            max_overlap: (0.0, 0),
+        };
+        // Recompute lists for the saved positions at the last build, then
+        // restore the saved build positions so the next rebuild happens at the
+        // same step as in the original run.
+        let (saved_pairs, saved_walls) = (e.pairs.clone(), e.walls_l.clone());
+        let x_now = std::mem::replace(&mut e.x, x_build.clone());
+        e.rebuild();
+        e.x = x_now;
+        if e.pairs != saved_pairs || e.walls_l != saved_walls {
+            return Err(Error::Particles(
+                "checkpoint is inconsistent: contact lists differ".into(),
+            ));
+        }
+        e.x_build = x_build;
+        Ok(e)
+    }
+
+    pub(super) fn x_build(&self) -> &[V3] {
+        &self.x_build
+    }
+}

@@ -1,0 +1,532 @@
+//! Built-in DEM engine against analytical results, guards, the trait
+//! contract, checkpoints and thread-count independence.
+
+use seepage::particles::contract::check_backend;
+use seepage::particles::specimen::{gap_graded, simple_cubic, Container, Mixture};
+use seepage::particles::{
+    ContactModel, ContactParams, Damping, Engine, EngineConfig, ParticleBackend, ParticleInit,
+    Stiffness, Wall,
+};
+use std::f64::consts::PI;
+
+fn params(kn: f64, beta: f64, mu: f64, mu_r: f64) -> ContactParams {
+    ContactParams {
+        stiffness: Stiffness::Direct { kn, ks: kn / 1.5 },
+        damping: Damping::Ratio {
+            normal: beta,
+            shear: beta,
+        },
+        friction: mu,
+        rolling: mu_r,
+    }
+}
+
+fn model(p: ContactParams) -> ContactModel {
+    ContactModel {
+        particle_particle: p,
+        particle_wall: p,
+        pair_overrides: Vec::new(),
+        wall_overrides: Vec::new(),
+    }
+}
+
+fn ball(id: u64, x: [f64; 3], r: f64, v: [f64; 3]) -> ParticleInit {
+    ParticleInit {
+        id,
+        position: x,
+        radius: r,
+        density: 2500.0,
+        material: 0,
+        velocity: v,
+    }
+}
+
+fn mass(r: f64) -> f64 {
+    4.0 / 3.0 * PI * r.powi(3) * 2500.0
+}
+
+#[test]
+fn binary_collision_restitution_and_duration() {
+    let (r, kn, v0) = (0.005, 1e5, 0.5);
+    for beta in [0.0, 0.1, 0.3, 0.6] {
+        let meff = mass(r) / 2.0;
+        let tc = PI / (kn / meff * (1.0 - beta * beta)).sqrt();
+        let e_exact = (-PI * beta / (1.0f64 - beta * beta).sqrt()).exp();
+        let mut cfg = EngineConfig::new(model(params(kn, beta, 0.0, 0.0)));
+        cfg.gravity = [0.0; 3];
+        cfg.dt = Some(tc / 1000.0);
+        let mut e = Engine::new(
+            &[
+                ball(0, [0.0, 0.0, 0.0], r, [v0, 0.0, 0.0]),
+                ball(1, [2.0 * r + 1e-4, 0.0, 0.0], r, [-v0, 0.0, 0.0]),
+            ],
+            cfg,
+        )
+        .unwrap();
+        let (mut t_in, mut t_out) = (None, None);
+        for _ in 0..20000 {
+            e.step().unwrap();
+            let touching = !e.contacts().pairs.is_empty();
+            if touching && t_in.is_none() {
+                t_in = Some(e.time());
+            }
+            if !touching && t_in.is_some() {
+                t_out = Some(e.time());
+                break;
+            }
+        }
+        let duration = t_out.unwrap() - t_in.unwrap();
+        let v = e.velocities();
+        let e_num = (v[1][0] - v[0][0]) / (2.0 * v0);
+        assert!(
+            (e_num - e_exact).abs() < 0.01 * e_exact.max(0.05),
+            "beta {beta}: e {e_num} vs {e_exact}"
+        );
+        assert!(
+            ((duration - tc) / tc).abs() < 0.01,
+            "beta {beta}: duration {duration} vs {tc}"
+        );
+    }
+}
+
+#[test]
+fn without_damping_energy_is_conserved_over_many_collisions() {
+    let r = 0.004;
+    let mut cfg = EngineConfig::new(model(params(2e4, 0.0, 0.0, 0.0)));
+    cfg.gravity = [0.0; 3];
+    cfg.walls = Wall::boxed([0.0; 3], [0.1; 3], false);
+    let tc = PI / (2e4 / (mass(r) / 2.0)).sqrt();
+    cfg.dt = Some(tc / 100.0);
+    let mut s = 3u64;
+    let mut u = || {
+        s = s
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (s >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+    };
+    let mut ps = simple_cubic([5, 5, 5], 0.02, r, [0.01; 3], 2500.0);
+    for p in &mut ps {
+        p.velocity = [u(), u(), u()];
+    }
+    let mut e = Engine::new(&ps, cfg).unwrap();
+    let e0 = e.kinetic_energy();
+    let mut collisions_seen = 0;
+    for k in 0..20000 {
+        e.step().unwrap();
+        if k % 50 == 0 {
+            collisions_seen += e.contacts().pairs.len() + e.contacts().walls.len();
+        }
+    }
+    // Sample when no contact is active (energy then is all kinetic).
+    let mut extra = 0;
+    while !(e.contacts().pairs.is_empty() && e.contacts().walls.is_empty()) && extra < 10000 {
+        e.step().unwrap();
+        extra += 1;
+    }
+    let drift = ((e.kinetic_energy() - e0) / e0).abs();
+    assert!(
+        collisions_seen > 100,
+        "only {collisions_seen} contacts sampled"
+    );
+    assert!(drift < 1e-4, "energy drift {drift:e}");
+}
+
+#[test]
+fn sliding_sphere_decelerates_at_mu_g_until_rolling_at_five_sevenths() {
+    let (r, kn, mu, v0, g) = (0.005, 1e5, 0.3, 1.0, 9.81);
+    let mut cfg = EngineConfig::new(model(params(kn, 0.7, mu, 0.0)));
+    cfg.walls = vec![Wall::Plane {
+        point: [0.0; 3],
+        normal: [0.0, 0.0, 1.0],
+        half_extent: None,
+    }];
+    cfg.dt = Some(0.02 * (mass(r) / kn).sqrt());
+    let z = r - mass(r) * g / kn;
+    let mut e = Engine::new(
+        &[
+            ball(0, [0.0, 0.0, z], r, [v0, 0.0, 0.0]),
+            ball(1, [1.0, 1.0, z], r, [0.0; 3]),
+        ],
+        cfg,
+    )
+    .unwrap();
+    let t_roll = 2.0 * v0 / (7.0 * mu * g);
+    // Deceleration while sliding, measured over the first half of the slide.
+    e.advance(0.1 * t_roll).unwrap();
+    let (t1, v1) = (e.time(), e.velocities()[0][0]);
+    e.advance(0.4 * t_roll).unwrap();
+    let (t2, v2) = (e.time(), e.velocities()[0][0]);
+    let decel = (v1 - v2) / (t2 - t1);
+    assert!(
+        ((decel - mu * g) / (mu * g)).abs() < 0.01,
+        "deceleration {decel} vs {}",
+        mu * g
+    );
+    e.advance(t_roll).unwrap();
+    let v = e.velocities()[0][0];
+    assert!(
+        ((v - 5.0 / 7.0 * v0) / v0).abs() < 0.01,
+        "rolling speed {v} vs {}",
+        5.0 / 7.0 * v0
+    );
+    // Rolling without slip: v = omega r.
+    let w = e.angular_velocities()[0][1];
+    assert!(
+        ((w * r - v) / v).abs() < 0.01,
+        "omega r = {} vs v = {v}",
+        w * r
+    );
+}
+
+#[test]
+fn rolling_resistance_stops_a_rolling_sphere_at_the_moment_law_distance() {
+    let (r, kn, mu, mu_r, v0, g) = (0.005, 1e5, 0.5, 0.05, 0.3, 9.81);
+    let mut cfg = EngineConfig::new(model(params(kn, 0.7, mu, mu_r)));
+    cfg.walls = vec![Wall::Plane {
+        point: [0.0; 3],
+        normal: [0.0, 0.0, 1.0],
+        half_extent: None,
+    }];
+    cfg.dt = Some(0.02 * (mass(r) / kn).sqrt());
+    let z = r - mass(r) * g / kn;
+    let mut e = Engine::new(
+        &[
+            ball(0, [0.0, 0.0, z], r, [v0, 0.0, 0.0]),
+            ball(1, [1.0, 1.0, z], r, [0.0; 3]),
+        ],
+        cfg,
+    )
+    .unwrap();
+    // Start rolling (omega = v / r about +y) to avoid the sliding phase.
+    let mut f = vec![[0.0; 3]; 2];
+    let mut tq = vec![[0.0; 3]; 2];
+    // A short spin-up torque pulse gives omega0 = v0 / r: I w = T dt.
+    let inertia = 0.4 * mass(r) * r * r;
+    let pulse = 10.0 * e.dt();
+    tq[0] = [0.0, inertia * v0 / r / pulse, 0.0];
+    f[0] = [0.0; 3];
+    e.set_fluid_forces(&f, Some(&tq)).unwrap();
+    e.advance(pulse - 0.5 * e.dt()).unwrap();
+    e.set_fluid_forces(&[[0.0; 3]; 2], Some(&[[0.0; 3]; 2]))
+        .unwrap();
+    let x0 = e.positions()[0][0];
+    let v_start = e.velocities()[0][0];
+    // v' = -5 mu_r g / 7 for M = mu_r r F_n, so s = 7 v^2 / (10 mu_r g).
+    let s_exact = 7.0 * v_start * v_start / (10.0 * mu_r * g);
+    let t_stop = v_start / (5.0 * mu_r * g / 7.0);
+    e.advance(1.5 * t_stop).unwrap();
+    let s = e.positions()[0][0] - x0;
+    assert!(
+        e.velocities()[0][0].abs() < 0.01 * v0,
+        "still moving: {}",
+        e.velocities()[0][0]
+    );
+    assert!(
+        ((s - s_exact) / s_exact).abs() < 0.02,
+        "distance {s} vs {s_exact}"
+    );
+}
+
+#[test]
+fn settled_column_carries_its_weight_on_the_walls() {
+    // A loose random cloud of 7-9 mm spheres poured into a 5 x 5 cm box.
+    let mix = Mixture {
+        coarse_diameter: [0.007, 0.009],
+        fines_diameter: [0.001, 0.001],
+        fines_content: 0.0,
+        density: 2500.0,
+        solid_fraction: 0.3,
+        seed: 2,
+    };
+    let ps = gap_graded(
+        &mix,
+        &Container::Box {
+            size: [0.05, 0.05, 0.06],
+        },
+        2.5,
+    )
+    .unwrap();
+    let mut cfg = EngineConfig::new(model(params(1e4, 0.5, 0.5, 0.1)));
+    cfg.walls = Wall::boxed([0.0; 3], [0.05, 0.05, 0.3], true);
+    let mut e = Engine::new(&ps, cfg).unwrap();
+    let weight: f64 = e.masses().iter().sum::<f64>() * 9.81;
+    e.advance(2.0).unwrap();
+    // Static balance: the walls carry the weight. Averaged over 0.2 s, so that
+    // the residual rattling of a few particles (mean acceleration ~ 0) drops out.
+    let steps = (0.2 / e.dt()) as usize;
+    let mut fz = 0.0;
+    for _ in 0..steps {
+        e.step().unwrap();
+        fz += e.wall_forces().iter().map(|f| f[2]).sum::<f64>();
+    }
+    fz /= steps as f64;
+    assert!(
+        ((-fz - weight) / weight).abs() < 1e-3,
+        "walls carry {} of weight {weight}",
+        -fz
+    );
+    assert!(
+        e.kinetic_energy() < 1e-5 * weight * 0.008,
+        "not settled: KE {:e}",
+        e.kinetic_energy()
+    );
+    let (z, layers) = seepage::particles::coordination(&e, Some(0.01));
+    assert!(z > 3.0, "coordination {z}");
+    println!(
+        "settled column of {} spheres at t = {:.2} s: coordination number {z:.3}, per 1 cm layer {:?}",
+        e.len(),
+        e.time(),
+        layers.iter().map(|l| (l.1 * 100.0).round() / 100.0).collect::<Vec<_>>()
+    );
+}
+
+#[test]
+fn perforated_plate_passes_fines_and_holds_coarse() {
+    let mut cfg = EngineConfig::new(model(params(1e4, 0.5, 0.3, 0.0)));
+    cfg.walls = vec![Wall::PerforatedPlate {
+        z: 0.0,
+        hole_radius: 0.003,
+        pitch: 0.01,
+    }];
+    cfg.walls.extend(
+        Wall::boxed([-0.025, -0.025, -1.0], [0.025, 0.025, 1.0], true)
+            .into_iter()
+            .take(4),
+    );
+    cfg.domain = Some(([-0.03, -0.03, -0.05], [0.03, 0.03, 1.0]));
+    let mut ps = Vec::new();
+    let mut id = 0;
+    for k in 0..3 {
+        for j in 0..4 {
+            for i in 0..4 {
+                let fine = (i + j + k) % 2 == 0;
+                let r = if fine { 0.001 } else { 0.0045 };
+                ps.push(ball(
+                    id,
+                    [
+                        -0.018 + 0.012 * i as f64,
+                        -0.018 + 0.012 * j as f64,
+                        0.01 + 0.012 * k as f64,
+                    ],
+                    r,
+                    [0.0; 3],
+                ));
+                id += 1;
+            }
+        }
+    }
+    let coarse: Vec<u64> = ps
+        .iter()
+        .filter(|p| p.radius > 0.002)
+        .map(|p| p.id)
+        .collect();
+    let mut e = Engine::new(&ps, cfg).unwrap();
+    let mut removed = Vec::new();
+    for _ in 0..40 {
+        let rep = e.advance(0.05).unwrap();
+        removed.extend(rep.removed);
+        // Shake: a sideways push now and then so fines find the holes.
+        let n = e.len();
+        let f: Vec<[f64; 3]> = (0..n)
+            .map(|i| {
+                [
+                    1e-3 * ((i as f64 + e.time() * 37.0).sin()),
+                    1e-3 * ((i as f64 * 1.7 + e.time() * 29.0).cos()),
+                    0.0,
+                ]
+            })
+            .map(|f| {
+                [
+                    f[0] * e.masses()[0] * 20.0,
+                    f[1] * e.masses()[0] * 20.0,
+                    0.0,
+                ]
+            })
+            .collect();
+        e.set_fluid_forces(&f, None).unwrap();
+    }
+    assert!(!removed.is_empty(), "no fines passed");
+    for r in &removed {
+        assert!(
+            !coarse.contains(&r.id),
+            "coarse particle {} passed the plate",
+            r.id
+        );
+        assert!(r.mass < mass(0.002) && r.position[2] < -0.05);
+    }
+    for &c in &coarse {
+        let i = e.ids().iter().position(|&x| x == c).unwrap();
+        assert!(
+            e.positions()[i][2] > 0.0,
+            "coarse particle {c} below the plate"
+        );
+    }
+}
+
+#[test]
+fn time_step_and_blow_up_guards_give_clear_errors() {
+    let p = params(1e5, 0.3, 0.5, 0.0);
+    let mut cfg = EngineConfig::new(model(p));
+    cfg.dt = Some(1.0);
+    let err = Engine::new(
+        &[
+            ball(0, [0.0; 3], 0.005, [0.0; 3]),
+            ball(1, [0.02, 0.0, 0.0], 0.005, [0.0; 3]),
+        ],
+        cfg,
+    )
+    .err()
+    .unwrap()
+    .to_string();
+    assert!(err.contains("exceeds the critical estimate"), "{err}");
+    // Head-on at 500 m/s: the overlap guard stops the run and names a particle.
+    let mut cfg = EngineConfig::new(model(p));
+    cfg.gravity = [0.0; 3];
+    let mut e = Engine::new(
+        &[
+            ball(0, [0.0; 3], 0.005, [500.0, 0.0, 0.0]),
+            ball(7, [0.0105, 0.0, 0.0], 0.005, [-500.0, 0.0, 0.0]),
+        ],
+        cfg.clone(),
+    )
+    .unwrap();
+    let err = e.advance(1e-3).err().unwrap().to_string();
+    assert!(
+        err.contains("blow-up") && (err.contains("particle 0") || err.contains("particle 7")),
+        "{err}"
+    );
+    // Bad input names the particle.
+    let err = Engine::new(
+        &[
+            ball(0, [0.0; 3], -1.0, [0.0; 3]),
+            ball(1, [1.0; 3], 0.1, [0.0; 3]),
+        ],
+        cfg.clone(),
+    )
+    .err()
+    .unwrap()
+    .to_string();
+    assert!(err.contains("particle 0"), "{err}");
+    let err = Engine::new(
+        &[
+            ball(3, [0.0; 3], 0.1, [0.0; 3]),
+            ball(3, [1.0; 3], 0.1, [0.0; 3]),
+        ],
+        cfg,
+    )
+    .err()
+    .unwrap()
+    .to_string();
+    assert!(err.contains("id 3 appears twice"), "{err}");
+}
+
+fn small_box_engine() -> Engine {
+    let mut cfg = EngineConfig::new(model(params(1e4, 0.3, 0.5, 0.1)));
+    cfg.walls = Wall::boxed([0.0; 3], [0.04, 0.04, 0.2], true);
+    cfg.domain = Some(([-0.01, -0.01, -0.01], [0.05, 0.05, 1.0]));
+    let ps = simple_cubic([3, 3, 4], 0.011, 0.005, [0.008, 0.008, 0.008], 2500.0);
+    Engine::new(&ps, cfg).unwrap()
+}
+
+#[test]
+fn the_built_in_engine_passes_the_backend_contract() {
+    check_backend(&small_box_engine, 0.02).unwrap();
+}
+
+#[test]
+fn checkpoint_restore_continues_bit_identically_and_through_a_file() {
+    let mut a = small_box_engine();
+    a.advance(0.05).unwrap();
+    let bytes = a.checkpoint().unwrap();
+    let path = std::env::temp_dir().join(format!("seepage-dem-{}.ckpt", std::process::id()));
+    std::fs::write(&path, &bytes).unwrap();
+    a.advance(0.1).unwrap();
+    let mut b = small_box_engine();
+    b.restore(&std::fs::read(&path).unwrap()).unwrap();
+    b.advance(0.1).unwrap();
+    assert_eq!(a.steps(), b.steps());
+    for (p, q) in a.positions().iter().zip(b.positions()) {
+        assert_eq!(p.map(f64::to_bits), q.map(f64::to_bits));
+    }
+    std::fs::remove_file(&path).ok();
+}
+
+#[test]
+fn results_do_not_depend_on_the_thread_count() {
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let mix = Mixture {
+                coarse_diameter: [0.008, 0.010],
+                fines_diameter: [0.0015, 0.002],
+                fines_content: 0.2,
+                density: 2650.0,
+                solid_fraction: 0.25,
+                seed: 4,
+            };
+            let ps = gap_graded(
+                &mix,
+                &Container::Box {
+                    size: [0.04, 0.04, 0.04],
+                },
+                2.0,
+            )
+            .unwrap();
+            let mut cfg = EngineConfig::new(model(params(1e4, 0.3, 0.5, 0.05)));
+            cfg.walls = Wall::boxed([0.0; 3], [0.04, 0.04, 0.08], true);
+            let mut e = Engine::new(&ps, cfg).unwrap();
+            e.advance(0.05).unwrap();
+            e.positions()
+                .iter()
+                .flatten()
+                .map(|v| v.to_bits())
+                .collect::<Vec<u64>>()
+        })
+    };
+    assert_eq!(run(1), run(2));
+}
+
+#[test]
+fn gap_graded_mixture_has_the_requested_fines_content_and_no_overlaps() {
+    for fc in [0.2, 0.3, 0.4] {
+        let mix = Mixture {
+            coarse_diameter: [0.008, 0.010],
+            fines_diameter: [0.001, 0.002],
+            fines_content: fc,
+            density: 2650.0,
+            solid_fraction: 0.3,
+            seed: 1,
+        };
+        let ps = gap_graded(
+            &mix,
+            &Container::Cylinder {
+                radius: 0.025,
+                height: 0.05,
+            },
+            3.0,
+        )
+        .unwrap();
+        let m = |p: &ParticleInit| p.radius.powi(3);
+        let fines: f64 = ps.iter().filter(|p| p.material == 1).map(m).sum();
+        let all: f64 = ps.iter().map(m).sum();
+        assert!(
+            (fines / all - fc).abs() < 0.02,
+            "FC {fc}: got {}",
+            fines / all
+        );
+        for (i, p) in ps.iter().enumerate() {
+            let (dx, dy) = (p.position[0] - 0.025, p.position[1] - 0.025);
+            assert!((dx * dx + dy * dy).sqrt() + p.radius <= 0.025 + 1e-12);
+            for q in &ps[i + 1..] {
+                let d: f64 = (0..3)
+                    .map(|k| (p.position[k] - q.position[k]).powi(2))
+                    .sum::<f64>()
+                    .sqrt();
+                assert!(d >= p.radius + q.radius, "overlap");
+            }
+        }
+    }
+}
