@@ -14,7 +14,9 @@
 pub mod assembly;
 pub mod bench;
 pub mod cases;
+pub mod cputime;
 pub mod delaunay;
+pub mod dem_scene;
 pub mod discretization;
 pub mod error;
 pub mod mesh;

@@ -75,6 +75,16 @@ enum Command {
         #[arg(long)]
         no_network_vtu: bool,
     },
+    /// Generate and settle a particle specimen (TOML scene), writing the
+    /// particles as VTU and CSV, a JSON summary and a checkpoint.
+    Settle {
+        scene: PathBuf,
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Continue from OUT/NAME.ckpt if it exists.
+        #[arg(long)]
+        resume: bool,
+    },
     /// Print the embedded default scene.
     DefaultScene,
 }
@@ -404,6 +414,27 @@ fn main() -> ExitCode {
                     ..
                 },
         } => print_json(&seepage::bench::dem_bench(&bed, steps, threads)?),
+        Command::Settle { scene, out, resume } => {
+            let sc = seepage::dem_scene::SpecimenScene::from_file(&scene)?;
+            let base = scene
+                .parent()
+                .map(std::path::Path::to_path_buf)
+                .unwrap_or_default();
+            let s = sc.run(&base, out.as_deref(), resume)?;
+            println!(
+                "{}: {} particles settled to t = {:.3} s ({} steps of {:.3e} s{}), kinetic energy {:.3e} J, coordination number {:.3}",
+                scene.display(),
+                s.particles,
+                s.time,
+                s.steps,
+                s.dt,
+                s.resumed_from.map(|t| format!(", resumed at {t:.3} s")).unwrap_or_default(),
+                s.kinetic_energy,
+                s.coordination_number
+            );
+            println!("wrote {}", s.vtu);
+            Ok(())
+        }
         Command::DefaultScene => {
             print!("{DEFAULT_SCENE}");
             Ok(())

@@ -239,3 +239,45 @@ impl CellField {
         }
     }
 }
+
+/// Writes particles as VTU vertex cells with point data: `radius` and any
+/// named scalar (1 component) or vector (3 components) fields.
+pub fn write_particles_vtu(
+    path: impl AsRef<Path>,
+    x: &[[f64; 3]],
+    radius: &[f64],
+    fields: &[CellField],
+) -> Result<()> {
+    let n = x.len();
+    let mut point = vec![Attribute::scalars("radius", 1).with_data(IOBuffer::F64(radius.to_vec()))];
+    for f in fields {
+        if f.values.len() != n * f.components as usize || f.values.iter().any(|v| !v.is_finite()) {
+            return Err(Error::problem(format!(
+                "particle field '{}' has {} values for {n} particles x {} (or is not finite)",
+                f.name,
+                f.values.len(),
+                f.components
+            )));
+        }
+        let a = match f.components {
+            3 => Attribute::vectors(&f.name),
+            c => Attribute::scalars(&f.name, c),
+        };
+        point.push(a.with_data(IOBuffer::F64(f.values.clone())));
+    }
+    let piece = UnstructuredGridPiece {
+        points: IOBuffer::F64(x.iter().flatten().copied().collect()),
+        cells: Cells {
+            cell_verts: VertexNumbers::XML {
+                connectivity: (0..n as u64).collect(),
+                offsets: (1..=n as u64).collect(),
+            },
+            types: vec![CellType::Vertex; n],
+        },
+        data: Attributes {
+            point,
+            cell: Vec::new(),
+        },
+    };
+    write_piece(path.as_ref(), piece)
+}

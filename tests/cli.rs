@@ -384,3 +384,64 @@ fn bench_delaunay_prints_the_fields() {
         }
     }
 }
+
+#[test]
+fn settle_writes_particles_and_resumes_from_its_checkpoint() {
+    let dir = tmpdir("settle");
+    let scene = |duration: f64| {
+        format!(
+            "[specimen]\nkind = \"lattice\"\nn = [3, 3, 3]\nspacing = 0.011\nradius = 0.005\ndensity = 2500.0\n\
+             [contact]\nkn = 1.0e4\nks = 5.0e3\nfriction = 0.5\nrolling = 0.1\n\
+             [run]\nduration = {duration}\nchunk = 0.025\nlayer = 0.011\n[output]\nname = \"lat\"\n"
+        )
+    };
+    let run = |text: String, out: &Path, resume: bool| {
+        let f = out.join("scene.toml");
+        std::fs::create_dir_all(out).unwrap();
+        std::fs::write(&f, text).unwrap();
+        let mut c = bin();
+        c.arg("settle").arg(&f).arg("--out").arg(out);
+        if resume {
+            c.arg("--resume");
+        }
+        let o = c.output().unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let v: Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("lat.json")).unwrap()).unwrap();
+        (v, std::fs::read_to_string(out.join("lat.csv")).unwrap())
+    };
+    // Straight to 0.1 s, and to 0.05 s then resumed to 0.1 s: identical.
+    let (straight, csv_a) = run(scene(0.1), &dir.join("a"), false);
+    run(scene(0.05), &dir.join("b"), false);
+    let (resumed, csv_b) = run(scene(0.1), &dir.join("b"), true);
+    assert!(
+        (resumed["resumed_from"].as_f64().unwrap() - 0.05).abs() < 1e-3,
+        "{resumed}"
+    );
+    assert_eq!(straight["steps"], resumed["steps"]);
+    assert_eq!(
+        csv_a, csv_b,
+        "resumed run differs from the uninterrupted one"
+    );
+    assert_eq!(straight["particles"], 27);
+    assert!(straight["coordination_number"].as_f64().unwrap() > 0.0);
+    if std::env::var_os("SEEPAGE_SKIP_MESHIO").is_none() {
+        let r = Command::new("python3")
+            .arg("-c")
+            .arg("import meshio,sys,json; m=meshio.read(sys.argv[1]); print(json.dumps({k: v.shape[1] if v.ndim > 1 else 1 for k, v in m.point_data.items()}))")
+            .arg(dir.join("a/lat.vtu"))
+            .output()
+            .unwrap();
+        assert!(
+            r.status.success(),
+            "meshio: {}",
+            String::from_utf8_lossy(&r.stderr)
+        );
+        let fields: Value = serde_json::from_slice(&r.stdout).unwrap();
+        assert_eq!(fields["velocity"], 3);
+        for k in ["radius", "coordination", "id", "material"] {
+            assert_eq!(fields[k], 1, "{fields}");
+        }
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}

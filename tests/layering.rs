@@ -5,9 +5,10 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 /// Layer rank of each top-level module: a module may use only lower ranks.
-const RANKS: [(&str, u32); 17] = [
+const RANKS: [(&str, u32); 19] = [
     ("error", 0),
     ("tensor", 0),
+    ("cputime", 0),
     ("mesh", 1),
     ("delaunay", 1),
     ("pnm", 2),
@@ -22,6 +23,7 @@ const RANKS: [(&str, u32); 17] = [
     ("vtu", 6),
     ("bench", 7),
     ("scene", 7),
+    ("dem_scene", 7),
     ("lib", 8),
 ];
 
@@ -112,7 +114,7 @@ fn cited_equation_labels_exist_in_theory() {
             }
             let b = line.as_bytes();
             for k in 0..b.len().saturating_sub(3) {
-                if b[k] == b'[' && b"EDPQC".contains(&b[k + 1]) && b[k + 2].is_ascii_digit() {
+                if b[k] == b'[' && b"EDPQCSNM".contains(&b[k + 1]) && b[k + 2].is_ascii_digit() {
                     let end = line[k..].find(']').map(|e| k + e + 1).unwrap_or(k);
                     let label = &line[k..end];
                     if label.len() < 3
