@@ -530,3 +530,33 @@ fn gap_graded_mixture_has_the_requested_fines_content_and_no_overlaps() {
         }
     }
 }
+
+#[test]
+fn the_papers_table_2_model_accepts_its_time_step() {
+    // Fines of 1-2 mm and coarse of 8-10 mm with Table 2: the paper's 1e-7 s
+    // lies below our critical estimate; ten times more is refused.
+    let mix = Mixture {
+        coarse_diameter: [0.008, 0.010],
+        fines_diameter: [0.001, 0.002],
+        fines_content: 0.3,
+        density: 2630.0,
+        solid_fraction: 0.2,
+        seed: 3,
+    };
+    let ps = gap_graded(
+        &mix,
+        &Container::Cylinder {
+            radius: 0.025,
+            height: 0.03,
+        },
+        2.0,
+    )
+    .unwrap();
+    let mut cfg = EngineConfig::new(ContactModel::cao_table2());
+    cfg.dt = Some(1e-7);
+    let e = Engine::new(&ps, cfg.clone()).unwrap();
+    let dtc = e.critical_dt();
+    assert!(dtc > 1e-7 && dtc < 1e-6, "critical estimate {dtc:e}");
+    cfg.dt = Some(1e-6);
+    assert!(Engine::new(&ps, cfg).is_err());
+}

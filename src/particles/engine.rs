@@ -32,6 +32,30 @@ pub struct ContactModel {
 }
 
 impl ContactModel {
+    /// The seed paper's Table 2 (Cao et al., after Cao et al. 2022), PFC3D
+    /// rolling-resistance linear model: particles E* = 1.5e8 Pa, kappa* = 1,
+    /// friction 0.5, damping ratios 0.2, rolling 0.1; walls E* = 1e9 Pa,
+    /// kappa* = 1, friction 0.01, damping 0.2, rolling 0.1. (Density 2630
+    /// kg/m^3 and the paper's time step 1e-7 s belong to the particles and the
+    /// run.)
+    pub fn cao_table2() -> Self {
+        let p = |emod: f64, friction: f64| ContactParams {
+            stiffness: super::Stiffness::Deformability { emod, kratio: 1.0 },
+            damping: super::Damping::Ratio {
+                normal: 0.2,
+                shear: 0.2,
+            },
+            friction,
+            rolling: 0.1,
+        };
+        ContactModel {
+            particle_particle: p(1.5e8, 0.5),
+            particle_wall: p(1.0e9, 0.01),
+            pair_overrides: Vec::new(),
+            wall_overrides: Vec::new(),
+        }
+    }
+
     fn pp(&self, a: u16, b: u16) -> &ContactParams {
         let (a, b) = (a.min(b), a.max(b));
         self.pair_overrides
@@ -135,6 +159,41 @@ pub struct Engine {
 
 const MAX_OVERLAP_RATIO: f64 = 0.5;
 
+/// Indices of `particles` sorted by the Morton code of their positions on a
+/// 2^21 grid over the bounding box (ties by index).
+fn morton_order(particles: &[ParticleInit]) -> Vec<usize> {
+    let mut lo = [f64::INFINITY; 3];
+    let mut hi = [f64::NEG_INFINITY; 3];
+    for p in particles {
+        for k in 0..3 {
+            lo[k] = lo[k].min(p.position[k]);
+            hi[k] = hi[k].max(p.position[k]);
+        }
+    }
+    let ext = (0..3).map(|k| hi[k] - lo[k]).fold(0.0, f64::max);
+    let scale = if ext > 0.0 {
+        ((1u64 << 21) - 1) as f64 / ext
+    } else {
+        0.0
+    };
+    let spread = |v: u64| {
+        // Spread 21 bits to every third bit.
+        let mut x = v & 0x1f_ffff;
+        x = (x | x << 32) & 0x1f_0000_0000_ffff;
+        x = (x | x << 16) & 0x1f_0000_ff00_00ff;
+        x = (x | x << 8) & 0x100f_00f0_0f00_f00f;
+        x = (x | x << 4) & 0x10c3_0c30_c30c_30c3;
+        (x | x << 2) & 0x1249_2492_4924_9249
+    };
+    let key = |p: &ParticleInit| {
+        let c: [u64; 3] = std::array::from_fn(|k| ((p.position[k] - lo[k]) * scale) as u64);
+        spread(c[0]) | spread(c[1]) << 1 | spread(c[2]) << 2
+    };
+    let mut order: Vec<usize> = (0..particles.len()).collect();
+    order.sort_by_key(|&i| (key(&particles[i]), i));
+    order
+}
+
 impl Engine {
     /// Builds the engine; errors name the offending particle or wall.
     pub fn new(particles: &[ParticleInit], cfg: EngineConfig) -> Result<Engine> {
@@ -167,6 +226,12 @@ impl Engine {
                 )));
             }
         }
+        // Store particles in Morton (Z-curve) order of their initial
+        // positions: neighbours then sit close in memory, which matters for
+        // specimens generated in random order (ids keep their identity).
+        let order = morton_order(particles);
+        let sorted: Vec<ParticleInit> = order.iter().map(|&i| particles[i]).collect();
+        let particles = &sorted[..];
         let n = particles.len();
         let m: Vec<f64> = particles
             .iter()
