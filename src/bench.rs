@@ -122,8 +122,16 @@ pub struct DelaunayBench {
 }
 
 /// Points for the Delaunay benchmark: `n` uniform random points in the unit
-/// cube (fixed seed), or the simple cubic lattice with round(n^(1/3)) points a side.
-pub fn delaunay_points(n: usize, lattice: bool) -> Vec<[f64; 3]> {
+/// cube (fixed seed), or the simple cubic lattice with round(n^(1/3)) points a
+/// side at integer coordinates, or, with `spacing`, at spacing (i + 1/2)
+/// (the paper's 0.005 gives coordinates that are not binary fractions).
+pub fn delaunay_points(n: usize, lattice: bool, spacing: Option<f64>) -> Vec<[f64; 3]> {
+    if let (true, Some(h)) = (lattice, spacing) {
+        return delaunay_points(n, true, None)
+            .into_iter()
+            .map(|p| p.map(|c| h * (c + 0.5)))
+            .collect();
+    }
     if lattice {
         let m = (n as f64).cbrt().round() as usize;
         let mut p = Vec::with_capacity(m * m * m);
@@ -147,9 +155,9 @@ pub fn delaunay_points(n: usize, lattice: bool) -> Vec<[f64; 3]> {
     }
 }
 
-/// Times `delaunay::tetrahedralize` on `delaunay_points(n, lattice)`.
-pub fn delaunay_bench(n: usize, lattice: bool) -> Result<DelaunayBench> {
-    let pts = delaunay_points(n, lattice);
+/// Times `delaunay::tetrahedralize` on `delaunay_points(n, lattice, spacing)`.
+pub fn delaunay_bench(n: usize, lattice: bool, spacing: Option<f64>) -> Result<DelaunayBench> {
+    let pts = delaunay_points(n, lattice, spacing);
     let (c0, w0) = (process_cpu_seconds(), Instant::now());
     let t = crate::delaunay::tetrahedralize(&pts)?;
     let (t_cpu_s, t_wall_s) = (process_cpu_seconds() - c0, w0.elapsed().as_secs_f64());

@@ -138,6 +138,9 @@ enum Bench {
         /// A simple cubic lattice of round(points^(1/3)) points a side instead.
         #[arg(long)]
         lattice: bool,
+        /// Lattice spacing h: points at h (i + 1/2) instead of integers.
+        #[arg(long)]
+        spacing: Option<f64>,
         /// Print one JSON object (the only output format).
         #[arg(long)]
         json: bool,
@@ -294,10 +297,14 @@ fn main() -> ExitCode {
             Ok(())
         }
         Command::Bench {
-            which: Bench::Delaunay {
-                points, lattice, ..
-            },
-        } => print_json(&seepage::bench::delaunay_bench(points, lattice)?),
+            which:
+                Bench::Delaunay {
+                    points,
+                    lattice,
+                    spacing,
+                    ..
+                },
+        } => print_json(&seepage::bench::delaunay_bench(points, lattice, spacing)?),
         Command::Pnm {
             particles,
             bbox,

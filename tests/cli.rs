@@ -445,3 +445,50 @@ fn settle_writes_particles_and_resumes_from_its_checkpoint() {
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn bench_dem_prints_the_fields() {
+    let dir = tmpdir("benchdem");
+    // A small bed of 10 mm spheres resting on the floor of the reference box.
+    let mut bed = String::new();
+    for j in 0..10 {
+        for i in 0..10 {
+            bed.push_str(&format!(
+                "{} {} 0.005 0.005\n",
+                0.01 + 0.0105 * i as f64,
+                0.01 + 0.0105 * j as f64
+            ));
+        }
+    }
+    let f = dir.join("bed.xyzr");
+    std::fs::write(&f, bed).unwrap();
+    let out = bin()
+        .args(["bench", "dem", "--bed"])
+        .arg(&f)
+        .args(["--steps", "50", "--threads", "1", "--json"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+    for key in [
+        "particles",
+        "steps",
+        "contacts_per_particle",
+        "us_per_particle_step_cpu",
+        "us_per_particle_step_wall",
+        "threads",
+    ] {
+        assert!(!v[key].is_null(), "missing {key} in {v}");
+    }
+    assert_eq!(v["particles"], 100);
+    assert_eq!(v["steps"], 50);
+    assert!(
+        v["contacts_per_particle"].as_f64().unwrap() >= 1.0,
+        "floor contacts: {v}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}

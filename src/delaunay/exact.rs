@@ -227,6 +227,14 @@ pub(crate) fn insphere(
     if !exact {
         return robust::insphere(c3(pa), c3(pb), c3(pc), c3(pd), c3(pe));
     }
+    if let Some(det) = without_rounding(
+        [aex, aey, aez],
+        [bex, bey, bez],
+        [cex, cey, cez],
+        [dex, dey, dez],
+    ) {
+        return det;
+    }
     // All differences are exact doubles: evaluate the same cofactor expansion
     // with expansions. Each 3x3 minor is a sum of 12 products of three doubles.
     let minor3 = |z: [f64; 3], x: [f64; 3], y: [f64; 3]| {
@@ -286,6 +294,71 @@ pub(crate) fn insphere(
         .unwrap_or(0.0)
 }
 
+/// The in-sphere determinant of exact differences in plain floating point,
+/// returned only if no operation rounded (every product and sum error-free,
+/// checked with Dekker's product and Knuth's sum): then it is exact. This
+/// decides integer and other dyadic grids (lattices) without expansions.
+fn without_rounding(a: [f64; 3], b: [f64; 3], c: [f64; 3], d: [f64; 3]) -> Option<f64> {
+    /// Arithmetic that remembers whether anything rounded.
+    struct Checked(bool);
+    impl Checked {
+        #[inline]
+        fn mul(&mut self, x: f64, y: f64) -> f64 {
+            let (p, e) = two_product(x, y);
+            self.0 &= e == 0.0;
+            p
+        }
+        #[inline]
+        fn add(&mut self, x: f64, y: f64) -> f64 {
+            let (s, e) = two_sum(x, y);
+            self.0 &= e == 0.0;
+            s
+        }
+        #[inline]
+        fn m2(&mut self, p: [f64; 3], q: [f64; 3]) -> f64 {
+            let (u, v) = (self.mul(p[0], q[1]), self.mul(q[0], p[1]));
+            self.add(u, -v)
+        }
+        #[inline]
+        fn lift(&mut self, p: [f64; 3]) -> f64 {
+            let (x, y, z) = (
+                self.mul(p[0], p[0]),
+                self.mul(p[1], p[1]),
+                self.mul(p[2], p[2]),
+            );
+            let s = self.add(x, y);
+            self.add(s, z)
+        }
+        #[inline]
+        fn m3(&mut self, z: [f64; 3], m: [f64; 3], sign: [f64; 3]) -> f64 {
+            let t0 = self.mul(z[0], m[0]);
+            let t1 = self.mul(z[1], m[1]);
+            let t2 = self.mul(z[2], m[2]);
+            let s = self.add(sign[0] * t0, sign[1] * t1);
+            self.add(s, sign[2] * t2)
+        }
+    }
+    let mut k = Checked(true);
+    let (ab, bc, cd) = (k.m2(a, b), k.m2(b, c), k.m2(c, d));
+    let (da, ac, bd) = (k.m2(d, a), k.m2(a, c), k.m2(b, d));
+    let (p, m) = (1.0, -1.0);
+    let abc = k.m3([a[2], b[2], c[2]], [bc, ac, ab], [p, m, p]);
+    let bcd = k.m3([b[2], c[2], d[2]], [cd, bd, bc], [p, m, p]);
+    let cda = k.m3([c[2], d[2], a[2]], [da, ac, cd], [p, p, p]);
+    let dab = k.m3([d[2], a[2], b[2]], [ab, bd, da], [p, p, p]);
+    let (al, bl, cl, dl) = (k.lift(a), k.lift(b), k.lift(c), k.lift(d));
+    let t = [
+        k.mul(dl, abc),
+        k.mul(cl, dab),
+        k.mul(bl, cda),
+        k.mul(al, bcd),
+    ];
+    let u = k.add(t[0], -t[1]);
+    let v = k.add(t[2], -t[3]);
+    let det = k.add(u, v);
+    k.0.then_some(det)
+}
+
 fn c3(p: &[f64; 3]) -> robust::Coord3D<f64> {
     robust::Coord3D {
         x: p[0],
@@ -309,14 +382,13 @@ mod tests {
             (seed >> 11) as f64 / (1u64 << 53) as f64
         };
         for trial in 0..20000 {
-            let lattice = trial % 2 == 0;
             let mut p = [[0.0; 3]; 5];
             for q in &mut p {
                 for c in q.iter_mut() {
-                    *c = if lattice {
-                        0.0025 + 0.005 * (u() * 4.0).floor()
-                    } else {
-                        u()
+                    *c = match trial % 3 {
+                        0 => 0.0025 + 0.005 * (u() * 4.0).floor(),
+                        1 => (u() * 4.0).floor() - 1.0,
+                        _ => u(),
                     };
                 }
             }
