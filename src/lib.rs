@@ -28,6 +28,7 @@ pub mod quadrature;
 pub mod scene;
 pub mod solve;
 pub mod tensor;
+pub mod textio;
 pub mod vtu;
 
 pub use error::{Error, Result};

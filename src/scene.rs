@@ -236,6 +236,23 @@ pub struct RunSummary {
     pub pnm: Option<crate::pnm::PnmReport>,
 }
 
+/// Reads a packing (and extra points) and runs the pore-network builder.
+fn pnm_from_files<const D: usize>(
+    particles: &Path,
+    extra: Option<&Path>,
+    fluid: &crate::pnm::FluidCells,
+    params: &crate::pnm::PnmParams,
+) -> Result<(Vec<crate::pnm::CellTensor>, crate::pnm::PnmReport)> {
+    use crate::pnm::files;
+    let pk = files::read_packing::<D>(particles)?;
+    let ex = match extra {
+        Some(p) => files::read_points::<D>(p)?,
+        None => Vec::new(),
+    };
+    let r = crate::pnm::build(&pk, &ex, fluid, params)?;
+    Ok((r.cells, r.report))
+}
+
 /// A scene parsed with its source text (for line numbers) and directory (for relative paths).
 pub struct LoadedScene {
     pub scene: Scene,
@@ -482,7 +499,7 @@ impl LoadedScene {
         if let Some(v) = self.pnm_cache.get() {
             return Ok(Some(v));
         }
-        use crate::pnm::{build, files, FluidCells, PnmParams};
+        use crate::pnm::{FluidCells, PnmParams};
         let key = "permeability.pnm";
         let mut params = PnmParams::default();
         if let Some(v) = spec.sphericity_min {
@@ -538,22 +555,11 @@ impl LoadedScene {
             }
         };
         let (cells, report) = if dim == 3 {
-            let pk = files::read_packing::<3>(&path).map_err(wrap)?;
-            let ex = match &extra {
-                Some(p) => files::read_points::<3>(p).map_err(wrap)?,
-                None => Vec::new(),
-            };
-            let r = build(&pk, &ex, &fluid, &params).map_err(wrap)?;
-            (r.cells, r.report)
+            pnm_from_files::<3>(&path, extra.as_deref(), &fluid, &params)
         } else {
-            let pk = files::read_packing::<2>(&path).map_err(wrap)?;
-            let ex = match &extra {
-                Some(p) => files::read_points::<2>(p).map_err(wrap)?,
-                None => Vec::new(),
-            };
-            let r = build(&pk, &ex, &fluid, &params).map_err(wrap)?;
-            (r.cells, r.report)
-        };
+            pnm_from_files::<2>(&path, extra.as_deref(), &fluid, &params)
+        }
+        .map_err(wrap)?;
         let mut k = Vec::with_capacity(cells.len());
         for (c, t) in cells.iter().enumerate() {
             k.push(

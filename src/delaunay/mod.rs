@@ -126,17 +126,18 @@ fn lex_less(a: &[f64; 3], b: &[f64; 3]) -> bool {
     a.partial_cmp(b) == Some(std::cmp::Ordering::Less)
 }
 
-/// Checks the input: finite coordinates, no duplicates, at least 4 points.
-fn validate(points: &[[f64; 3]]) -> Result<()> {
+/// Checks Delaunay input in any dimension: finite coordinates, at least
+/// `min` points, no duplicates. Errors name the points.
+pub(crate) fn validate<const D: usize>(points: &[[f64; D]], min: usize, what: &str) -> Result<()> {
     if let Some(i) = points.iter().position(|p| p.iter().any(|c| !c.is_finite())) {
         return Err(Error::Pnm(format!(
             "point {i} has a non-finite coordinate {:?}",
             points[i]
         )));
     }
-    if points.len() < 4 {
+    if points.len() < min {
         return Err(Error::Pnm(format!(
-            "a 3D Delaunay tetrahedralization needs at least 4 points, got {}",
+            "a {what} needs at least {min} points, got {}",
             points.len()
         )));
     }
@@ -162,7 +163,7 @@ fn validate(points: &[[f64; 3]]) -> Result<()> {
 /// Errors name the offending points: non-finite, duplicate, fewer than four,
 /// or all coplanar.
 pub fn tetrahedralize(points: &[[f64; 3]]) -> Result<Tetrahedralization> {
-    validate(points)?;
+    validate(points, 4, "3D Delaunay tetrahedralization")?;
     if points.len() > (DEAD - 1) as usize {
         return Err(Error::Pnm(format!("{} points is too many", points.len())));
     }

@@ -16,36 +16,7 @@ pub struct Triangulation {
 /// Delaunay triangulation of `points`; errors name non-finite or duplicate
 /// points and report fewer than 3 points or all points collinear.
 pub fn triangulate(points: &[[f64; 2]]) -> Result<Triangulation> {
-    if let Some(i) = points
-        .iter()
-        .position(|p| !p[0].is_finite() || !p[1].is_finite())
-    {
-        return Err(Error::Pnm(format!(
-            "point {i} has a non-finite coordinate {:?}",
-            points[i]
-        )));
-    }
-    if points.len() < 3 {
-        return Err(Error::Pnm(format!(
-            "a 2D Delaunay triangulation needs at least 3 points, got {}",
-            points.len()
-        )));
-    }
-    let mut idx: Vec<u32> = (0..points.len() as u32).collect();
-    idx.sort_unstable_by(|&a, &b| {
-        points[a as usize]
-            .partial_cmp(&points[b as usize])
-            .unwrap()
-            .then(a.cmp(&b))
-    });
-    for w in idx.windows(2) {
-        if points[w[0] as usize] == points[w[1] as usize] {
-            return Err(Error::Pnm(format!(
-                "points {} and {} coincide at {:?}",
-                w[0], w[1], points[w[0] as usize]
-            )));
-        }
-    }
+    super::validate(points, 3, "2D Delaunay triangulation")?;
     let verts: Vec<Point2<f64>> = points.iter().map(|p| Point2::new(p[0], p[1])).collect();
     let dt = DelaunayTriangulation::<Point2<f64>>::bulk_load_stable(verts)
         .map_err(|e| Error::Pnm(format!("2D Delaunay triangulation failed: {e:?}")))?;

@@ -211,30 +211,18 @@ pub fn read_csv(path: impl AsRef<Path>, density: f64) -> Result<Vec<ParticleInit
     let path = path.as_ref();
     let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
     let mut out = Vec::new();
-    for (i, raw) in text.lines().enumerate() {
-        let line = raw.split('#').next().unwrap_or("").trim();
-        if line.is_empty() {
-            continue;
-        }
-        let f: Vec<&str> = line
-            .split(|c: char| c == ',' || c.is_whitespace())
-            .filter(|s| !s.is_empty())
-            .collect();
-        let nums: Vec<Option<f64>> = f.iter().map(|s| s.parse::<f64>().ok()).collect();
-        if out.is_empty() && nums.iter().all(|v| v.is_none()) {
-            continue;
-        }
+    for rec in crate::textio::records(&text) {
         let bad = |m: String| Error::Parse {
             file: path.display().to_string(),
-            line: Some(i + 1),
+            line: Some(rec.line),
             message: m,
         };
-        if !(f.len() == 4 || f.len() == 5) || nums.iter().any(|v| !v.is_some_and(f64::is_finite)) {
+        let Some(v) = rec.finite().filter(|v| v.len() == 4 || v.len() == 5) else {
             return Err(bad(format!(
-                "expected x y z r [material] as finite numbers, got '{line}'"
+                "expected x y z r [material] as finite numbers, got '{}'",
+                rec.text
             )));
-        }
-        let v: Vec<f64> = nums.into_iter().map(Option::unwrap).collect();
+        };
         if !(v[3] > 0.0) {
             return Err(bad(format!("radius {} is not positive", v[3])));
         }

@@ -25,19 +25,8 @@ pub fn parse_packing<const D: usize>(text: &str, file: &str) -> Result<Packing<D
         line: Some(line),
         message,
     };
-    for (i, raw) in text.lines().enumerate() {
-        let line = raw.split('#').next().unwrap_or("").trim();
-        if line.is_empty() {
-            continue;
-        }
-        let fields: Vec<&str> = line
-            .split(|c: char| c == ',' || c.is_whitespace())
-            .filter(|s| !s.is_empty())
-            .collect();
-        let nums: Vec<Option<f64>> = fields.iter().map(|s| s.parse::<f64>().ok()).collect();
-        if centers.is_empty() && radii.is_empty() && nums.iter().all(|v| v.is_none()) {
-            continue; // header
-        }
+    for rec in crate::textio::records(text) {
+        let (i, fields, nums) = (rec.line - 1, &rec.fields, &rec.numbers);
         if fields.len() != D + 1 {
             return Err(err(
                 i + 1,
@@ -121,26 +110,17 @@ pub fn read_points<const D: usize>(path: impl AsRef<Path>) -> Result<Vec<SVector
     let path = path.as_ref();
     let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
     let mut out = Vec::new();
-    for (i, raw) in text.lines().enumerate() {
-        let line = raw.split('#').next().unwrap_or("").trim();
-        if line.is_empty() {
-            continue;
+    for rec in crate::textio::records(&text) {
+        match rec.finite().filter(|v| v.len() == D) {
+            Some(v) => out.push(SVector::<f64, D>::from_fn(|k, _| v[k])),
+            None => {
+                return Err(Error::Parse {
+                    file: path.display().to_string(),
+                    line: Some(rec.line),
+                    message: format!("expected {D} finite coordinates, got '{}'", rec.text),
+                })
+            }
         }
-        let vals: Vec<std::result::Result<f64, _>> = line
-            .split(|c: char| c == ',' || c.is_whitespace())
-            .filter(|s| !s.is_empty())
-            .map(|s| s.parse::<f64>())
-            .collect();
-        if vals.len() != D || vals.iter().any(|v| !matches!(v, Ok(x) if x.is_finite())) {
-            return Err(Error::Parse {
-                file: path.display().to_string(),
-                line: Some(i + 1),
-                message: format!("expected {D} finite coordinates"),
-            });
-        }
-        out.push(SVector::<f64, D>::from_fn(|k, _| {
-            *vals[k].as_ref().unwrap()
-        }));
     }
     Ok(out)
 }
