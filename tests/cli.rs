@@ -25,6 +25,13 @@ fn run_scene(scene: &Path, out: &Path) -> std::process::Output {
         .unwrap()
 }
 
+/// Asserts that the JSON object has every key.
+fn has_keys(v: &Value, keys: &[&str]) {
+    for key in keys {
+        assert!(!v[key].is_null(), "missing {key} in {v}");
+    }
+}
+
 fn repo(p: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join(p)
 }
@@ -91,24 +98,25 @@ fn bench_darcy_prints_the_fields() {
         String::from_utf8_lossy(&out.stderr)
     );
     let v: Value = serde_json::from_slice(&out.stdout).unwrap();
-    for key in [
-        "case",
-        "method",
-        "mesh",
-        "n",
-        "cells",
-        "faces",
-        "dofs",
-        "err_p",
-        "err_flux",
-        "err_vel",
-        "t_assemble_s",
-        "t_solve_s",
-        "residual",
-        "mass_balance_max",
-    ] {
-        assert!(!v[key].is_null(), "missing {key} in {v}");
-    }
+    has_keys(
+        &v,
+        &[
+            "case",
+            "method",
+            "mesh",
+            "n",
+            "cells",
+            "faces",
+            "dofs",
+            "err_p",
+            "err_flux",
+            "err_vel",
+            "t_assemble_s",
+            "t_solve_s",
+            "residual",
+            "mass_balance_max",
+        ],
+    );
     assert_eq!(v["cells"], 128);
     assert!(v["err_p"].as_f64().unwrap() < 1e-2);
     let msh = repo("meshes/cube_hex.msh");
@@ -285,22 +293,23 @@ fn pnm_command_writes_tensors_and_network_that_meshio_reads() {
             String::from_utf8_lossy(&out.stderr)
         );
         let v: Value = serde_json::from_slice(&out.stdout).unwrap();
-        for key in [
-            "particles",
-            "tetrahedra",
-            "flat_removed",
-            "pores",
-            "pipes_a",
-            "pipes_b",
-            "merged_c",
-            "cells",
-            "cells_fallback",
-            "t_delaunay_s",
-            "t_total_s",
-            "peak_rss_mib",
-        ] {
-            assert!(!v[key].is_null(), "missing {key} in {v}");
-        }
+        has_keys(
+            &v,
+            &[
+                "particles",
+                "tetrahedra",
+                "flat_removed",
+                "pores",
+                "pipes_a",
+                "pipes_b",
+                "merged_c",
+                "cells",
+                "cells_fallback",
+                "t_delaunay_s",
+                "t_total_s",
+                "peak_rss_mib",
+            ],
+        );
         assert_eq!(v["dim"], dim);
         let csv = std::fs::read_to_string(out_dir.join("tensors.csv")).unwrap();
         let lines: Vec<&str> = csv.lines().collect();
@@ -374,9 +383,7 @@ fn bench_delaunay_prints_the_fields() {
             String::from_utf8_lossy(&out.stderr)
         );
         let v: Value = serde_json::from_slice(&out.stdout).unwrap();
-        for key in ["points", "tetrahedra", "flat", "t_cpu_s"] {
-            assert!(!v[key].is_null(), "missing {key} in {v}");
-        }
+        has_keys(&v, &["points", "tetrahedra", "flat", "t_cpu_s"]);
         assert_eq!(v["flat"], 0);
         if !extra.is_empty() {
             assert_eq!(v["points"], 1000);
@@ -474,16 +481,17 @@ fn bench_dem_prints_the_fields() {
         String::from_utf8_lossy(&out.stderr)
     );
     let v: Value = serde_json::from_slice(&out.stdout).unwrap();
-    for key in [
-        "particles",
-        "steps",
-        "contacts_per_particle",
-        "us_per_particle_step_cpu",
-        "us_per_particle_step_wall",
-        "threads",
-    ] {
-        assert!(!v[key].is_null(), "missing {key} in {v}");
-    }
+    has_keys(
+        &v,
+        &[
+            "particles",
+            "steps",
+            "contacts_per_particle",
+            "us_per_particle_step_cpu",
+            "us_per_particle_step_wall",
+            "threads",
+        ],
+    );
     assert_eq!(v["particles"], 100);
     assert_eq!(v["steps"], 50);
     assert!(
