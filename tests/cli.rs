@@ -500,3 +500,40 @@ fn bench_dem_prints_the_fields() {
     );
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn a_2d_scene_takes_its_tensors_from_a_2d_packing() {
+    let dir = tmpdir("pnm2d");
+    let mut f = String::new();
+    for j in 0..8 {
+        for i in 0..8 {
+            f.push_str(&format!(
+                "{} {} 0.0025\n",
+                0.005 * (i as f64 + 0.5),
+                0.005 * (j as f64 + 0.5)
+            ));
+        }
+    }
+    std::fs::write(dir.join("disks.xyr"), f).unwrap();
+    let scene = "[mesh]\ngenerator = \"box\"\ncells = [4, 4]\nupper = [0.04, 0.04]\ncell_kind = \"quad\"\n\
+                 [fluid]\nviscosity = 1.0e-3\n[permeability.pnm]\nparticles = \"disks.xyr\"\n\
+                 [[boundary]]\ntag = \"xmin\"\npressure = 1.0\n[[boundary]]\ntag = \"xmax\"\npressure = 0.0\n\
+                 [output]\nname = \"two_d\"\n";
+    std::fs::write(dir.join("s.toml"), scene).unwrap();
+    let out = run_scene(&dir.join("s.toml"), &dir);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("two_d.json")).unwrap()).unwrap();
+    assert_eq!(v["dim"], 2);
+    assert_eq!(v["pnm"]["dim"], 2);
+    assert_eq!(v["pnm"]["pores"], 49, "{v}");
+    // Square lattice: isotropic interior tensors, flow along x only.
+    let q_in = -v["boundary_outflow"]["xmin"].as_f64().unwrap();
+    let q_out = v["boundary_outflow"]["xmax"].as_f64().unwrap();
+    assert!(q_in > 0.0 && ((q_in - q_out) / q_in).abs() < 1e-10);
+    std::fs::remove_dir_all(&dir).ok();
+}
