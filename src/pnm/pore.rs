@@ -54,8 +54,9 @@ fn edge_rows<const D: usize>(x: &[SVector<f64, D>]) -> [[f64; 4]; 4] {
     a
 }
 
-/// Barycentric coordinates of `c` in the simplex `x`; None if degenerate.
-fn barycentric<const D: usize>(x: &[SVector<f64, D>], c: &SVector<f64, D>) -> Option<Vec<f64>> {
+/// Barycentric coordinates of `c` in the simplex `x` (first D+1 entries);
+/// None if degenerate.
+fn barycentric<const D: usize>(x: &[SVector<f64, D>], c: &SVector<f64, D>) -> Option<[f64; 4]> {
     // c - x_0 = sum_k l_k (x_k - x_0): solve the transposed system.
     let rows = edge_rows(x);
     let mut at = [[0.0; 4]; 4];
@@ -69,15 +70,16 @@ fn barycentric<const D: usize>(x: &[SVector<f64, D>], c: &SVector<f64, D>) -> Op
         rhs[i] = c[i] - x[0][i];
     }
     let l = solve_small(D, at, rhs)?;
-    let mut b = vec![1.0 - l[..D].iter().sum::<f64>()];
-    b.extend(&l[..D]);
+    let mut b = [0.0; 4];
+    b[0] = 1.0 - l[..D].iter().sum::<f64>();
+    b[1..=D].copy_from_slice(&l[..D]);
     Some(b)
 }
 
 /// Distance-like measure of how far `c` is outside the simplex (0 inside).
 fn outside<const D: usize>(x: &[SVector<f64, D>], c: &SVector<f64, D>) -> f64 {
     barycentric(x, c)
-        .map(|b| b.iter().map(|&v| (-v).max(0.0)).sum())
+        .map(|b| b[..=D].iter().map(|&v| (-v).max(0.0)).sum())
         .unwrap_or(f64::INFINITY)
 }
 
