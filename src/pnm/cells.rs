@@ -92,6 +92,12 @@ impl FluidCells<'_> {
     pub fn validate(&self, dim: usize) -> Result<()> {
         match self {
             FluidCells::Grid { lo, hi, n } => {
+                if n[..dim].iter().map(|&v| v as u64).product::<u64>() > u32::MAX as u64 {
+                    return Err(Error::Pnm(format!(
+                        "cell grid {:?} has more than 2^32 cells",
+                        &n[..dim]
+                    )));
+                }
                 for k in 0..dim {
                     if !(hi[k] > lo[k]) || !lo[k].is_finite() || !hi[k].is_finite() || n[k] == 0 {
                         return Err(Error::Pnm(format!(
@@ -139,54 +145,83 @@ impl FluidCells<'_> {
     }
 }
 
-/// Cells holding point `x` with weights summing to 1 (several on a grid
-/// face); empty when the point is outside all cells.
+/// Cells holding a point, sharing it equally (up to 2^D cells on grid
+/// faces, edges and corners); empty when the point is outside all cells.
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct Located {
+    pub n: u8,
+    cells: [u32; 8],
+}
+
+impl Located {
+    /// (cell, weight) pairs; the weights sum to 1.
+    pub fn iter(&self) -> impl Iterator<Item = (usize, f64)> + '_ {
+        let w = 1.0 / self.n.max(1) as f64;
+        self.cells[..self.n as usize]
+            .iter()
+            .map(move |&c| (c as usize, w))
+    }
+}
+
 pub(crate) fn locate(
     cells: &FluidCells,
     loc: Option<&MeshLocator>,
     dim: usize,
     x: &[f64],
-) -> Vec<(usize, f64)> {
+) -> Located {
+    let mut out = Located::default();
     match cells {
         FluidCells::Grid { lo, hi, n } => {
-            let mut axes: Vec<Vec<usize>> = Vec::with_capacity(dim);
+            // Per axis: one index, or two on a face (to FACE_TOL of the cell size).
+            let mut axes = [[0usize; 2]; 3];
+            let mut count = [0usize; 3];
             for k in 0..dim {
                 let s = (x[k] - lo[k]) / (hi[k] - lo[k]) * n[k] as f64;
                 let i = s.floor();
                 let f = s - i;
                 let i = i as i64;
-                let mut cand = vec![i];
-                if f < FACE_TOL {
-                    cand.push(i - 1);
+                let other = if f < FACE_TOL {
+                    Some(i - 1)
                 } else if 1.0 - f < FACE_TOL {
-                    cand.push(i + 1);
+                    Some(i + 1)
+                } else {
+                    None
+                };
+                for j in std::iter::once(i).chain(other) {
+                    if j >= 0 && (j as usize) < n[k] {
+                        axes[k][count[k]] = j as usize;
+                        count[k] += 1;
+                    }
                 }
-                let ok: Vec<usize> = cand
-                    .into_iter()
-                    .filter(|&j| j >= 0 && (j as usize) < n[k])
-                    .map(|j| j as usize)
-                    .collect();
-                if ok.is_empty() {
-                    return Vec::new();
+                if count[k] == 0 {
+                    return out;
                 }
-                axes.push(ok);
             }
-            let mut out = vec![(0usize, 1.0)];
+            out.n = 1;
             let mut stride = 1;
-            for (k, ax) in axes.iter().enumerate() {
-                let w = 1.0 / ax.len() as f64;
-                out = out
-                    .iter()
-                    .flat_map(|&(c, cw)| ax.iter().map(move |&j| (c + j * stride, cw * w)))
-                    .collect();
+            for k in 0..dim {
+                let prev = out.n as usize;
+                let mut next = [0u32; 8];
+                let mut m = 0;
+                for &c in &out.cells[..prev] {
+                    for &j in &axes[k][..count[k]] {
+                        next[m] = c + (j * stride) as u32;
+                        m += 1;
+                    }
+                }
+                out.cells = next;
+                out.n = m as u8;
                 stride *= n[k];
             }
             out
         }
-        FluidCells::Mesh(m) => loc
-            .and_then(|l| l.find(m, x))
-            .map(|c| vec![(c, 1.0)])
-            .unwrap_or_default(),
+        FluidCells::Mesh(m) => {
+            if let Some(c) = loc.and_then(|l| l.find(m, x)) {
+                out.cells[0] = c as u32;
+                out.n = 1;
+            }
+            out
+        }
     }
 }
 
@@ -296,7 +331,7 @@ pub(crate) fn cell_solids<const D: usize>(
         .fold(zero, |mut acc, p| {
             let xp = x[p].as_slice();
             // The centre's cell(s): radius statistics and centroid porosity.
-            for (c, w) in locate(cells, loc, D, xp) {
+            for (c, w) in locate(cells, loc, D, xp).iter() {
                 acc.radius_sum[c] += w * r[p];
                 acc.count[c] += 1;
                 acc.r_max[c] = acc.r_max[c].max(r[p]);
@@ -362,12 +397,12 @@ pub(crate) fn pipe_sums<const D: usize>(
     let mut vnn = vec![Matrix3::zeros(); nc];
     let mut count = vec![0.0; nc];
     let mut outside = 0;
-    let located: Vec<Vec<(usize, f64)>> = pipes
+    let located: Vec<Located> = pipes
         .par_iter()
         .map(|p| locate(cells, loc, D, p.point.as_slice()))
         .collect();
     for (p, cs) in pipes.iter().zip(&located) {
-        if cs.is_empty() {
+        if cs.n == 0 {
             outside += 1;
         }
         let mut nn = Matrix3::zeros();
@@ -376,7 +411,7 @@ pub(crate) fn pipe_sums<const D: usize>(
                 nn[(i, j)] = p.direction[i] * p.direction[j];
             }
         }
-        for &(c, w) in cs {
+        for (c, w) in cs.iter() {
             v[c] += w * p.geometry.volume;
             vnn[c] += nn * (w * p.geometry.volume);
             count[c] += w;

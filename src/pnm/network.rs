@@ -162,12 +162,16 @@ pub fn build<const D: usize>(
         .into_par_iter()
         .map(|s| {
             let ids = &verts[s * m..(s + 1) * m];
-            let xs: Vec<SVector<f64, D>> = ids.iter().map(|&i| x[i as usize]).collect();
-            if !(sphericity(&xs) >= params.sphericity_min) {
+            let mut xs = [SVector::<f64, D>::zeros(); 4];
+            let mut rs = [0.0; 4];
+            for (k, &i) in ids.iter().enumerate() {
+                xs[k] = x[i as usize];
+                rs[k] = r[i as usize];
+            }
+            if !(sphericity(&xs[..m]) >= params.sphericity_min) {
                 return Err(true);
             }
-            let rs: Vec<f64> = ids.iter().map(|&i| r[i as usize]).collect();
-            pore_ball(&xs, &rs).ok_or(false)
+            pore_ball(&xs[..m], &rs[..m]).ok_or(false)
         })
         .collect();
     stats.flat_removed = balls.iter().filter(|b| matches!(b, Err(true))).count();
