@@ -560,3 +560,66 @@ fn the_papers_table_2_model_accepts_its_time_step() {
     cfg.dt = Some(1e-6);
     assert!(Engine::new(&ps, cfg).is_err());
 }
+
+#[test]
+fn servo_platen_holds_the_confining_stress() {
+    // 4 x 4 x 4 spheres in a 4.4 cm box; a platen starts above and presses.
+    let mut cfg = EngineConfig::new(model(params(1e4, 0.5, 0.3, 0.1)));
+    cfg.walls = Wall::boxed([0.0; 3], [0.044, 0.044, 0.2], true);
+    cfg.walls.push(Wall::Plane {
+        point: [0.0, 0.0, 0.0403],
+        normal: [0.0, 0.0, -1.0],
+        half_extent: None,
+    });
+    let area = 0.044 * 0.044;
+    let stress = 200.0;
+    cfg.platen = Some(seepage::particles::engine::Platen {
+        wall: cfg.walls.len() - 1,
+        stress,
+        area,
+        // Slow against the column's own dynamics (time constant ~0.025 s).
+        gain: 5e-6,
+        max_speed: 0.01,
+        velocity: 0.0,
+    });
+    let ps = simple_cubic([4, 4, 4], 0.01, 0.005, [0.007, 0.007, 0.005], 2500.0);
+    let mut e = Engine::new(&ps, cfg).unwrap();
+    e.advance(1.5).unwrap();
+    // Mean stress over 0.1 s.
+    let steps = (0.1 / e.dt()) as usize;
+    let mut s = 0.0;
+    for _ in 0..steps {
+        e.step().unwrap();
+        s += e.platen_stress().unwrap();
+    }
+    s /= steps as f64;
+    assert!(
+        ((s - stress) / stress).abs() < 0.01,
+        "platen stress {s} vs {stress}"
+    );
+    // The floor carries the weight plus the platen load.
+    let weight: f64 = e.masses().iter().sum::<f64>() * 9.81;
+    let floor = -e.wall_forces()[4][2]; // boxed(): x-, x+, y-, y+, z- (open top)
+    assert!(
+        ((floor - weight - stress * area) / (weight + stress * area)).abs() < 0.05,
+        "floor {floor}"
+    );
+    // And a checkpoint continues bit-identically with the moving platen.
+    let bytes = e.checkpoint().unwrap();
+    let mut f = small_box_engine();
+    f.restore(&bytes).unwrap();
+    e.advance(0.02).unwrap();
+    f.advance(0.02).unwrap();
+    assert_eq!(
+        e.positions()
+            .iter()
+            .flatten()
+            .map(|v| v.to_bits())
+            .collect::<Vec<_>>(),
+        f.positions()
+            .iter()
+            .flatten()
+            .map(|v| v.to_bits())
+            .collect::<Vec<_>>()
+    );
+}

@@ -86,6 +86,9 @@ pub struct EngineConfig {
     pub domain: Option<(V3, V3)>,
     /// Verlet skin; None: 0.2 times the smallest radius.
     pub skin: Option<f64>,
+    /// A plane wall driven as a servo to hold a confining stress [M8].
+    #[serde(default)]
+    pub platen: Option<Platen>,
     /// PFC's local (non-viscous) damping coefficient alpha [M7]: each force
     /// and torque component is reduced by alpha |F| against the velocity.
     /// 0 (default) for dynamics; PFC uses 0.7 for quasi-static settling.
@@ -104,12 +107,31 @@ impl EngineConfig {
             domain: None,
             skin: None,
             local_damping: 0.0,
+            platen: None,
         }
     }
 }
 
 /// A contact list with its histories: (body a, body b) index pairs.
 pub(super) type ContactList = (Vec<(u32, u32)>, Vec<History>);
+
+/// Servo-controlled platen [M8] (PFC's wall servo): the plane wall
+/// `walls[wall]` moves along its normal with speed
+/// v = gain (stress - measured), |v| <= max_speed, where the measured stress
+/// is the particles' force on it divided by `area`.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Platen {
+    pub wall: usize,
+    /// Target compressive stress [Pa].
+    pub stress: f64,
+    pub area: f64,
+    /// [m/s per Pa].
+    pub gain: f64,
+    pub max_speed: f64,
+    /// Current speed along the wall normal (state, saved in checkpoints).
+    #[serde(default)]
+    pub velocity: f64,
+}
 
 /// One particle at the start.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -155,6 +177,8 @@ pub struct Engine {
     inc_start: Vec<u32>,
     inc: Vec<u32>,
     max_overlap: (f64, usize),
+    /// Platen travel since the last list build.
+    platen_travel: f64,
 }
 
 const MAX_OVERLAP_RATIO: f64 = 0.5;
@@ -274,6 +298,7 @@ impl Engine {
             inc_start: vec![0; n + 1],
             inc: Vec::new(),
             max_overlap: (0.0, 0),
+            platen_travel: 0.0,
             cfg,
         };
         let dtc = e.critical_dt();
@@ -290,6 +315,18 @@ impl Engine {
             Some(dt) => dt,
             None => e.cfg.dt_safety * dtc,
         };
+        if let Some(p) = e.cfg.platen {
+            let ok = matches!(e.cfg.walls.get(p.wall), Some(Wall::Plane { .. }))
+                && p.stress >= 0.0
+                && p.area > 0.0
+                && p.gain > 0.0
+                && p.max_speed > 0.0;
+            if !ok {
+                return Err(Error::Particles(format!(
+                    "platen {p:?}: wall must be a plane, stress >= 0, area, gain and max_speed > 0"
+                )));
+            }
+        }
         if !(0.0..1.0).contains(&e.cfg.local_damping) {
             return Err(Error::Particles(format!(
                 "local damping {} must be in [0, 1)",
@@ -467,6 +504,7 @@ impl Engine {
         self.inc_start = count;
         self.inc = inc;
         self.x_build = self.x.clone();
+        self.platen_travel = 0.0;
     }
 
     /// Contact forces [M1]-[M4], gravity and fluid forces into f and t.
@@ -504,6 +542,13 @@ impl Engine {
             })
             .reduce(|| (0.0, 0), |p, q| if q.0 > p.0 { q } else { p });
         let walls = &self.cfg.walls;
+        let platen = self.cfg.platen;
+        let wall_velocity = |wl: usize| -> V3 {
+            match (platen, &walls[wl]) {
+                (Some(p), Wall::Plane { normal, .. }) if p.wall == wl => scale(*normal, p.velocity),
+                _ => [0.0; 3],
+            }
+        };
         let wall_max = self
             .walls_l
             .par_iter()
@@ -525,7 +570,7 @@ impl Engine {
                     arm_a: r[i] - overlap,
                     arm_b: 0.0,
                     va: v[i],
-                    vb: [0.0; 3],
+                    vb: wall_velocity(wl as usize),
                     wa: w[i],
                     wb: [0.0; 3],
                 };
@@ -648,10 +693,12 @@ impl Engine {
                 norm(self.v[i])
             )));
         }
-        if moved {
+        let platen_moved = self.move_platen(dt);
+        if moved || platen_moved {
             self.rebuild();
         }
         self.compute_forces();
+        self.servo_platen();
         let (m, inv_i) = (&self.m, &self.inv_i);
         let (f, t) = (&self.f, &self.t);
         self.v
@@ -665,6 +712,49 @@ impl Engine {
         self.time += dt;
         self.steps += 1;
         self.check_state()
+    }
+
+    /// Moves the platen by its current speed [M8]; true when it has moved more
+    /// than half the skin since the last list build.
+    fn move_platen(&mut self, dt: f64) -> bool {
+        let Some(p) = self.cfg.platen else {
+            return false;
+        };
+        if let Wall::Plane { point, normal, .. } = &mut self.cfg.walls[p.wall] {
+            *point = add(*point, scale(*normal, p.velocity * dt));
+        }
+        self.platen_travel += (p.velocity * dt).abs();
+        self.platen_travel > 0.5 * self.skin
+    }
+
+    /// Servo law [M8]: speed from the stress error, capped.
+    fn servo_platen(&mut self) {
+        let Some(mut p) = self.cfg.platen else {
+            return;
+        };
+        let Wall::Plane { normal, .. } = self.cfg.walls[p.wall] else {
+            return;
+        };
+        let mut force = [0.0; 3];
+        for (k, &(_, wl)) in self.walls_l.iter().enumerate() {
+            if wl as usize == p.wall {
+                force = add(force, self.wall_out[k].force);
+            }
+        }
+        // The particles push the platen against its normal.
+        let measured = -dot(force, normal) / p.area;
+        p.velocity = (p.gain * (p.stress - measured)).clamp(-p.max_speed, p.max_speed);
+        self.cfg.platen = Some(p);
+    }
+
+    /// Stress on the platen [Pa] from the last force evaluation, if any.
+    pub fn platen_stress(&self) -> Option<f64> {
+        let p = self.cfg.platen?;
+        let Wall::Plane { normal, .. } = self.cfg.walls[p.wall] else {
+            return None;
+        };
+        let f = self.wall_forces()[p.wall];
+        Some(-dot(f, normal) / p.area)
     }
 
     /// Removes particles whose centre left the domain; returns them.
@@ -869,7 +959,7 @@ impl ParticleBackend for Engine {
 /// Access for the checkpoint writer.
 pub(super) struct Parts<'a> {
     pub cfg: &'a EngineConfig,
-    pub scalars: [f64; 3],
+    pub scalars: [f64; 4],
     pub steps: u64,
     pub id: &'a [u64],
     pub mat: &'a [u16],
@@ -885,7 +975,7 @@ impl Engine {
     pub(super) fn parts(&self) -> Parts<'_> {
         Parts {
             cfg: &self.cfg,
-            scalars: [self.dt, self.skin, self.time],
+            scalars: [self.dt, self.skin, self.time, self.platen_travel],
             steps: self.steps,
             id: &self.id,
             mat: &self.mat,
@@ -911,7 +1001,7 @@ impl Engine {
     #[allow(clippy::too_many_arguments)]
     pub(super) fn from_parts(
         cfg: EngineConfig,
-        scalars: [f64; 3],
+        scalars: [f64; 4],
         steps: u64,
         id: Vec<u64>,
         mat: Vec<u16>,
@@ -953,6 +1043,7 @@ impl Engine {
             inc_start: vec![0; n + 1],
             inc: Vec::new(),
             max_overlap: (0.0, 0),
+            platen_travel: 0.0,
         };
         // Recompute lists for the saved positions at the last build, then
         // restore the saved build positions so the next rebuild happens at the
@@ -967,6 +1058,7 @@ impl Engine {
             ));
         }
         e.x_build = x_build;
+        e.platen_travel = scalars[3];
         Ok(e)
     }
 

@@ -7,7 +7,7 @@ use super::engine::{ContactList, Engine, EngineConfig};
 use super::vec3::V3;
 use crate::error::{Error, Result};
 
-const MAGIC: &[u8; 8] = b"SEEPDEM1";
+const MAGIC: &[u8; 8] = b"SEEPDEM2";
 
 struct W(Vec<u8>);
 impl W {
@@ -131,7 +131,7 @@ pub(super) fn read(bytes: &[u8]) -> Result<Engine> {
     let l = r.len(None)?;
     let cfg: EngineConfig = serde_json::from_slice(r.take(l)?)
         .map_err(|e| Error::Particles(format!("checkpoint config: {e}")))?;
-    let scalars = [r.f64()?, r.f64()?, r.f64()?];
+    let scalars = [r.f64()?, r.f64()?, r.f64()?, r.f64()?];
     let steps = r.u64()?;
     let n = r.len(None)?;
     let id = (0..n).map(|_| r.u64()).collect::<Result<Vec<_>>>()?;
