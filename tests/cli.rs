@@ -25,6 +25,16 @@ fn run_scene(scene: &Path, out: &Path) -> std::process::Output {
         .unwrap()
 }
 
+/// The JSON that a successful command printed.
+fn json_of(out: &std::process::Output) -> Value {
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
 /// Asserts that the JSON object has every key.
 fn has_keys(v: &Value, keys: &[&str]) {
     for key in keys {
@@ -92,12 +102,7 @@ fn bench_darcy_prints_the_fields() {
         ])
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let v = json_of(&out);
     has_keys(
         &v,
         &[
@@ -134,12 +139,7 @@ fn bench_darcy_prints_the_fields() {
         .arg(&msh)
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let v = json_of(&out);
     assert_eq!(v["cells"], 216);
 }
 
@@ -287,12 +287,7 @@ fn pnm_command_writes_tensors_and_network_that_meshio_reads() {
             .arg(&out_dir)
             .output()
             .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+        let v = json_of(&out);
         has_keys(
             &v,
             &[
@@ -377,12 +372,7 @@ fn bench_delaunay_prints_the_fields() {
             .args(&extra)
             .output()
             .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+        let v = json_of(&out);
         has_keys(&v, &["points", "tetrahedra", "flat", "t_cpu_s"]);
         assert_eq!(v["flat"], 0);
         if !extra.is_empty() {
@@ -475,12 +465,7 @@ fn bench_dem_prints_the_fields() {
         .args(["--steps", "50", "--threads", "1", "--json"])
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let v = json_of(&out);
     has_keys(
         &v,
         &[
