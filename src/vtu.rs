@@ -105,8 +105,31 @@ pub fn write_vtu(path: impl AsRef<Path>, mesh: &Mesh, fields: &[CellField]) -> R
         };
         cell_attrs.push(a.with_data(IOBuffer::F64(f.values.clone())));
     }
+    write_piece(
+        path,
+        mesh.nodes().iter().flat_map(|p| [p.x, p.y, p.z]).collect(),
+        connectivity,
+        offsets,
+        types,
+        Vec::new(),
+        cell_attrs,
+    )
+}
+
+/// Encodes one unstructured grid (points as x, y, z triples; cells by
+/// connectivity, offsets and types; point and cell attributes) as
+/// zlib-compressed XML and writes it atomically.
+fn write_piece(
+    path: &Path,
+    points: Vec<f64>,
+    connectivity: Vec<u64>,
+    offsets: Vec<u64>,
+    types: Vec<CellType>,
+    point: Vec<Attribute>,
+    cell: Vec<Attribute>,
+) -> Result<()> {
     let piece = UnstructuredGridPiece {
-        points: IOBuffer::F64(mesh.nodes().iter().flat_map(|p| [p.x, p.y, p.z]).collect()),
+        points: IOBuffer::F64(points),
         cells: Cells {
             cell_verts: VertexNumbers::XML {
                 connectivity,
@@ -114,16 +137,8 @@ pub fn write_vtu(path: impl AsRef<Path>, mesh: &Mesh, fields: &[CellField]) -> R
             },
             types,
         },
-        data: Attributes {
-            point: Vec::new(),
-            cell: cell_attrs,
-        },
+        data: Attributes { point, cell },
     };
-    write_piece(path, piece)
-}
-
-/// Encodes one unstructured piece as zlib-compressed XML and writes it atomically.
-fn write_piece(path: &Path, piece: UnstructuredGridPiece) -> Result<()> {
     let vtk = Vtk {
         version: Version::new_xml(1, 0),
         title: String::from("seepage"),
@@ -203,27 +218,21 @@ pub fn write_network_vtu<const D: usize>(
         throat_radius.push(p.geometry.throat_radius);
         throat.extend(pad(&p.point));
     }
-    let piece = UnstructuredGridPiece {
-        points: IOBuffer::F64(net.pores.iter().flat_map(|p| pad(&p.center)).collect()),
-        cells: Cells {
-            cell_verts: VertexNumbers::XML {
-                connectivity,
-                offsets,
-            },
-            types,
-        },
-        data: Attributes {
-            point: vec![Attribute::scalars("radius", 1)
-                .with_data(IOBuffer::F64(net.pores.iter().map(|p| p.radius).collect()))],
-            cell: vec![
-                Attribute::scalars("kind", 1).with_data(IOBuffer::I64(kind)),
-                Attribute::scalars("volume", 1).with_data(IOBuffer::F64(volume)),
-                Attribute::scalars("throat_radius", 1).with_data(IOBuffer::F64(throat_radius)),
-                Attribute::vectors("throat").with_data(IOBuffer::F64(throat)),
-            ],
-        },
-    };
-    write_piece(path.as_ref(), piece)
+    write_piece(
+        path.as_ref(),
+        net.pores.iter().flat_map(|p| pad(&p.center)).collect(),
+        connectivity,
+        offsets,
+        types,
+        vec![Attribute::scalars("radius", 1)
+            .with_data(IOBuffer::F64(net.pores.iter().map(|p| p.radius).collect()))],
+        vec![
+            Attribute::scalars("kind", 1).with_data(IOBuffer::I64(kind)),
+            Attribute::scalars("volume", 1).with_data(IOBuffer::F64(volume)),
+            Attribute::scalars("throat_radius", 1).with_data(IOBuffer::F64(throat_radius)),
+            Attribute::vectors("throat").with_data(IOBuffer::F64(throat)),
+        ],
+    )
 }
 
 impl CellField {
@@ -265,19 +274,13 @@ pub fn write_particles_vtu(
         };
         point.push(a.with_data(IOBuffer::F64(f.values.clone())));
     }
-    let piece = UnstructuredGridPiece {
-        points: IOBuffer::F64(x.iter().flatten().copied().collect()),
-        cells: Cells {
-            cell_verts: VertexNumbers::XML {
-                connectivity: (0..n as u64).collect(),
-                offsets: (1..=n as u64).collect(),
-            },
-            types: vec![CellType::Vertex; n],
-        },
-        data: Attributes {
-            point,
-            cell: Vec::new(),
-        },
-    };
-    write_piece(path.as_ref(), piece)
+    write_piece(
+        path.as_ref(),
+        x.iter().flatten().copied().collect(),
+        (0..n as u64).collect(),
+        (1..=n as u64).collect(),
+        vec![CellType::Vertex; n],
+        point,
+        Vec::new(),
+    )
 }
