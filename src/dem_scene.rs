@@ -7,8 +7,8 @@
 use crate::error::{Error, Result};
 use crate::particles::specimen::{self, Container, Mixture};
 use crate::particles::{
-    coordination, ContactModel, ContactParams, Damping, Engine, EngineConfig, ParticleBackend,
-    ParticleInit, Stiffness, Wall,
+    contacts_per_particle, coordination, ContactModel, ContactParams, Damping, Engine,
+    EngineConfig, ParticleBackend, ParticleInit, Stiffness, Wall,
 };
 use crate::vtu::{write_atomic, write_particles_vtu, CellField};
 use serde::Deserialize;
@@ -335,17 +335,10 @@ impl SpecimenScene {
         }
         let vtu = stem.with_extension("vtu");
         let contacts = engine.contacts();
-        let index: std::collections::HashMap<u64, usize> = engine
-            .ids()
-            .iter()
-            .enumerate()
-            .map(|(i, &id)| (id, i))
+        let z: Vec<f64> = contacts_per_particle(&engine, &contacts)
+            .into_iter()
+            .map(|k| k as f64)
             .collect();
-        let mut z = vec![0.0; engine.len()];
-        for c in &contacts.pairs {
-            z[index[&c.a]] += 1.0;
-            z[index[&c.b]] += 1.0;
-        }
         let vel: Vec<f64> = engine.velocities().iter().flatten().copied().collect();
         let ids: Vec<f64> = engine.ids().iter().map(|&i| i as f64).collect();
         let mat: Vec<f64> = engine.materials().iter().map(|&m| m as f64).collect();

@@ -344,24 +344,8 @@ fn main() -> ExitCode {
             params.network.bacon.n = bacon_n;
             params.network.bacon.beta = bacon_beta_deg.to_radians();
             params.network_radius_min = network_radius_min;
-            params.porosity = match porosity.as_str() {
-                "overlap" => seepage::pnm::PorosityMethod::Overlap,
-                "centroid" => seepage::pnm::PorosityMethod::Centroid,
-                o => {
-                    return Err(seepage::Error::problem(format!(
-                        "--porosity {o}: use overlap or centroid"
-                    )))
-                }
-            };
-            params.mean_radius = match mean_radius.as_str() {
-                "global" => seepage::pnm::MeanRadius::Global,
-                "cell" => seepage::pnm::MeanRadius::Cell,
-                o => {
-                    return Err(seepage::Error::problem(format!(
-                        "--mean-radius {o}: use global or cell"
-                    )))
-                }
-            };
+            params.porosity = porosity.parse()?;
+            params.mean_radius = mean_radius.parse()?;
             let mut lo = [0.0; 3];
             let mut hi = [0.0; 3];
             let mut nc = [1usize; 3];

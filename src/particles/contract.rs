@@ -78,8 +78,8 @@ pub fn check_backend<B: ParticleBackend>(
     let mut c = make();
     let mut d = make();
     let mut f = vec![[0.0; 3]; n];
-    let push = 1e3 * c.masses()[0];
-    f[0] = [push / c.masses()[0] * c.masses()[0], 0.0, 0.0];
+    // An acceleration of 1000 m/s^2 along +x on the first particle.
+    f[0] = [1e3 * c.masses()[0], 0.0, 0.0];
     c.set_fluid_forces(&f, None).map_err(|e| e.to_string())?;
     c.advance(interval).map_err(|e| e.to_string())?;
     d.advance(interval).map_err(|e| e.to_string())?;

@@ -99,6 +99,22 @@ pub trait ParticleBackend {
     fn restore(&mut self, bytes: &[u8]) -> Result<()>;
 }
 
+/// Particle-particle contacts of each particle (in the backend's order).
+pub fn contacts_per_particle(backend: &dyn ParticleBackend, contacts: &Contacts) -> Vec<usize> {
+    let index: std::collections::HashMap<u64, usize> = backend
+        .ids()
+        .iter()
+        .enumerate()
+        .map(|(i, &id)| (id, i))
+        .collect();
+    let mut per = vec![0usize; backend.len()];
+    for p in &contacts.pairs {
+        per[index[&p.a]] += 1;
+        per[index[&p.b]] += 1;
+    }
+    per
+}
+
 /// Coordination number Z = 2 N_c / N_p (Cao et al. Eq. 32), particle-particle
 /// contacts only, overall and per horizontal layer of thickness `layer`
 /// (layer k covers z in [z0 + k layer, z0 + (k+1) layer), z0 the lowest centre).
@@ -116,17 +132,7 @@ pub fn coordination(
     let Some(h) = layer.filter(|h| *h > 0.0) else {
         return (z_all, Vec::new());
     };
-    let index: std::collections::HashMap<u64, usize> = backend
-        .ids()
-        .iter()
-        .enumerate()
-        .map(|(i, &id)| (id, i))
-        .collect();
-    let mut per = vec![0usize; n];
-    for p in &c.pairs {
-        per[index[&p.a]] += 1;
-        per[index[&p.b]] += 1;
-    }
+    let per = contacts_per_particle(backend, &c);
     let x = backend.positions();
     let z0 = x.iter().map(|p| p[2]).fold(f64::INFINITY, f64::min);
     let mut layers: Vec<(usize, usize)> = Vec::new();

@@ -38,6 +38,19 @@ pub enum PorosityMethod {
     Centroid,
 }
 
+impl std::str::FromStr for PorosityMethod {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "overlap" => Ok(PorosityMethod::Overlap),
+            "centroid" => Ok(PorosityMethod::Centroid),
+            o => Err(Error::Pnm(format!(
+                "porosity '{o}': use overlap or centroid"
+            ))),
+        }
+    }
+}
+
 /// Which particle radius enters Kozeny-Carman.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -46,6 +59,17 @@ pub enum MeanRadius {
     Global,
     /// Mean radius of the particles centred in the cell (global if none).
     Cell,
+}
+
+impl std::str::FromStr for MeanRadius {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "global" => Ok(MeanRadius::Global),
+            "cell" => Ok(MeanRadius::Cell),
+            o => Err(Error::Pnm(format!("mean radius '{o}': use global or cell"))),
+        }
+    }
 }
 
 /// Permeability of one fluid cell.
