@@ -9,7 +9,7 @@
 //! and f_K = int_K f. Faces with a prescribed flux are eliminated symmetrically:
 //! their row becomes the identity and their column moves to the right-hand side.
 
-use crate::discretization::{local_mass, LocalWarnings, Method};
+use crate::discretization::{local_mass, local_mass_into, with_scratch, LocalWarnings, Method};
 use crate::error::{Error, Result};
 use crate::problem::{FaceCondition, Problem};
 use faer::sparse::{SparseColMat, Triplet};
@@ -149,25 +149,28 @@ pub fn residual_norms(
             .into_par_iter()
             .map(|c| {
                 let mut w = LocalWarnings::default();
-                let m = local_mass(mesh, c, &problem.permeability[c], mu, method, &mut w)?;
                 let faces = mesh.cell_faces(c);
-                let mut out = Vec::with_capacity(faces.len());
-                for (i, &(f, sf)) in faces.iter().enumerate() {
-                    if known[f].is_some() {
-                        continue;
-                    }
-                    let mut a = -sf * pressure[c];
-                    let mut bb = sf * problem.gravity_load(c, f);
-                    for (j, &(g, sg)) in faces.iter().enumerate() {
-                        let v = sf * sg * m[(i, j)];
-                        match known[g] {
-                            Some(q) => bb -= v * q,
-                            None => a += v * flux[g],
+                let n = faces.len();
+                with_scratch(n * n, |m| {
+                    local_mass_into(mesh, c, &problem.permeability[c], mu, method, &mut w, m)?;
+                    let mut out = Vec::with_capacity(n);
+                    for (i, &(f, sf)) in faces.iter().enumerate() {
+                        if known[f].is_some() {
+                            continue;
                         }
+                        let mut a = -sf * pressure[c];
+                        let mut bb = sf * problem.gravity_load(c, f);
+                        for (j, &(g, sg)) in faces.iter().enumerate() {
+                            let v = sf * sg * m[i * n + j];
+                            match known[g] {
+                                Some(q) => bb -= v * q,
+                                None => a += v * flux[g],
+                            }
+                        }
+                        out.push((f, a, bb));
                     }
-                    out.push((f, a, bb));
-                }
-                Ok(out)
+                    Ok(out)
+                })
             })
             .collect();
         for (k, part) in parts.into_iter().enumerate() {

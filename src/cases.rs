@@ -5,6 +5,7 @@
 use crate::error::{Error, Result};
 use crate::mesh::Mesh;
 use crate::problem::{Fluid, Problem};
+use crate::quadrature::Degree;
 use crate::tensor::{Permeability, Vec3};
 use nalgebra::Matrix3;
 use rayon::prelude::*;
@@ -240,7 +241,12 @@ impl Case {
             .into_par_iter()
             .map(|c| {
                 let kc = *perm[c].matrix();
-                crate::quadrature::integrate_cell(mesh, c, |x| -(kc * self.hessian(x)).trace())
+                // Degree 2 per simplex: the source error is O(h^4) per cell,
+                // far below the O(h^2) of the lowest-order methods, at 4/11 of
+                // the cost of the degree-4 rule ([Q4]).
+                crate::quadrature::integrate_cell_with(mesh, c, Degree::Two, |x| {
+                    -(kc * self.hessian(x)).trace()
+                })
             })
             .collect();
         Ok(pb)

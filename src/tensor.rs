@@ -76,6 +76,9 @@ fn validate_spd(dim: usize, m: &Matrix3<f64>) -> Result<Matrix3<f64>, TensorErro
     }
     // Symmetrize exactly so that downstream matrices are symmetric to the bit.
     let b = (b + b.transpose()) * 0.5;
+    if clearly_well_conditioned_spd(dim, &b) {
+        return Ok(b);
+    }
     let ev = sym_eigenvalues(dim, &b);
     // Positive definite with a margin: the smallest eigenvalue must exceed
     // round-off relative to the largest, else K^-1 is meaningless.
@@ -83,6 +86,45 @@ fn validate_spd(dim: usize, m: &Matrix3<f64>) -> Result<Matrix3<f64>, TensorErro
         return Err(TensorError::NotPositiveDefinite { eigenvalues: ev });
     }
     Ok(b)
+}
+
+/// Cheap sufficient test for "SPD with lambda_min > 1e-10 lambda_max": all
+/// LDL^T pivots positive (Sylvester), and the bounds lambda_min >= 1/tr(A^-1) =
+/// det A / (sum of principal (dim-1)-minors) and lambda_max <= tr A (Horn &
+/// Johnson, Matrix Analysis, 4.2 and 7.2) are 1e10 apart at most. A tensor that
+/// fails it is judged by its eigenvalues; at this condition the margin test
+/// below (16 eps) is passed by a wide gap, so both paths agree.
+fn clearly_well_conditioned_spd(dim: usize, a: &Matrix3<f64>) -> bool {
+    let tr = (0..dim).map(|i| a[(i, i)]).sum::<f64>();
+    let (det, minors) = if dim == 2 {
+        let d1 = a[(0, 0)];
+        let d2 = a[(1, 1)] - a[(0, 1)] * a[(0, 1)] / d1;
+        if !(d1 > 0.0 && d2 > 0.0) {
+            return false;
+        }
+        (d1 * d2, tr)
+    } else {
+        let d1 = a[(0, 0)];
+        if !(d1 > 0.0) {
+            return false;
+        }
+        let (l21, l31) = (a[(1, 0)] / d1, a[(2, 0)] / d1);
+        let d2 = a[(1, 1)] - l21 * a[(1, 0)];
+        if !(d2 > 0.0) {
+            return false;
+        }
+        let l32 = (a[(2, 1)] - l31 * a[(1, 0)]) / d2;
+        let d3 = a[(2, 2)] - l31 * a[(2, 0)] - l32 * l32 * d2;
+        if !(d3 > 0.0) {
+            return false;
+        }
+        let m = a[(0, 0)] * a[(1, 1)] - a[(0, 1)] * a[(0, 1)] + a[(0, 0)] * a[(2, 2)]
+            - a[(0, 2)] * a[(0, 2)]
+            + a[(1, 1)] * a[(2, 2)]
+            - a[(1, 2)] * a[(1, 2)];
+        (d1 * d2 * d3, m)
+    };
+    minors > 0.0 && det / minors > 1e-10 * tr
 }
 
 /// Symmetric positive definite permeability tensor K [m^2].
@@ -235,6 +277,39 @@ mod tests {
         }
         assert!(Permeability::isotropic(2, f64::NAN).is_err());
         assert!(Permeability::isotropic(2, 0.0).is_err());
+    }
+
+    #[test]
+    fn fast_acceptance_agrees_with_eigenvalues() {
+        // Accepted by the cheap test only when the eigenvalues accept it too,
+        // across condition numbers 1 .. 1e16 and random rotations.
+        let mut seed = 7u64;
+        let mut rnd = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for e in 0..=16 {
+            for _ in 0..20 {
+                let (a, b, c) = (rnd() * 6.3, rnd() * 6.3, rnd() * 6.3);
+                let r = nalgebra::Rotation3::from_euler_angles(a, b, c).into_inner();
+                let d = Matrix3::from_diagonal(&Vec3::new(1.0, 10f64.powi(-e), 0.5));
+                let m = r * d * r.transpose();
+                let m = (m + m.transpose()) * 0.5;
+                let ev = sym_eigenvalues(3, &m);
+                if clearly_well_conditioned_spd(3, &m) {
+                    assert!(ev[0] > 1e-11 * ev[2], "e = {e}: {ev:?}");
+                }
+                if e <= 8 {
+                    assert!(clearly_well_conditioned_spd(3, &m), "e = {e}");
+                }
+            }
+        }
+        let m = Matrix3::new(1.0, 2.0, 0.0, 2.0, 1.0, 0.0, 0.0, 0.0, 0.0);
+        assert!(!clearly_well_conditioned_spd(2, &m));
+        let m = Matrix3::new(1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, -1e-30);
+        assert!(!clearly_well_conditioned_spd(3, &m));
     }
 
     #[test]

@@ -80,9 +80,45 @@ pub fn local_mass(
     method: Method,
     warnings: &mut LocalWarnings,
 ) -> Result<DMatrix<f64>> {
+    let n = mesh.cell_faces(c).len();
+    let mut out = vec![0.0; n * n];
+    local_mass_into(mesh, c, k, mu, method, warnings, &mut out)?;
+    Ok(DMatrix::from_row_slice(n, n, &out))
+}
+
+/// `local_mass` written row-major into `out` (length n_f^2 for the cell's n_f
+/// faces), without allocating: the hybridized solver calls it once per cell
+/// and solve.
+pub fn local_mass_into(
+    mesh: &Mesh,
+    c: usize,
+    k: &Permeability,
+    mu: f64,
+    method: Method,
+    warnings: &mut LocalWarnings,
+    out: &mut [f64],
+) -> Result<()> {
     match method {
-        Method::Rt0 => rt0::mass_matrix(mesh, c, &k.inverse().scaled(mu)),
-        Method::Mvem => Ok(mvem::mass_matrix(mesh, c, &k.inverse().scaled(mu))),
-        Method::Tpfa => Ok(tpfa::mass_matrix(mesh, c, k, mu, warnings)),
+        Method::Rt0 => rt0::mass_matrix_into(mesh, c, &k.inverse().scaled(mu), out),
+        Method::Mvem => {
+            mvem::mass_matrix_into(mesh, c, &k.inverse().scaled(mu), out);
+            Ok(())
+        }
+        Method::Tpfa => {
+            tpfa::mass_matrix_into(mesh, c, k, mu, warnings, out);
+            Ok(())
+        }
+    }
+}
+
+/// Scratch of `n` values: on the stack for the usual cell sizes, on the heap
+/// for large polyhedra.
+pub(crate) fn with_scratch<R>(n: usize, f: impl FnOnce(&mut [f64]) -> R) -> R {
+    const STACK: usize = 256;
+    if n <= STACK {
+        let mut buf = [0.0f64; STACK];
+        f(&mut buf[..n])
+    } else {
+        f(&mut vec![0.0; n])
     }
 }

@@ -9,31 +9,39 @@
 use crate::error::{Error, Result};
 use crate::mesh::{CellKind, Mesh};
 use crate::tensor::{InversePermeability, Vec3};
-use nalgebra::{DMatrix, Matrix3};
+use nalgebra::Matrix3;
 
 /// Vertex opposite each local face, in `Mesh::cell_faces` order.
-fn opposite_vertices(mesh: &Mesh, c: usize) -> Result<Vec<Vec3>> {
+/// (Triangles fill the first three entries.)
+fn opposite_vertices(mesh: &Mesh, c: usize) -> Result<[Vec3; 4]> {
     let n = mesh.cell_nodes(c);
     let x = |i: usize| mesh.nodes()[n[i]];
     match mesh.cell_kind(c) {
         // Edges (0,1), (1,2), (2,0) are opposite vertices 2, 0, 1.
-        CellKind::Triangle => Ok(vec![x(2), x(0), x(1)]),
+        CellKind::Triangle => Ok([x(2), x(0), x(1), Vec3::zeros()]),
         // Local face i of a tetrahedron is opposite vertex i.
-        CellKind::Tet => Ok((0..4).map(x).collect()),
+        CellKind::Tet => Ok([x(0), x(1), x(2), x(3)]),
         other => Err(Error::problem(format!(
             "rt0 needs triangles or tetrahedra, but cell {c} is a {other:?}: use method mvem"
         ))),
     }
 }
 
-/// Exact RT0 mass matrix  int_K A psi_i . psi_j  with A = mu K^-1.
-pub fn mass_matrix(mesh: &Mesh, c: usize, a: &InversePermeability) -> Result<DMatrix<f64>> {
+/// Exact RT0 mass matrix  int_K A psi_i . psi_j  with A = mu K^-1, row-major
+/// into `out` (n x n for the cell's n faces).
+pub fn mass_matrix_into(
+    mesh: &Mesh,
+    c: usize,
+    a: &InversePermeability,
+    out: &mut [f64],
+) -> Result<()> {
     let verts = opposite_vertices(mesh, c)?;
+    let verts = &verts[..mesh.dim() + 1];
     let d = mesh.dim() as f64;
     let vol = mesh.cell_volume(c);
     let cen: Vec3 = verts.iter().sum::<Vec3>() / verts.len() as f64;
     let mut s = Matrix3::zeros();
-    for v in &verts {
+    for v in verts {
         let r = v - cen;
         s += r * r.transpose();
     }
@@ -42,13 +50,12 @@ pub fn mass_matrix(mesh: &Mesh, c: usize, a: &InversePermeability) -> Result<DMa
     let tr = (am * s).trace();
     let n = verts.len();
     let scale = vol / (d * vol).powi(2);
-    let mut m = DMatrix::zeros(n, n);
     for i in 0..n {
         for j in 0..=i {
             let v = scale * ((cen - verts[i]).dot(&(am * (cen - verts[j]))) + tr);
-            m[(i, j)] = v;
-            m[(j, i)] = v;
+            out[i * n + j] = v;
+            out[j * n + i] = v;
         }
     }
-    Ok(m)
+    Ok(())
 }

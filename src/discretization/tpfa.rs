@@ -11,19 +11,20 @@
 use super::LocalWarnings;
 use crate::mesh::Mesh;
 use crate::tensor::Permeability;
-use nalgebra::DMatrix;
 
-/// Diagonal TPFA mass matrix for cell `c`.
-pub fn mass_matrix(
+/// Diagonal TPFA mass matrix for cell `c`, row-major into `out` (n_f x n_f).
+pub fn mass_matrix_into(
     mesh: &Mesh,
     c: usize,
     k: &Permeability,
     mu: f64,
     warnings: &mut LocalWarnings,
-) -> DMatrix<f64> {
+    out: &mut [f64],
+) {
     let faces = mesh.cell_faces(c);
     let xc = mesh.cell_centroid(c);
-    let mut m = DMatrix::zeros(faces.len(), faces.len());
+    let nf = faces.len();
+    out.iter_mut().for_each(|v| *v = 0.0);
     for (i, &(f, s)) in faces.iter().enumerate() {
         let cvec = mesh.face_centroid(f) - xc;
         let n = mesh.face_normal(f) * s;
@@ -32,7 +33,6 @@ pub fn mass_matrix(
             warnings.tpfa_nonpositive_half_transmissibilities += 1;
             t = t.abs().max(f64::MIN_POSITIVE);
         }
-        m[(i, i)] = mu / t;
+        out[i * nf + i] = mu / t;
     }
-    m
 }

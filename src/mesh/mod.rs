@@ -16,6 +16,7 @@ pub mod gmsh;
 
 use crate::error::{Error, Result};
 use crate::tensor::Vec3;
+use rayon::prelude::*;
 use std::collections::{BTreeMap, HashMap};
 
 /// A fast non-cryptographic hasher for integer keys (FxHash's multiply-rotate
@@ -346,9 +347,15 @@ impl Mesh {
         let mut face_normal = Vec::with_capacity(nf);
         let mut face_centroid = Vec::with_capacity(nf);
         let mut face_center = Vec::with_capacity(nf);
-        for f in 0..nf {
-            let pts: Vec<Vec3> = face_nodes.row(f).iter().map(|&n| nodes[n]).collect();
-            let (a, n, x, c) = face_geometry(dim, &pts);
+        let geometry: Vec<(f64, Vec3, Vec3, Vec3)> = (0..nf)
+            .into_par_iter()
+            .with_min_len(4096)
+            .map(|f| {
+                let pts: Vec<Vec3> = face_nodes.row(f).iter().map(|&n| nodes[n]).collect();
+                face_geometry(dim, &pts)
+            })
+            .collect();
+        for (f, &(a, n, x, c)) in geometry.iter().enumerate() {
             if a <= 0.0 || !a.is_finite() {
                 return Err(Error::mesh(format!(
                     "face {f} (nodes {:?}, cell {}) has zero measure",
@@ -389,9 +396,15 @@ impl Mesh {
         let nc = self.n_cells();
         let mut vols = Vec::with_capacity(nc);
         let mut cens = Vec::with_capacity(nc);
-        for c in 0..nc {
-            let (v, x) = self.cell_volume_centroid(c);
-            let h = self.cell_diameter(c);
+        let geometry: Vec<(f64, Vec3, f64)> = (0..nc)
+            .into_par_iter()
+            .with_min_len(1024)
+            .map(|c| {
+                let (v, x) = self.cell_volume_centroid(c);
+                (v, x, self.cell_diameter(c))
+            })
+            .collect();
+        for (c, &(v, x, h)) in geometry.iter().enumerate() {
             if !(v > 1e-12 * h.powi(self.dim as i32)) {
                 let what = if v < 0.0 {
                     "negative volume (inverted cell or wrong node order)"
@@ -416,58 +429,51 @@ impl Mesh {
     /// from the same face fans as the face geometry. Each is given by its
     /// vertices; orientation follows the cell's (positive for a valid cell).
     pub fn cell_simplices(&self, c: usize) -> Vec<[Vec3; 4]> {
-        let nodes = self.cell_nodes.row(c);
-        let x0: Vec3 = nodes.iter().map(|&n| self.nodes[n]).sum::<Vec3>() / nodes.len() as f64;
         let mut out = Vec::new();
+        self.for_each_cell_simplex(c, |s| out.push(*s));
+        out
+    }
+
+    /// `cell_simplices` without allocating: calls `f` on each simplex in order.
+    pub fn for_each_cell_simplex(&self, c: usize, mut f: impl FnMut(&[Vec3; 4])) {
+        let nodes = self.cell_nodes.row(c);
+        let x = |i: usize| self.nodes[nodes[i]];
+        match (self.dim, self.cell_kind[c]) {
+            (2, CellKind::Triangle) => return f(&[x(0), x(1), x(2), Vec3::zeros()]),
+            (3, CellKind::Tet) => return f(&[x(0), x(1), x(2), x(3)]),
+            _ => {}
+        }
+        let x0: Vec3 = nodes.iter().map(|&n| self.nodes[n]).sum::<Vec3>() / nodes.len() as f64;
         if self.dim == 2 {
-            if self.cell_kind[c] == CellKind::Triangle {
-                out.push([
-                    self.nodes[nodes[0]],
-                    self.nodes[nodes[1]],
-                    self.nodes[nodes[2]],
-                    Vec3::zeros(),
-                ]);
-                return out;
-            }
             for i in 0..nodes.len() {
-                let a = self.nodes[nodes[i]];
-                let b = self.nodes[nodes[(i + 1) % nodes.len()]];
-                out.push([x0, a, b, Vec3::zeros()]);
+                f(&[x0, x(i), x((i + 1) % nodes.len()), Vec3::zeros()]);
             }
-            return out;
+            return;
         }
-        if self.cell_kind[c] == CellKind::Tet {
-            out.push([
-                self.nodes[nodes[0]],
-                self.nodes[nodes[1]],
-                self.nodes[nodes[2]],
-                self.nodes[nodes[3]],
-            ]);
-            return out;
-        }
-        for &(f, s) in self.cell_faces.row(c) {
-            let fnodes = self.face_nodes.row(f);
-            let mut pts: Vec<Vec3> = fnodes.iter().map(|&n| self.nodes[n]).collect();
-            if s < 0.0 {
-                pts.reverse();
-            }
-            if pts.len() == 3 {
-                out.push([x0, pts[0], pts[1], pts[2]]);
+        for &(fid, s) in self.cell_faces.row(c) {
+            let fnodes = self.face_nodes.row(fid);
+            let m = fnodes.len();
+            // Reversed node order on faces whose normal points into the cell.
+            let p = |i: usize| {
+                let k = if s < 0.0 { m - 1 - i } else { i };
+                self.nodes[fnodes[k]]
+            };
+            if m == 3 {
+                f(&[x0, p(0), p(1), p(2)]);
             } else {
-                let fc = self.face_center[f];
-                for i in 0..pts.len() {
-                    out.push([x0, fc, pts[i], pts[(i + 1) % pts.len()]]);
+                let fc = self.face_center[fid];
+                for i in 0..m {
+                    f(&[x0, fc, p(i), p((i + 1) % m)]);
                 }
             }
         }
-        out
     }
 
     fn cell_volume_centroid(&self, c: usize) -> (f64, Vec3) {
         let mut vol = 0.0;
         let mut mom = Vec3::zeros();
-        for s in self.cell_simplices(c) {
-            let v = simplex_signed_volume(self.dim, &s);
+        self.for_each_cell_simplex(c, |s| {
+            let v = simplex_signed_volume(self.dim, s);
             vol += v;
             let cen = if self.dim == 2 {
                 (s[0] + s[1] + s[2]) / 3.0
@@ -475,7 +481,7 @@ impl Mesh {
                 (s[0] + s[1] + s[2] + s[3]) / 4.0
             };
             mom += cen * v;
-        }
+        });
         let cen = if vol != 0.0 { mom / vol } else { Vec3::zeros() };
         (vol, cen)
     }
@@ -541,17 +547,24 @@ impl Mesh {
     }
     /// Face fan triangles (3D) or the segment (2D) as vertex triples, oriented with the face normal.
     pub fn face_simplices(&self, f: usize) -> Vec<[Vec3; 3]> {
-        let pts: Vec<Vec3> = self.face_nodes(f).iter().map(|&n| self.nodes[n]).collect();
+        let mut out = Vec::new();
+        self.for_each_face_simplex(f, |t| out.push(*t));
+        out
+    }
+    /// `face_simplices` without allocating.
+    pub fn for_each_face_simplex(&self, f: usize, mut g: impl FnMut(&[Vec3; 3])) {
+        let nodes = self.face_nodes(f);
+        let p = |i: usize| self.nodes[nodes[i]];
         if self.dim == 2 {
-            return vec![[pts[0], pts[1], Vec3::zeros()]];
+            return g(&[p(0), p(1), Vec3::zeros()]);
         }
-        if pts.len() == 3 {
-            return vec![[pts[0], pts[1], pts[2]]];
+        if nodes.len() == 3 {
+            return g(&[p(0), p(1), p(2)]);
         }
         let c = self.face_center[f];
-        (0..pts.len())
-            .map(|i| [c, pts[i], pts[(i + 1) % pts.len()]])
-            .collect()
+        for i in 0..nodes.len() {
+            g(&[c, p(i), p((i + 1) % nodes.len())]);
+        }
     }
     pub fn cell_volume(&self, c: usize) -> f64 {
         self.cell_volume[c]

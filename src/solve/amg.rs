@@ -13,6 +13,7 @@
 //! Everything is deterministic: the same input gives bitwise the same
 //! hierarchy and iterates whatever the thread count.
 
+use super::parallel::dot;
 use crate::error::{Error, Result};
 use nalgebra::{DMatrix, DVector};
 use rayon::prelude::*;
@@ -101,6 +102,26 @@ impl Csr {
                 *yi = c.iter().zip(v).map(|(&j, &a)| a * x[j]).sum();
             });
     }
+    /// r = b - A x.
+    pub fn residual(&self, b: &[f64], x: &[f64], r: &mut [f64]) {
+        r.par_iter_mut()
+            .enumerate()
+            .with_min_len(4096)
+            .for_each(|(i, ri)| {
+                let (c, v) = self.row(i);
+                *ri = b[i] - c.iter().zip(v).map(|(&j, &a)| a * x[j]).sum::<f64>();
+            });
+    }
+    /// y += A x.
+    pub fn matvec_add(&self, x: &[f64], y: &mut [f64]) {
+        y.par_iter_mut()
+            .enumerate()
+            .with_min_len(4096)
+            .for_each(|(i, yi)| {
+                let (c, v) = self.row(i);
+                *yi += c.iter().zip(v).map(|(&j, &a)| a * x[j]).sum::<f64>();
+            });
+    }
     pub fn diagonal(&self) -> Vec<f64> {
         (0..self.n_rows)
             .map(|i| {
@@ -137,15 +158,24 @@ impl Csr {
             val,
         }
     }
-    /// C = A B (Gustavson), rows of C in parallel.
+    /// C = A B (Gustavson), rows of C in parallel. Each row is summed in the
+    /// order of A's row and B's rows, so C does not depend on the thread count;
+    /// the dense accumulator is allocated once per chunk of rows (a few per
+    /// thread), not per row.
     pub fn matmul(&self, b: &Csr) -> Csr {
-        let rows: Vec<(Vec<usize>, Vec<f64>)> = (0..self.n_rows)
+        let chunks = (4 * rayon::current_num_threads()).max(1);
+        let chunk = self.n_rows.div_ceil(chunks).max(1);
+        let parts: Vec<(Vec<usize>, Vec<usize>, Vec<f64>)> = (0..self.n_rows.div_ceil(chunk))
             .into_par_iter()
-            .with_min_len(1024)
-            .map_init(
-                || (vec![usize::MAX; b.n_cols], vec![0.0; b.n_cols]),
-                |(mark, acc), i| {
-                    let mut cols = Vec::new();
+            .map(|ci| {
+                let rows = ci * chunk..((ci + 1) * chunk).min(self.n_rows);
+                let mut mark = vec![usize::MAX; b.n_cols];
+                let mut acc = vec![0.0; b.n_cols];
+                let mut len = Vec::with_capacity(rows.len());
+                let mut idx = Vec::new();
+                let mut val = Vec::new();
+                for i in rows {
+                    let start = idx.len();
                     let (ca, va) = self.row(i);
                     for (&k, &a) in ca.iter().zip(va) {
                         let (cb, vb) = b.row(k);
@@ -153,26 +183,29 @@ impl Csr {
                             if mark[j] != i {
                                 mark[j] = i;
                                 acc[j] = 0.0;
-                                cols.push(j);
+                                idx.push(j);
                             }
                             acc[j] += a * bv;
                         }
                     }
-                    cols.sort_unstable();
-                    let vals = cols.iter().map(|&j| acc[j]).collect();
-                    (cols, vals)
-                },
-            )
+                    idx[start..].sort_unstable();
+                    val.extend(idx[start..].iter().map(|&j| acc[j]));
+                    len.push(idx.len() - start);
+                }
+                (len, idx, val)
+            })
             .collect();
         let mut ptr = Vec::with_capacity(self.n_rows + 1);
         ptr.push(0);
-        let nnz: usize = rows.iter().map(|r| r.0.len()).sum();
+        let nnz: usize = parts.iter().map(|p| p.1.len()).sum();
         let mut idx = Vec::with_capacity(nnz);
         let mut val = Vec::with_capacity(nnz);
-        for (c, v) in rows {
-            idx.extend(c);
+        for (len, i, v) in parts {
+            for l in len {
+                ptr.push(ptr.last().unwrap() + l);
+            }
+            idx.extend(i);
             val.extend(v);
-            ptr.push(idx.len());
         }
         Csr {
             n_rows: self.n_rows,
@@ -382,7 +415,8 @@ impl Amg {
                 }
             }
             let r = p.transpose();
-            let ac = r.matmul(&a.matmul(&p));
+            let ap = a.matmul(&p);
+            let ac = r.matmul(&ap);
             levels.push(Level { a, p, r });
             a = ac;
         }
@@ -489,16 +523,14 @@ impl Amg {
         for _ in 0..self.sweeps {
             Self::gauss_seidel(&l.a, b, x, true);
         }
-        let mut ax = vec![0.0; l.a.n_rows];
-        l.a.matvec(x, &mut ax);
-        let r: Vec<f64> = b.iter().zip(&ax).map(|(b, a)| b - a).collect();
+        let mut r = vec![0.0; l.a.n_rows];
+        l.a.residual(b, x, &mut r);
         let mut bc = vec![0.0; l.r.n_rows];
         l.r.matvec(&r, &mut bc);
+        drop(r);
         let mut xc = vec![0.0; l.r.n_rows];
         self.vcycle(level + 1, &bc, &mut xc);
-        let mut corr = vec![0.0; l.p.n_rows];
-        l.p.matvec(&xc, &mut corr);
-        x.iter_mut().zip(&corr).for_each(|(x, c)| *x += c);
+        l.p.matvec_add(&xc, x);
         for _ in 0..self.sweeps {
             Self::gauss_seidel(&l.a, b, x, false);
         }
@@ -510,10 +542,6 @@ impl Amg {
 pub struct CgInfo {
     pub iterations: usize,
     pub relative_residual: f64,
-}
-
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
 /// A symmetric positive definite approximation of A^-1.
@@ -537,12 +565,27 @@ pub fn pcg(
     rtol: f64,
     max_iter: usize,
 ) -> Result<(Vec<f64>, CgInfo)> {
+    pcg_from(a, b, None, amg, rtol, max_iter)
+}
+
+/// `pcg` from the initial guess `x0` (zero if `None`); the stopping test is
+/// still relative to ||b||. Vector operations run in parallel with sums over
+/// fixed chunks, so iterates do not depend on the thread count.
+pub fn pcg_from(
+    a: &Csr,
+    b: &[f64],
+    x0: Option<&[f64]>,
+    amg: &dyn Preconditioner,
+    rtol: f64,
+    max_iter: usize,
+) -> Result<(Vec<f64>, CgInfo)> {
+    const MIN: usize = 4096;
     let n = b.len();
     let bnorm = dot(b, b).sqrt();
-    let mut x = vec![0.0; n];
+    let mut x = x0.map_or_else(|| vec![0.0; n], |g| g.to_vec());
     if bnorm == 0.0 {
         return Ok((
-            x,
+            vec![0.0; n],
             CgInfo {
                 iterations: 0,
                 relative_residual: 0.0,
@@ -550,6 +593,24 @@ pub fn pcg(
         ));
     }
     let mut r = b.to_vec();
+    if x0.is_some() {
+        let mut ax = vec![0.0; n];
+        a.matvec(&x, &mut ax);
+        r.par_iter_mut()
+            .zip(&ax)
+            .with_min_len(MIN)
+            .for_each(|(r, q)| *r -= q);
+        let rel = dot(&r, &r).sqrt() / bnorm;
+        if rel <= rtol {
+            return Ok((
+                x,
+                CgInfo {
+                    iterations: 0,
+                    relative_residual: rel,
+                },
+            ));
+        }
+    }
     let mut z = vec![0.0; n];
     amg.apply(&r, &mut z);
     let mut p = z.clone();
@@ -564,8 +625,14 @@ pub fn pcg(
             )));
         }
         let alpha = rz / pq;
-        x.iter_mut().zip(&p).for_each(|(x, p)| *x += alpha * p);
-        r.iter_mut().zip(&q).for_each(|(r, q)| *r -= alpha * q);
+        x.par_iter_mut()
+            .zip(&p)
+            .with_min_len(MIN)
+            .for_each(|(x, p)| *x += alpha * p);
+        r.par_iter_mut()
+            .zip(&q)
+            .with_min_len(MIN)
+            .for_each(|(r, q)| *r -= alpha * q);
         let rel = dot(&r, &r).sqrt() / bnorm;
         if rel <= rtol {
             return Ok((
@@ -580,7 +647,10 @@ pub fn pcg(
         let rz_new = dot(&r, &z);
         let beta = rz_new / rz;
         rz = rz_new;
-        p.iter_mut().zip(&z).for_each(|(p, z)| *p = z + beta * *p);
+        p.par_iter_mut()
+            .zip(&z)
+            .with_min_len(MIN)
+            .for_each(|(p, z)| *p = z + beta * *p);
     }
     let rel = dot(&r, &r).sqrt() / bnorm;
     Err(Error::Solver(format!(

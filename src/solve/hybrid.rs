@@ -16,36 +16,231 @@
 //! lambda lose digits; iterative refinement on the full hybrid system (local
 //! equations, balance and continuity) restores the balance to round-off.
 
-use super::amg::{pcg, Amg, AmgParams, Csr, Preconditioner};
-use crate::discretization::{local_mass, LocalWarnings, Method, CONDITION_REFUSE, CONDITION_WARN};
+use super::amg::{pcg_from, Amg, AmgParams, Csr, Preconditioner};
+use super::parallel::{split_rows, sum_fixed};
+use crate::discretization::{
+    local_mass_into, with_scratch, LocalWarnings, Method, CONDITION_REFUSE, CONDITION_WARN,
+};
 use crate::error::{Error, Result};
+use crate::mesh::Mesh;
 use crate::problem::{FaceCondition, Problem};
 use faer::prelude::*;
 use faer::sparse::linalg::solvers::{Llt, SymbolicLlt};
-use faer::sparse::{Argsort, Pair, SparseColMat, SymbolicSparseColMat};
+use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
 use faer::Side;
-use nalgebra::{DMatrix, DVector};
 use rayon::prelude::*;
 
-/// One cell's local matrices.
-struct Local {
-    m: DMatrix<f64>,
-    minv: DMatrix<f64>,
-    w: DVector<f64>,
-    alpha: f64,
+const NONE: usize = usize::MAX;
+
+/// Where each cell's local data lives in the flat arrays: cell c's n_c local
+/// faces (in `Mesh::cell_faces` order) are the slots `slot[c]..slot[c + 1]`,
+/// its n_c x n_c matrices (row-major) the entries `square[c]..square[c + 1]`.
+struct Layout {
+    slot: Vec<usize>,
+    square: Vec<usize>,
+    /// Per face, the slots of its one or two cells (`NONE` if absent), in the
+    /// order of `Mesh::face_cells`.
+    face_slots: Vec<[usize; 2]>,
 }
 
-impl Local {
-    /// S lambda = M^-1 lambda - w (w . lambda) / alpha.
-    fn s_times(&self, lam: &DVector<f64>) -> DVector<f64> {
-        &self.minv * lam - &self.w * (self.w.dot(lam) / self.alpha)
+impl Layout {
+    fn new(mesh: &Mesh) -> Layout {
+        let nc = mesh.n_cells();
+        let mut slot = Vec::with_capacity(nc + 1);
+        let mut square = Vec::with_capacity(nc + 1);
+        slot.push(0);
+        square.push(0);
+        for c in 0..nc {
+            let n = mesh.cell_faces(c).len();
+            slot.push(slot[c] + n);
+            square.push(square[c] + n * n);
+        }
+        let face_slots = (0..mesh.n_faces())
+            .into_par_iter()
+            .map(|f| {
+                mesh.face_cells(f).map(|c| {
+                    if c >= nc {
+                        return NONE;
+                    }
+                    let i = mesh.cell_faces(c).iter().position(|&(g, _)| g == f);
+                    i.map_or(NONE, |i| slot[c] + i)
+                })
+            })
+            .collect();
+        Layout {
+            slot,
+            square,
+            face_slots,
+        }
     }
+    fn n_slots(&self) -> usize {
+        *self.slot.last().unwrap_or(&0)
+    }
+    /// (slot, cell, local index, sign) of the one or two sides of face `f`.
+    fn face_sides<'a>(
+        &'a self,
+        mesh: &'a Mesh,
+        f: usize,
+    ) -> impl Iterator<Item = (usize, usize, usize, f64)> + 'a {
+        let cells = mesh.face_cells(f);
+        self.face_slots[f]
+            .into_iter()
+            .zip(cells)
+            .filter(|&(k, _)| k != NONE)
+            .map(move |(k, c)| {
+                let i = k - self.slot[c];
+                (k, c, i, mesh.cell_faces(c)[i].1)
+            })
+    }
+}
+
+/// Local matrices of all cells, flat (see `Layout`): M, M^-1, w = M^-1 1,
+/// alpha = 1^T w.
+struct Locals {
+    m: Vec<f64>,
+    minv: Vec<f64>,
+    w: Vec<f64>,
+    alpha: Vec<f64>,
+}
+
+/// out = S x with S = M^-1 - w w^T / alpha (one cell).
+fn s_times(minv: &[f64], w: &[f64], alpha: f64, x: &[f64], out: &mut [f64]) {
+    let n = x.len();
+    let wx: f64 = w.iter().zip(x).map(|(a, b)| a * b).sum::<f64>() / alpha;
+    for i in 0..n {
+        let row = &minv[i * n..(i + 1) * n];
+        out[i] = row.iter().zip(x).map(|(a, b)| a * b).sum::<f64>() - w[i] * wx;
+    }
+}
+
+/// In-place inverse of the SPD n x n matrix `m` (row-major) into `inv` by
+/// Cholesky; false if `m` is not numerically positive definite.
+fn spd_inverse(m: &[f64], inv: &mut [f64]) -> bool {
+    let n = (m.len() as f64).sqrt().round() as usize;
+    with_scratch(n * n, |l| {
+        for i in 0..n {
+            for j in 0..=i {
+                let mut s = m[i * n + j];
+                for k in 0..j {
+                    s -= l[i * n + k] * l[j * n + k];
+                }
+                if i == j {
+                    if !(s > 0.0) {
+                        return false;
+                    }
+                    l[i * n + i] = s.sqrt();
+                } else {
+                    l[i * n + j] = s / l[j * n + j];
+                }
+            }
+        }
+        // Column j of M^-1: solve L y = e_j, then L^T x = y.
+        for j in 0..n {
+            let col = |i: usize| i * n + j;
+            for i in 0..n {
+                let mut s = if i == j { 1.0 } else { 0.0 };
+                for k in 0..i {
+                    s -= l[i * n + k] * inv[col(k)];
+                }
+                inv[col(i)] = s / l[i * n + i];
+            }
+            for i in (0..n).rev() {
+                let mut s = inv[col(i)];
+                for k in i + 1..n {
+                    s -= l[k * n + i] * inv[col(k)];
+                }
+                inv[col(i)] = s / l[i * n + i];
+            }
+        }
+        // Exactly symmetric.
+        for i in 0..n {
+            for j in 0..i {
+                let v = 0.5 * (inv[i * n + j] + inv[j * n + i]);
+                inv[i * n + j] = v;
+                inv[j * n + i] = v;
+            }
+        }
+        true
+    })
+}
+
+fn norm1(a: &[f64]) -> f64 {
+    let n = (a.len() as f64).sqrt().round() as usize;
+    (0..n)
+        .map(|j| (0..n).map(|i| a[i * n + j].abs()).sum::<f64>())
+        .fold(0.0, f64::max)
+}
+
+/// Local matrices of every cell, in parallel (values independent of the thread
+/// count: each cell is computed alone).
+fn local_matrices(
+    problem: &Problem,
+    method: Method,
+    layout: &Layout,
+) -> Result<(Locals, LocalWarnings)> {
+    let mesh = problem.mesh;
+    let nc = mesh.n_cells();
+    let mut m = vec![0.0; *layout.square.last().unwrap_or(&0)];
+    let mut minv = vec![0.0; m.len()];
+    let mut w = vec![0.0; layout.n_slots()];
+    let mut alpha = vec![0.0; nc];
+    let per_cell: Vec<Result<(usize, f64)>> = split_rows(&mut m, &layout.square)
+        .into_par_iter()
+        .zip(split_rows(&mut minv, &layout.square))
+        .zip(split_rows(&mut w, &layout.slot))
+        .zip(alpha.par_iter_mut())
+        .enumerate()
+        .map(|(c, (((mc, minvc), wc), ac))| {
+            let mut warn = LocalWarnings::default();
+            local_mass_into(
+                mesh,
+                c,
+                &problem.permeability[c],
+                problem.fluid.viscosity,
+                method,
+                &mut warn,
+                mc,
+            )?;
+            if !spd_inverse(mc, minvc) {
+                return Err(Error::Solver(format!(
+                    "local mass matrix of cell {c} is not positive definite (degenerate cell?)"
+                )));
+            }
+            let n = wc.len();
+            for i in 0..n {
+                wc[i] = minvc[i * n..(i + 1) * n].iter().sum();
+            }
+            *ac = wc.iter().sum();
+            let cond = norm1(mc) * norm1(minvc);
+            if !(cond <= CONDITION_REFUSE) {
+                return Err(Error::Solver(format!(
+                    "cell {c} is too degenerate to solve accurately: local mass matrix condition {cond:.1e} \
+                     (aspect ratio {:.1e}); fix or refine the mesh there",
+                    mesh.cell_aspect_ratio(c)
+                )));
+            }
+            Ok((warn.tpfa_nonpositive_half_transmissibilities, cond))
+        })
+        .collect();
+    let mut warnings = LocalWarnings::default();
+    for (c, r) in per_cell.into_iter().enumerate() {
+        let (k, cond) = r?;
+        warnings.tpfa_nonpositive_half_transmissibilities += k;
+        if cond > warnings.max_local_condition {
+            warnings.max_local_condition = cond;
+            warnings.worst_condition_cell = c;
+        }
+        if cond > CONDITION_WARN {
+            warnings.ill_conditioned_cells += 1;
+        }
+    }
+    Ok((Locals { m, minv, w, alpha }, warnings))
 }
 
 /// Right-hand side of the hybrid system.
 struct Rhs {
-    /// Per cell, per local face.
-    g_local: Vec<DVector<f64>>,
+    /// Per slot (cell, local face).
+    g_local: Vec<f64>,
     /// Per cell.
     f: Vec<f64>,
     /// Per face: outward flux on faces without a pressure condition.
@@ -54,30 +249,11 @@ struct Rhs {
     lambda_d: Vec<f64>,
 }
 
-/// Broken fluxes, pressures and face pressures.
+/// Broken fluxes (per slot), pressures and face pressures.
 struct State {
-    flux: Vec<DVector<f64>>,
+    flux: Vec<f64>,
     p: Vec<f64>,
     lambda: Vec<f64>,
-}
-
-/// The hybridized system of one mesh, method and set of pressure faces,
-/// factorized; `update` refactorizes for new tensors or boundary values reusing
-/// the sparsity pattern and the symbolic Cholesky factorization.
-pub struct HybridSolver {
-    method: Method,
-    index: Vec<usize>,
-    n: usize,
-    cells: Vec<Local>,
-    symbolic: SymbolicSparseColMat<usize>,
-    argsort: Argsort<usize>,
-    /// For each pattern entry (in triplet order), the cell and local (i, j).
-    entries: Vec<(u32, u8, u8)>,
-    /// Stored nonzeros of the face matrix (the matrix itself lives in the
-    /// factorization or, for AMG-CG, as the CG operator).
-    nonzeros: usize,
-    face: FaceSolver,
-    warnings: LocalWarnings,
 }
 
 /// How the face system is solved.
@@ -108,9 +284,11 @@ enum FaceSolver {
     Cholesky {
         symbolic: SymbolicLlt<usize>,
         llt: Llt<usize, f64>,
-        /// Set after `update_reusing_preconditioner`: the current matrix, solved
-        /// by CG with the (older) factorization as preconditioner.
-        stale: Option<Csr>,
+        /// The current matrix.
+        matrix: Csr,
+        /// Set after `update_reusing_preconditioner`: `llt` belongs to an older
+        /// matrix and preconditions CG on `matrix`.
+        stale: bool,
     },
     AmgCg {
         /// The CG operator when it differs from the hierarchy's finest matrix
@@ -122,37 +300,44 @@ enum FaceSolver {
     },
 }
 
+fn faer_view(a: &Csr) -> Result<SparseColMatRef<'_, usize, f64>> {
+    // The face matrix is symmetric with full storage: its CSR arrays are CSC.
+    let sym = SymbolicSparseColMatRef::new_checked(a.n_rows, a.n_cols, &a.ptr, None, &a.idx);
+    Ok(SparseColMatRef::new(sym, &a.val))
+}
+
 impl FaceSolver {
     fn build(
         kind: FaceSolverKind,
-        matrix: &SparseColMat<usize, f64>,
-        previous: Option<&FaceSolver>,
+        matrix: Csr,
+        previous: Option<FaceSolver>,
     ) -> Result<FaceSolver> {
         match kind {
             FaceSolverKind::Cholesky => {
+                let view = faer_view(&matrix)?;
                 let symbolic = match previous {
                     // Same pattern: the symbolic factorization carries over.
-                    Some(FaceSolver::Cholesky { symbolic, .. }) => symbolic.clone(),
-                    _ => SymbolicLlt::try_new(matrix.symbolic(), Side::Lower)
+                    Some(FaceSolver::Cholesky { symbolic, .. }) => symbolic,
+                    _ => SymbolicLlt::try_new(view.symbolic(), Side::Lower)
                         .map_err(|e| Error::Solver(format!("symbolic Cholesky failed: {e:?}")))?,
                 };
-                let llt = Llt::try_new_with_symbolic(symbolic.clone(), matrix.rb(), Side::Lower)
-                    .map_err(|e| {
+                let llt = Llt::try_new_with_symbolic(symbolic.clone(), view, Side::Lower).map_err(
+                    |e| {
                         Error::Solver(format!(
                             "Cholesky of the hybridized system failed ({e:?}): not SPD"
                         ))
-                    })?;
+                    },
+                )?;
                 Ok(FaceSolver::Cholesky {
                     symbolic,
                     llt,
-                    stale: None,
+                    matrix,
+                    stale: false,
                 })
             }
             FaceSolverKind::AmgCg { rtol, max_iter } => {
-                let amg = Box::new(Amg::new(
-                    Csr::from_symmetric_csc(matrix),
-                    &AmgParams::default(),
-                )?);
+                drop(previous); // release the old hierarchy first
+                let amg = Box::new(Amg::new(matrix, &AmgParams::default())?);
                 Ok(FaceSolver::AmgCg {
                     operator: None,
                     amg,
@@ -163,39 +348,44 @@ impl FaceSolver {
         }
     }
 
-    /// Solves the face system; returns the CG iterations (0 for Cholesky).
-    /// A correction (iterative refinement) needs only a few digits: CG then
-    /// stops at `CORRECTION_RTOL`.
-    fn solve(&self, b: &[f64], correction: bool) -> Result<(Vec<f64>, usize)> {
+    /// The current face matrix.
+    fn matrix(&self) -> &Csr {
+        match self {
+            FaceSolver::Cholesky { matrix, .. } => matrix,
+            FaceSolver::AmgCg { operator, amg, .. } => {
+                operator.as_ref().unwrap_or_else(|| amg.fine_matrix())
+            }
+        }
+    }
+
+    /// Solves the face system from the initial guess `x0` (zero if `None`);
+    /// returns the CG iterations (0 for Cholesky). A correction (iterative
+    /// refinement) needs only a few digits: CG then stops at `CORRECTION_RTOL`.
+    fn solve(&self, b: &[f64], x0: Option<&[f64]>, correction: bool) -> Result<(Vec<f64>, usize)> {
         match self {
             FaceSolver::Cholesky {
-                llt, stale: None, ..
+                llt, stale: false, ..
             } => {
                 let x = llt.solve(&Mat::from_fn(b.len(), 1, |i, _| b[i]));
                 Ok(((0..b.len()).map(|i| x[(i, 0)]).collect(), 0))
             }
-            FaceSolver::Cholesky {
-                llt,
-                stale: Some(csr),
-                ..
-            } => {
+            FaceSolver::Cholesky { llt, matrix, .. } => {
                 let tol = if correction { CORRECTION_RTOL } else { 1e-12 };
-                let (x, info) = pcg(csr, b, &LltPreconditioner(llt), tol, 500)?;
+                let (x, info) = pcg_from(matrix, b, x0, &LltPreconditioner(llt), tol, 500)?;
                 Ok((x, info.iterations))
             }
             FaceSolver::AmgCg {
-                operator,
                 amg,
                 rtol,
                 max_iter,
+                ..
             } => {
                 let tol = if correction {
                     rtol.max(CORRECTION_RTOL)
                 } else {
                     *rtol
                 };
-                let a = operator.as_ref().unwrap_or_else(|| amg.fine_matrix());
-                let (x, info) = pcg(a, b, amg.as_ref(), tol, *max_iter)?;
+                let (x, info) = pcg_from(self.matrix(), b, x0, amg.as_ref(), tol, *max_iter)?;
                 Ok((x, info.iterations))
             }
         }
@@ -212,141 +402,135 @@ impl FaceSolver {
     }
 }
 
-/// Local matrices of every cell, in parallel (order and values independent of
-/// the thread count).
-fn local_matrices(problem: &Problem, method: Method) -> Result<(Vec<Local>, LocalWarnings)> {
-    let mesh = problem.mesh;
-    let out: Vec<Result<(Local, usize, f64)>> = (0..mesh.n_cells())
-        .into_par_iter()
-        .map(|c| {
-            let mut w = LocalWarnings::default();
-            let m = local_mass(
-                mesh,
-                c,
-                &problem.permeability[c],
-                problem.fluid.viscosity,
-                method,
-                &mut w,
-            )?;
-            let minv = m.clone().cholesky().map(|ch| ch.inverse()).ok_or_else(|| {
-                Error::Solver(format!(
-                    "local mass matrix of cell {c} is not positive definite (degenerate cell?)"
-                ))
-            })?;
-            let wv: DVector<f64> = minv.column_sum();
-            let alpha = wv.sum();
-            let norm1 = |a: &DMatrix<f64>| a.column_iter().map(|c| c.abs().sum()).fold(0.0, f64::max);
-            let cond = norm1(&m) * norm1(&minv);
-            if !(cond <= CONDITION_REFUSE) {
-                return Err(Error::Solver(format!(
-                    "cell {c} is too degenerate to solve accurately: local mass matrix condition {cond:.1e} \
-                     (aspect ratio {:.1e}); fix or refine the mesh there",
-                    mesh.cell_aspect_ratio(c)
-                )));
+/// The hybridized system of one mesh, method and set of pressure faces,
+/// factorized; `update` refactorizes for new tensors or boundary values reusing
+/// the sparsity pattern and the symbolic Cholesky factorization.
+pub struct HybridSolver {
+    method: Method,
+    /// Face -> row of the face system (`NONE` on pressure faces).
+    index: Vec<usize>,
+    /// Row of the face system -> face.
+    face_of: Vec<usize>,
+    layout: Layout,
+    locals: Locals,
+    face: Option<FaceSolver>,
+    warnings: LocalWarnings,
+}
+
+/// Sparsity pattern of the face system: row r couples with every free face of
+/// the cells around face `face_of[r]` (sorted, full symmetric storage).
+fn face_pattern(mesh: &Mesh, index: &[usize], face_of: &[usize]) -> (Vec<usize>, Vec<usize>) {
+    let rows: Vec<Vec<usize>> = face_of
+        .par_iter()
+        .with_min_len(1024)
+        .map(|&f| {
+            let mut cols = Vec::with_capacity(16);
+            for c in mesh.face_cells(f) {
+                if c < mesh.n_cells() {
+                    cols.extend(
+                        mesh.cell_faces(c)
+                            .iter()
+                            .map(|&(g, _)| index[g])
+                            .filter(|&r| r != NONE),
+                    );
+                }
             }
-            Ok((
-                Local {
-                    m,
-                    minv,
-                    w: wv,
-                    alpha,
-                },
-                w.tpfa_nonpositive_half_transmissibilities,
-                cond,
-            ))
+            cols.sort_unstable();
+            cols.dedup();
+            cols
         })
         .collect();
-    let mut cells = Vec::with_capacity(out.len());
-    let mut warnings = LocalWarnings::default();
-    for (c, r) in out.into_iter().enumerate() {
-        let (l, k, cond) = r?;
-        warnings.tpfa_nonpositive_half_transmissibilities += k;
-        if cond > warnings.max_local_condition {
-            warnings.max_local_condition = cond;
-            warnings.worst_condition_cell = c;
-        }
-        if cond > CONDITION_WARN {
-            warnings.ill_conditioned_cells += 1;
-        }
-        cells.push(l);
+    let mut ptr = Vec::with_capacity(rows.len() + 1);
+    ptr.push(0);
+    for r in &rows {
+        ptr.push(ptr.last().unwrap() + r.len());
     }
-    Ok((cells, warnings))
+    let mut idx = Vec::with_capacity(*ptr.last().unwrap());
+    for r in rows {
+        idx.extend(r);
+    }
+    (ptr, idx)
 }
 
 impl HybridSolver {
     /// Builds the pattern, eliminates all cells and factorizes.
     pub fn new(problem: &Problem, method: Method, kind: FaceSolverKind) -> Result<HybridSolver> {
         let mesh = problem.mesh;
-        let nf = mesh.n_faces();
-        let mut index = vec![usize::MAX; nf];
-        let mut n = 0;
-        for f in 0..nf {
-            if !matches!(problem.face_condition[f], Some(FaceCondition::Pressure(_))) {
-                index[f] = n;
-                n += 1;
-            }
-        }
         problem.require_pressure_condition()?;
-        let mut pairs = Vec::with_capacity(mesh.n_cells() * 36);
-        let mut entries = Vec::with_capacity(mesh.n_cells() * 36);
-        for c in 0..mesh.n_cells() {
-            let faces = mesh.cell_faces(c);
-            for (i, &(fi, _)) in faces.iter().enumerate() {
-                if index[fi] == usize::MAX {
-                    continue;
-                }
-                for (j, &(fj, _)) in faces.iter().enumerate() {
-                    if index[fj] != usize::MAX {
-                        pairs.push(Pair::new(index[fi], index[fj]));
-                        entries.push((c as u32, i as u8, j as u8));
-                    }
-                }
+        let mut index = vec![NONE; mesh.n_faces()];
+        let mut face_of = Vec::new();
+        for (f, slot) in index.iter_mut().enumerate() {
+            if !matches!(problem.face_condition[f], Some(FaceCondition::Pressure(_))) {
+                *slot = face_of.len();
+                face_of.push(f);
             }
         }
-        let (symbolic, argsort) = SymbolicSparseColMat::try_new_from_indices(n, n, &pairs)
-            .map_err(|e| Error::Solver(format!("sparse pattern failed: {e:?}")))?;
-        let (cells, warnings) = local_matrices(problem, method)?;
-        let matrix = Self::fill(&cells, &entries, &symbolic, &argsort)?;
-        let face = FaceSolver::build(kind, &matrix, None)?;
-        let nonzeros = matrix.as_ref().val().len();
-        Ok(HybridSolver {
+        let layout = Layout::new(mesh);
+        let (ptr, idx) = face_pattern(mesh, &index, &face_of);
+        let (locals, warnings) = local_matrices(problem, method, &layout)?;
+        let mut solver = HybridSolver {
             method,
             index,
-            n,
-            cells,
-            symbolic,
-            argsort,
-            entries,
-            nonzeros,
-            face,
+            face_of,
+            layout,
+            locals,
+            face: None,
             warnings,
-        })
+        };
+        let n = solver.face_of.len();
+        let val = solver.fill_values(mesh, &ptr, &idx);
+        let matrix = Csr {
+            n_rows: n,
+            n_cols: n,
+            ptr,
+            idx,
+            val,
+        };
+        solver.face = Some(FaceSolver::build(kind, matrix, None)?);
+        Ok(solver)
     }
 
-    fn fill(
-        cells: &[Local],
-        entries: &[(u32, u8, u8)],
-        symbolic: &SymbolicSparseColMat<usize>,
-        argsort: &Argsort<usize>,
-    ) -> Result<SparseColMat<usize, f64>> {
-        let values: Vec<f64> = entries
-            .par_iter()
-            .map(|&(c, i, j)| {
-                let e = &cells[c as usize];
-                let (i, j) = (i as usize, j as usize);
-                e.minv[(i, j)] - e.w[i] * e.w[j] / e.alpha
-            })
-            .collect();
-        let matrix = SparseColMat::new_from_argsort(symbolic.clone(), argsort, &values)
-            .map_err(|e| Error::Solver(format!("sparse refill failed: {e:?}")))?;
-        Ok(matrix)
+    fn face(&self) -> &FaceSolver {
+        self.face.as_ref().expect("face solver is built in new()")
+    }
+
+    /// Values of the face matrix sum_K S_K on the pattern (`ptr`, `idx`), rows
+    /// in parallel, each entry summed over the cells in `Mesh::face_cells` order.
+    fn fill_values(&self, mesh: &Mesh, ptr: &[usize], idx: &[usize]) -> Vec<f64> {
+        let mut val = vec![0.0; idx.len()];
+        let l = &self.locals;
+        split_rows(&mut val, ptr)
+            .into_par_iter()
+            .with_min_len(1024)
+            .enumerate()
+            .for_each(|(r, row)| {
+                let f = self.face_of[r];
+                let cols = &idx[ptr[r]..ptr[r + 1]];
+                for (_, c, i, _) in self.layout.face_sides(mesh, f) {
+                    let faces = mesh.cell_faces(c);
+                    let n = faces.len();
+                    let sq = self.layout.square[c];
+                    let w = &l.w[self.layout.slot[c]..self.layout.slot[c + 1]];
+                    for (j, &(g, _)) in faces.iter().enumerate() {
+                        let rg = self.index[g];
+                        if rg == NONE {
+                            continue;
+                        }
+                        let pos = cols.binary_search(&rg).expect("pattern covers the cell");
+                        row[pos] += l.minv[sq + i * n + j] - w[i] * w[j] / l.alpha[c];
+                    }
+                }
+            });
+        val
     }
 
     /// New tensors, fluid or boundary values on the same mesh with the same set
     /// of pressure faces: recomputes local matrices and the numeric factorization.
     pub fn update(&mut self, problem: &Problem) -> Result<()> {
         let matrix = self.refill(problem)?;
-        self.face = FaceSolver::build(self.face.kind(), &matrix, Some(&self.face))?;
+        let kind = self.face().kind();
+        let previous = self.face.take();
+        self.face = Some(FaceSolver::build(kind, matrix, previous)?);
         Ok(())
     }
 
@@ -355,117 +539,186 @@ impl HybridSolver {
     /// cheaper when tensors change moderately between solves (the erosion
     /// loop), and still solved to the same tolerance.
     pub fn update_reusing_preconditioner(&mut self, problem: &Problem) -> Result<()> {
-        let matrix = self.refill(problem)?;
-        match &mut self.face {
-            FaceSolver::Cholesky { stale, .. } => *stale = Some(Csr::from_symmetric_csc(&matrix)),
-            FaceSolver::AmgCg { operator, .. } => {
-                *operator = Some(Csr::from_symmetric_csc(&matrix))
+        let new = self.refill(problem)?;
+        match self.face.as_mut().expect("built in new()") {
+            FaceSolver::Cholesky { matrix, stale, .. } => {
+                *matrix = new;
+                *stale = true;
             }
+            FaceSolver::AmgCg { operator, .. } => *operator = Some(new),
         }
         Ok(())
     }
 
     /// Checks the boundary pattern, recomputes cell matrices and refills the face matrix.
-    fn refill(&mut self, problem: &Problem) -> Result<SparseColMat<usize, f64>> {
-        for f in 0..problem.mesh.n_faces() {
+    fn refill(&mut self, problem: &Problem) -> Result<Csr> {
+        let mesh = problem.mesh;
+        if let Some(f) = (0..mesh.n_faces()).find(|&f| {
             let is_p = matches!(problem.face_condition[f], Some(FaceCondition::Pressure(_)));
-            if is_p != (self.index[f] == usize::MAX) {
-                return Err(Error::problem(format!(
-                    "face {f} changed between pressure and flux condition: build a new solver"
-                )));
-            }
+            is_p != (self.index[f] == NONE)
+        }) {
+            return Err(Error::problem(format!(
+                "face {f} changed between pressure and flux condition: build a new solver"
+            )));
         }
-        let (cells, warnings) = local_matrices(problem, self.method)?;
-        let matrix = Self::fill(&cells, &self.entries, &self.symbolic, &self.argsort)?;
-        self.cells = cells;
+        let (locals, warnings) = local_matrices(problem, self.method, &self.layout)?;
+        self.locals = locals;
         self.warnings = warnings;
-        Ok(matrix)
+        let old = self.face().matrix();
+        let (ptr, idx) = (old.ptr.clone(), old.idx.clone());
+        let val = self.fill_values(mesh, &ptr, &idx);
+        Ok(Csr {
+            n_rows: old.n_rows,
+            n_cols: old.n_cols,
+            ptr,
+            idx,
+            val,
+        })
     }
 
     /// Unknowns and stored nonzeros of the face system.
     pub fn size(&self) -> (usize, usize) {
-        (self.n, self.nonzeros)
+        let a = self.face().matrix();
+        (a.n_rows, a.nnz())
     }
 
-    fn lambda_of(&self, problem: &Problem, c: usize, lambda: &[f64]) -> DVector<f64> {
-        let faces = problem.mesh.cell_faces(c);
-        DVector::from_iterator(faces.len(), faces.iter().map(|&(f, _)| lambda[f]))
-    }
-
-    /// Solves the hybrid system for one right-hand side.
-    fn solve(&self, problem: &Problem, rhs: &Rhs, correction: bool) -> Result<(State, usize)> {
-        let mesh = problem.mesh;
-        let nc = mesh.n_cells();
-        let mut b = vec![0.0; self.n];
-        for f in 0..mesh.n_faces() {
-            if self.index[f] != usize::MAX {
-                b[self.index[f]] -= rhs.g_face[f];
-            }
-        }
-        let mut f0s = Vec::with_capacity(nc);
-        let mut p0s = Vec::with_capacity(nc);
-        for c in 0..nc {
-            let e = &self.cells[c];
-            let a = &e.minv * &rhs.g_local[c];
-            let p0 = (rhs.f[c] - a.sum()) / e.alpha;
-            let f0 = a + &e.w * p0;
-            // Known lambda on pressure faces enters as -S lambda_D.
-            let lam_d = DVector::from_iterator(
-                f0.len(),
-                mesh.cell_faces(c).iter().map(|&(f, _)| {
-                    if self.index[f] == usize::MAX {
-                        rhs.lambda_d[f]
-                    } else {
-                        0.0
-                    }
-                }),
-            );
-            let sd = e.s_times(&lam_d);
-            for (i, &(f, _)) in mesh.cell_faces(c).iter().enumerate() {
-                if self.index[f] != usize::MAX {
-                    b[self.index[f]] += f0[i] - sd[i];
+    /// Solves the hybrid system for one right-hand side, from the face-pressure
+    /// guess `guess` (per face) if given.
+    fn solve(
+        &self,
+        mesh: &Mesh,
+        rhs: &Rhs,
+        guess: Option<&[f64]>,
+        correction: bool,
+    ) -> Result<(State, usize)> {
+        let l = &self.locals;
+        let lay = &self.layout;
+        let ns = lay.n_slots();
+        // Per cell: F0 = a + w p0 with a = M^-1 G, p0 = (f - 1^T a) / alpha, and
+        // its contribution F0 - S lambda_D to the face right-hand side.
+        let mut f0 = vec![0.0; ns];
+        let mut t = vec![0.0; ns];
+        let mut p0 = vec![0.0; mesh.n_cells()];
+        split_rows(&mut f0, &lay.slot)
+            .into_par_iter()
+            .zip(split_rows(&mut t, &lay.slot))
+            .zip(p0.par_iter_mut())
+            .enumerate()
+            .with_min_len(256)
+            .for_each(|(c, ((f0c, tc), p0c))| {
+                let (s0, n) = (lay.slot[c], f0c.len());
+                let minv = &l.minv[lay.square[c]..lay.square[c + 1]];
+                let w = &l.w[s0..s0 + n];
+                let g = &rhs.g_local[s0..s0 + n];
+                for i in 0..n {
+                    f0c[i] = minv[i * n..(i + 1) * n]
+                        .iter()
+                        .zip(g)
+                        .map(|(a, b)| a * b)
+                        .sum();
                 }
-            }
-            f0s.push(f0);
-            p0s.push(p0);
-        }
-        let (x, iterations) = self.face.solve(&b, correction)?;
+                *p0c = (rhs.f[c] - f0c.iter().sum::<f64>()) / l.alpha[c];
+                for i in 0..n {
+                    f0c[i] += w[i] * *p0c;
+                }
+                with_scratch(2 * n, |buf| {
+                    let (lam_d, sd) = buf.split_at_mut(n);
+                    for (i, &(f, _)) in mesh.cell_faces(c).iter().enumerate() {
+                        lam_d[i] = if self.index[f] == NONE {
+                            rhs.lambda_d[f]
+                        } else {
+                            0.0
+                        };
+                    }
+                    s_times(minv, w, l.alpha[c], lam_d, sd);
+                    for i in 0..n {
+                        tc[i] = f0c[i] - sd[i];
+                    }
+                });
+            });
+        let b: Vec<f64> = self
+            .face_of
+            .par_iter()
+            .with_min_len(4096)
+            .map(|&f| {
+                lay.face_sides(mesh, f)
+                    .fold(-rhs.g_face[f], |acc, (k, _, _, _)| acc + t[k])
+            })
+            .collect();
+        drop(t);
+        let x0: Option<Vec<f64>> = guess.map(|g| self.face_of.iter().map(|&f| g[f]).collect());
+        let (x, iterations) = self.face().solve(&b, x0.as_deref(), correction)?;
         let lambda: Vec<f64> = (0..mesh.n_faces())
+            .into_par_iter()
+            .with_min_len(4096)
             .map(|f| match self.index[f] {
-                usize::MAX => rhs.lambda_d[f],
+                NONE => rhs.lambda_d[f],
                 i => x[i],
             })
             .collect();
-        let mut flux = Vec::with_capacity(nc);
-        let mut p = Vec::with_capacity(nc);
-        for c in 0..nc {
-            let e = &self.cells[c];
-            let lam = self.lambda_of(problem, c, &lambda);
-            p.push(p0s[c] + e.w.dot(&lam) / e.alpha);
-            flux.push(&f0s[c] - e.s_times(&lam));
-        }
+        // Recovery per cell: p = p0 + w^T lambda / alpha, F = F0 - S lambda.
+        let mut flux = f0;
+        let p: Vec<f64> = split_rows(&mut flux, &lay.slot)
+            .into_par_iter()
+            .enumerate()
+            .with_min_len(256)
+            .map(|(c, fc)| {
+                let (s0, n) = (lay.slot[c], fc.len());
+                let minv = &l.minv[lay.square[c]..lay.square[c + 1]];
+                let w = &l.w[s0..s0 + n];
+                with_scratch(2 * n, |buf| {
+                    let (lam, sl) = buf.split_at_mut(n);
+                    for (i, &(f, _)) in mesh.cell_faces(c).iter().enumerate() {
+                        lam[i] = lambda[f];
+                    }
+                    s_times(minv, w, l.alpha[c], lam, sl);
+                    for i in 0..n {
+                        fc[i] -= sl[i];
+                    }
+                    p0[c] + w.iter().zip(lam.iter()).map(|(a, b)| a * b).sum::<f64>() / l.alpha[c]
+                })
+            })
+            .collect();
         Ok((State { flux, p, lambda }, iterations))
     }
 
     /// Residual of the full hybrid system at `s`, as a right-hand side.
-    fn residual(&self, problem: &Problem, rhs: &Rhs, s: &State) -> Rhs {
-        let mesh = problem.mesh;
-        let mut g_face = rhs.g_face.clone();
-        let mut g_local = Vec::with_capacity(mesh.n_cells());
-        let mut f = Vec::with_capacity(mesh.n_cells());
-        for c in 0..mesh.n_cells() {
-            let e = &self.cells[c];
-            let lam = self.lambda_of(problem, c, &s.lambda);
-            let r1 = &rhs.g_local[c] - &e.m * &s.flux[c] + DVector::repeat(lam.len(), s.p[c]) - lam;
-            g_local.push(r1);
-            f.push(rhs.f[c] - s.flux[c].sum());
-            for (i, &(fc, _)) in mesh.cell_faces(c).iter().enumerate() {
-                // Pressure faces have no continuity equation.
-                if self.index[fc] != usize::MAX {
-                    g_face[fc] -= s.flux[c][i];
+    fn residual(&self, mesh: &Mesh, rhs: &Rhs, s: &State) -> Rhs {
+        let l = &self.locals;
+        let lay = &self.layout;
+        let mut g_local = vec![0.0; lay.n_slots()];
+        let f: Vec<f64> = split_rows(&mut g_local, &lay.slot)
+            .into_par_iter()
+            .enumerate()
+            .with_min_len(256)
+            .map(|(c, gc)| {
+                let (s0, n) = (lay.slot[c], gc.len());
+                let m = &l.m[lay.square[c]..lay.square[c + 1]];
+                let flux = &s.flux[s0..s0 + n];
+                for (i, &(fc, _)) in mesh.cell_faces(c).iter().enumerate() {
+                    let mf: f64 = m[i * n..(i + 1) * n]
+                        .iter()
+                        .zip(flux)
+                        .map(|(a, b)| a * b)
+                        .sum();
+                    gc[i] = rhs.g_local[s0 + i] - mf + s.p[c] - s.lambda[fc];
                 }
-            }
-        }
+                rhs.f[c] - flux.iter().sum::<f64>()
+            })
+            .collect();
+        // Pressure faces have no continuity equation.
+        let g_face: Vec<f64> = (0..mesh.n_faces())
+            .into_par_iter()
+            .with_min_len(4096)
+            .map(|fc| {
+                if self.index[fc] == NONE {
+                    rhs.g_face[fc]
+                } else {
+                    lay.face_sides(mesh, fc)
+                        .fold(rhs.g_face[fc], |acc, (k, _, _, _)| acc - s.flux[k])
+                }
+            })
+            .collect();
         Rhs {
             g_local,
             f,
@@ -473,22 +726,23 @@ impl HybridSolver {
             lambda_d: vec![0.0; mesh.n_faces()],
         }
     }
-}
 
-impl HybridSolver {
     /// Largest relative cell imbalance that averaging the broken fluxes of `s`
     /// would leave, given its residual `r`.
     fn imbalance(&self, problem: &Problem, r: &Rhs, s: &State) -> f64 {
         let mesh = problem.mesh;
         (0..mesh.n_cells())
+            .into_par_iter()
+            .with_min_len(1024)
             .map(|c| {
                 let mut err = r.f[c].abs();
                 let mut scale = problem.cell_source[c].abs();
+                let s0 = self.layout.slot[c];
                 for (i, &(f, _)) in mesh.cell_faces(c).iter().enumerate() {
-                    if self.index[f] != usize::MAX && !mesh.is_boundary_face(f) {
+                    if self.index[f] != NONE && !mesh.is_boundary_face(f) {
                         err += 0.5 * r.g_face[f].abs();
                     }
-                    scale += s.flux[c][i].abs();
+                    scale += s.flux[s0 + i].abs();
                 }
                 if scale > 0.0 {
                     err / scale
@@ -496,15 +750,21 @@ impl HybridSolver {
                     0.0
                 }
             })
-            .fold(0.0, f64::max)
+            .reduce(|| 0.0, f64::max)
     }
 }
 
 fn rhs_norm(r: &Rhs) -> f64 {
-    let a: f64 = r.g_local.iter().map(|v| v.norm_squared()).sum();
-    let b: f64 = r.f.iter().map(|x| x * x).sum();
-    let c: f64 = r.g_face.iter().map(|x| x * x).sum();
-    (a + b + c).sqrt()
+    let sq = |v: &[f64]| sum_fixed(v.len(), |i| v[i] * v[i]);
+    (sq(&r.g_local) + sq(&r.f) + sq(&r.g_face)).sqrt()
+}
+
+fn add(a: &[f64], b: &[f64]) -> Vec<f64> {
+    a.par_iter()
+        .zip(b)
+        .with_min_len(4096)
+        .map(|(x, y)| x + y)
+        .collect()
 }
 
 /// Output of the hybridized solve.
@@ -545,17 +805,39 @@ impl HybridSolver {
         problem: &Problem,
         refinement_steps: usize,
     ) -> Result<HybridOutput> {
+        self.solve_problem_from(problem, refinement_steps, None)
+    }
+
+    /// `solve_problem` with CG started from the face pressures `guess` (one per
+    /// face, e.g. `face_pressure` of the previous solve in a time loop); the
+    /// direct solver ignores it.
+    pub fn solve_problem_from(
+        &self,
+        problem: &Problem,
+        refinement_steps: usize,
+        guess: Option<&[f64]>,
+    ) -> Result<HybridOutput> {
         let h = self;
         let mesh = problem.mesh;
-        let g_local: Vec<DVector<f64>> = (0..mesh.n_cells())
-            .map(|c| {
-                let faces = mesh.cell_faces(c);
-                DVector::from_iterator(
-                    faces.len(),
-                    faces.iter().map(|&(f, _)| problem.gravity_load(c, f)),
-                )
-            })
-            .collect();
+        if let Some(g) = guess {
+            if g.len() != mesh.n_faces() {
+                return Err(Error::problem(format!(
+                    "initial guess has {} face pressures for {} faces",
+                    g.len(),
+                    mesh.n_faces()
+                )));
+            }
+        }
+        let mut g_local = vec![0.0; h.layout.n_slots()];
+        split_rows(&mut g_local, &h.layout.slot)
+            .into_par_iter()
+            .enumerate()
+            .with_min_len(1024)
+            .for_each(|(c, gc)| {
+                for (gi, &(f, _)) in gc.iter_mut().zip(mesh.cell_faces(c)) {
+                    *gi = problem.gravity_load(c, f);
+                }
+            });
         let mut g_face = vec![0.0; mesh.n_faces()];
         let mut lambda_d = vec![0.0; mesh.n_faces()];
         for f in 0..mesh.n_faces() {
@@ -571,9 +853,9 @@ impl HybridSolver {
             g_face,
             lambda_d,
         };
-        let (mut state, mut iterations) = h.solve(problem, &rhs, false)?;
+        let (mut state, mut iterations) = h.solve(mesh, &rhs, guess, false)?;
         let scale = rhs_norm(&rhs).max(f64::MIN_POSITIVE);
-        let mut r = h.residual(problem, &rhs, &state);
+        let mut r = h.residual(mesh, &rhs, &state);
         let mut rn = rhs_norm(&r);
         let mut steps = 0;
         // Refine while the averaged fluxes would leave a cell out of balance
@@ -581,19 +863,14 @@ impl HybridSolver {
         while steps < refinement_steps
             && (h.imbalance(problem, &r, &state) > 1e-14 || rn > 1e-12 * scale)
         {
-            let (d, it) = h.solve(problem, &r, true)?;
+            let (d, it) = h.solve(mesh, &r, None, true)?;
             iterations += it;
             let trial = State {
-                flux: state.flux.iter().zip(&d.flux).map(|(a, b)| a + b).collect(),
-                p: state.p.iter().zip(&d.p).map(|(a, b)| a + b).collect(),
-                lambda: state
-                    .lambda
-                    .iter()
-                    .zip(&d.lambda)
-                    .map(|(a, b)| a + b)
-                    .collect(),
+                flux: add(&state.flux, &d.flux),
+                p: add(&state.p, &d.p),
+                lambda: add(&state.lambda, &d.lambda),
             };
-            let rt = h.residual(problem, &rhs, &trial);
+            let rt = h.residual(mesh, &rhs, &trial);
             let rtn = rhs_norm(&rt);
             steps += 1;
             if !(rtn < rn) {
@@ -607,34 +884,33 @@ impl HybridSolver {
                 break; // at round-off
             }
         }
-        let mut flux_sum = vec![0.0; mesh.n_faces()];
-        let mut count = vec![0u8; mesh.n_faces()];
-        for c in 0..mesh.n_cells() {
-            for (i, &(f, s)) in mesh.cell_faces(c).iter().enumerate() {
-                flux_sum[f] += s * state.flux[c][i];
-                count[f] += 1;
-            }
-        }
         // Both cells' fluxes agree to the refined residual; average them.
-        let mut flux: Vec<f64> = flux_sum
-            .iter()
-            .zip(&count)
-            .map(|(q, &k)| q / k as f64)
-            .collect();
         // Prescribed boundary fluxes (no-flow included) are known exactly.
-        for f in mesh.boundary_faces() {
-            if h.index[f] != usize::MAX {
-                flux[f] = rhs.g_face[f];
-            }
-        }
+        let flux: Vec<f64> = (0..mesh.n_faces())
+            .into_par_iter()
+            .with_min_len(4096)
+            .map(|f| {
+                if mesh.is_boundary_face(f) && h.index[f] != NONE {
+                    return rhs.g_face[f];
+                }
+                let (sum, count) = h
+                    .layout
+                    .face_sides(mesh, f)
+                    .fold((0.0, 0.0), |(q, k), (slot, _, _, s)| {
+                        (q + s * state.flux[slot], k + 1.0)
+                    });
+                sum / count
+            })
+            .collect();
+        let (unknowns, nonzeros) = h.size();
         Ok(HybridOutput {
             flux,
             pressure: state.p,
             face_pressure: state.lambda,
             refinement_steps: steps,
             cg_iterations: iterations,
-            unknowns: h.n,
-            nonzeros: h.nonzeros,
+            unknowns,
+            nonzeros,
             warnings: h.warnings.clone(),
             t_assemble_s: 0.0,
         })

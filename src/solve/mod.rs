@@ -8,6 +8,7 @@
 
 pub mod amg;
 pub mod hybrid;
+pub mod parallel;
 
 use crate::assembly::{assemble, matvec, residual_norms};
 use crate::discretization::{LocalWarnings, Method};
