@@ -1,5 +1,5 @@
 //! Phase timings of one large solve (development aid):
-//! cargo run --release --example profile_phases -- hex 64 mvem amg-cg
+//! cargo run --release --example profile_phases -- hex 64 mvem amg-cg [refinement steps] [case]
 use seepage::cases::Case;
 use seepage::mesh::generate;
 use seepage::postprocess::errors;
@@ -14,9 +14,9 @@ fn main() {
         a[3].parse().unwrap(),
         a[4].parse().unwrap(),
     );
-    let case = Case::Fvca6Test1;
+    let case = Case::from_name(a.get(6).map_or("fvca6-1", |s| s.as_str())).unwrap();
     let t = Instant::now();
-    let mesh = generate::named(kind, 3, n).unwrap();
+    let mesh = generate::named(kind, case.dim(), n).unwrap();
     println!(
         "mesh {:.2} s ({} cells, {} faces)",
         t.elapsed().as_secs_f64(),

@@ -20,6 +20,7 @@ pub mod dem_scene;
 pub mod discretization;
 pub mod error;
 pub mod mesh;
+pub mod parallel;
 pub mod particles;
 pub mod pnm;
 pub mod postprocess;

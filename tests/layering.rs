@@ -5,11 +5,12 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 /// Layer rank of each top-level module: a module may use only lower ranks.
-const RANKS: [(&str, u32); 20] = [
+const RANKS: [(&str, u32); 21] = [
     ("error", 0),
     ("tensor", 0),
     ("cputime", 0),
     ("textio", 0),
+    ("parallel", 0),
     ("mesh", 1),
     ("delaunay", 1),
     ("pnm", 2),

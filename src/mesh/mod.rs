@@ -15,6 +15,7 @@ pub mod generate;
 pub mod gmsh;
 
 use crate::error::{Error, Result};
+use crate::parallel::split_rows;
 use crate::tensor::Vec3;
 use rayon::prelude::*;
 use std::collections::{BTreeMap, HashMap};
@@ -230,116 +231,108 @@ impl Mesh {
         }
         check_duplicate_nodes(&nodes)?;
 
+        // Per-cell checks in parallel; the error of the lowest cell is reported.
+        if let Some(Err(e)) = cells
+            .par_iter()
+            .enumerate()
+            .map(|(c, spec)| check_cell(dim, c, spec, nodes.len()))
+            .find_first(|r| r.is_err())
+        {
+            return Err(e);
+        }
+        let mut used = vec![false; nodes.len()];
+        for spec in &cells {
+            for &n in &spec.nodes {
+                used[n] = true;
+            }
+        }
+        if let Some(n) = used.iter().position(|u| !u) {
+            return Err(Error::mesh(format!("node {n} is not used by any cell")));
+        }
+
+        // Local faces ("slots") of all cells in order, with their nodes as the
+        // cell orients them and sorted (the key that matches the two sides).
+        let mut slot_ptr = vec![0usize];
+        let mut slot_nodes: Vec<usize> = Vec::with_capacity(cells.len() * 24);
+        let mut slot_cell: Vec<usize> = Vec::with_capacity(cells.len() * 6);
+        for (c, spec) in cells.iter().enumerate() {
+            for_each_local_face(spec, |lf| {
+                slot_nodes.extend_from_slice(lf);
+                slot_ptr.push(slot_nodes.len());
+                slot_cell.push(c);
+            });
+        }
+        let n_slots = slot_cell.len();
+        let mut sorted = slot_nodes.clone();
+        split_rows(&mut sorted, &slot_ptr)
+            .into_par_iter()
+            .for_each(|r| r.sort_unstable());
+        let key = |k: usize| &sorted[slot_ptr[k]..slot_ptr[k + 1]];
+        let oriented = |k: usize| &slot_nodes[slot_ptr[k]..slot_ptr[k + 1]];
+        let mut order: Vec<usize> = (0..n_slots).collect();
+        order.par_sort_unstable_by(|&a, &b| key(a).cmp(key(b)).then(a.cmp(&b)));
+        // Equal keys are the sides of one face; the lower slot comes first.
+        const NONE: usize = usize::MAX;
+        let mut partner = vec![NONE; n_slots];
+        let mut i = 0;
+        while i < n_slots {
+            let mut j = i + 1;
+            while j < n_slots && key(order[j]) == key(order[i]) {
+                j += 1;
+            }
+            let (first, lf) = (order[i], oriented(order[i]));
+            match j - i {
+                1 => {}
+                2 => {
+                    let second = order[i + 1];
+                    if slot_cell[first] == slot_cell[second] {
+                        return Err(Error::mesh(format!(
+                            "cell {} has the face with nodes {lf:?} twice",
+                            slot_cell[first]
+                        )));
+                    }
+                    partner[first] = second;
+                    partner[second] = first;
+                }
+                _ => {
+                    return Err(Error::mesh(format!(
+                        "the face with nodes {lf:?} is shared by cells {}, {} and {}: non-manifold",
+                        slot_cell[order[i]],
+                        slot_cell[order[i + 1]],
+                        slot_cell[order[i + 2]]
+                    )));
+                }
+            }
+            i = j;
+        }
+        // Faces are numbered in order of first appearance (cell by cell); the
+        // first side sees the face with sign +1.
         let mut cell_kind = Vec::with_capacity(cells.len());
         let mut cell_nodes = Csr::new();
         let mut cell_faces: Csr<(usize, f64)> = Csr::new();
         let mut face_nodes: Csr<usize> = Csr::new();
-        let mut face_cells: Vec<[usize; 2]> = Vec::new();
-        let mut small: FastMap<[usize; 4], usize> = FastMap::default();
-        small.reserve(cells.len() * 3);
-        let mut large: FastMap<Vec<usize>, usize> = FastMap::default();
-        let mut used = vec![false; nodes.len()];
-
+        let mut face_cells: Vec<[usize; 2]> = Vec::with_capacity(n_slots / 2 + 1);
+        let mut face_of_slot = vec![NONE; n_slots];
+        let mut row = Vec::new();
+        let mut k = 0;
         for (c, spec) in cells.iter().enumerate() {
-            if spec.kind.dim() != dim {
-                return Err(Error::mesh(format!(
-                    "cell {c} is a {:?} in a {dim}D mesh (inconsistent dimension)",
-                    spec.kind
-                )));
-            }
-            let expected = match spec.kind {
-                CellKind::Triangle => Some(3),
-                CellKind::Quad | CellKind::Tet => Some(4),
-                CellKind::Hex => Some(8),
-                _ => None,
-            };
-            if let Some(n) = expected {
-                if spec.nodes.len() != n {
-                    return Err(Error::mesh(format!(
-                        "cell {c} ({:?}) has {} nodes, expected {n}",
-                        spec.kind,
-                        spec.nodes.len()
-                    )));
-                }
-            }
-            if spec.nodes.len() < dim + 1 {
-                return Err(Error::mesh(format!(
-                    "cell {c} has only {} nodes",
-                    spec.nodes.len()
-                )));
-            }
-            for &n in &spec.nodes {
-                if n >= nodes.len() {
-                    return Err(Error::mesh(format!(
-                        "cell {c} references node {n}, but there are {} nodes",
-                        nodes.len()
-                    )));
-                }
-                used[n] = true;
-            }
-            let mut sorted = spec.nodes.clone();
-            sorted.sort_unstable();
-            if sorted.windows(2).any(|w| w[0] == w[1]) {
-                return Err(Error::mesh(format!(
-                    "cell {c} lists a node twice: {:?}",
-                    spec.nodes
-                )));
-            }
-            let local = local_faces(spec);
-            if spec.kind == CellKind::Polyhedron {
-                if local.len() < 4 {
-                    return Err(Error::mesh(format!(
-                        "polyhedron cell {c} has fewer than 4 faces"
-                    )));
-                }
-                for f in &local {
-                    if f.len() < 3 || f.iter().any(|n| !spec.nodes.contains(n)) {
-                        return Err(Error::mesh(format!(
-                            "polyhedron cell {c} has a face {f:?} with < 3 nodes or nodes not in the cell"
-                        )));
-                    }
-                }
-            }
-            let mut row = Vec::with_capacity(local.len());
-            for lf in &local {
-                let mut key = lf.clone();
-                key.sort_unstable();
-                let existing = if key.len() <= 4 {
-                    let mut k = [usize::MAX; 4];
-                    k[..key.len()].copy_from_slice(&key);
-                    let next = face_cells.len();
-                    *small.entry(k).or_insert(next)
+            row.clear();
+            while k < n_slots && slot_cell[k] == c {
+                let p = partner[k];
+                if p == NONE || p > k {
+                    face_of_slot[k] = face_cells.len();
+                    face_nodes.push(oriented(k));
+                    face_cells.push([c, if p == NONE { NO_CELL } else { slot_cell[p] }]);
+                    row.push((face_of_slot[k], 1.0));
                 } else {
-                    let next = face_cells.len();
-                    *large.entry(key).or_insert(next)
-                };
-                if existing == face_cells.len() {
-                    face_nodes.push(lf);
-                    face_cells.push([c, NO_CELL]);
-                    row.push((existing, 1.0));
-                } else {
-                    let fc = &mut face_cells[existing];
-                    if fc[0] == c {
-                        return Err(Error::mesh(format!(
-                            "cell {c} has face {existing} (nodes {lf:?}) twice"
-                        )));
-                    }
-                    if fc[1] != NO_CELL {
-                        return Err(Error::mesh(format!(
-                            "face {existing} (nodes {lf:?}) is shared by cells {}, {} and {c}: non-manifold",
-                            fc[0], fc[1]
-                        )));
-                    }
-                    fc[1] = c;
-                    row.push((existing, -1.0));
+                    face_of_slot[k] = face_of_slot[p];
+                    row.push((face_of_slot[k], -1.0));
                 }
+                k += 1;
             }
             cell_kind.push(spec.kind);
             cell_nodes.push(&spec.nodes);
             cell_faces.push(&row);
-        }
-        if let Some(n) = used.iter().position(|u| !u) {
-            return Err(Error::mesh(format!("node {n} is not used by any cell")));
         }
 
         let nf = face_cells.len();
@@ -737,22 +730,91 @@ pub fn simplex_signed_volume(dim: usize, s: &[Vec3; 4]) -> f64 {
     }
 }
 
-fn local_faces(spec: &CellSpec) -> Vec<Vec<usize>> {
+/// Calls `f` with the global nodes of each face of the cell, in local order,
+/// oriented outward (right-hand rule; edges in 2D).
+fn for_each_local_face(spec: &CellSpec, mut f: impl FnMut(&[usize])) {
     let n = &spec.nodes;
     match spec.kind {
-        CellKind::Triangle | CellKind::Quad | CellKind::Polygon => (0..n.len())
-            .map(|i| vec![n[i], n[(i + 1) % n.len()]])
-            .collect(),
-        CellKind::Tet => TET_FACES
-            .iter()
-            .map(|f| f.iter().map(|&i| n[i]).collect())
-            .collect(),
-        CellKind::Hex => HEX_FACES
-            .iter()
-            .map(|f| f.iter().map(|&i| n[i]).collect())
-            .collect(),
-        CellKind::Polyhedron => spec.faces.clone(),
+        CellKind::Triangle | CellKind::Quad | CellKind::Polygon => {
+            for i in 0..n.len() {
+                f(&[n[i], n[(i + 1) % n.len()]]);
+            }
+        }
+        CellKind::Tet => {
+            for lf in &TET_FACES {
+                f(&[n[lf[0]], n[lf[1]], n[lf[2]]]);
+            }
+        }
+        CellKind::Hex => {
+            for lf in &HEX_FACES {
+                f(&[n[lf[0]], n[lf[1]], n[lf[2]], n[lf[3]]]);
+            }
+        }
+        CellKind::Polyhedron => {
+            for lf in &spec.faces {
+                f(lf);
+            }
+        }
     }
+}
+
+/// Checks one cell's kind, node count and node references.
+fn check_cell(dim: usize, c: usize, spec: &CellSpec, n_nodes: usize) -> Result<()> {
+    if spec.kind.dim() != dim {
+        return Err(Error::mesh(format!(
+            "cell {c} is a {:?} in a {dim}D mesh (inconsistent dimension)",
+            spec.kind
+        )));
+    }
+    let expected = match spec.kind {
+        CellKind::Triangle => Some(3),
+        CellKind::Quad | CellKind::Tet => Some(4),
+        CellKind::Hex => Some(8),
+        _ => None,
+    };
+    if let Some(n) = expected {
+        if spec.nodes.len() != n {
+            return Err(Error::mesh(format!(
+                "cell {c} ({:?}) has {} nodes, expected {n}",
+                spec.kind,
+                spec.nodes.len()
+            )));
+        }
+    }
+    if spec.nodes.len() < dim + 1 {
+        return Err(Error::mesh(format!(
+            "cell {c} has only {} nodes",
+            spec.nodes.len()
+        )));
+    }
+    if let Some(&n) = spec.nodes.iter().find(|&&n| n >= n_nodes) {
+        return Err(Error::mesh(format!(
+            "cell {c} references node {n}, but there are {n_nodes} nodes"
+        )));
+    }
+    let mut sorted = spec.nodes.clone();
+    sorted.sort_unstable();
+    if sorted.windows(2).any(|w| w[0] == w[1]) {
+        return Err(Error::mesh(format!(
+            "cell {c} lists a node twice: {:?}",
+            spec.nodes
+        )));
+    }
+    if spec.kind == CellKind::Polyhedron {
+        if spec.faces.len() < 4 {
+            return Err(Error::mesh(format!(
+                "polyhedron cell {c} has fewer than 4 faces"
+            )));
+        }
+        for f in &spec.faces {
+            if f.len() < 3 || f.iter().any(|n| !spec.nodes.contains(n)) {
+                return Err(Error::mesh(format!(
+                    "polyhedron cell {c} has a face {f:?} with < 3 nodes or nodes not in the cell"
+                )));
+            }
+        }
+    }
+    Ok(())
 }
 
 /// Rejects nodes closer than 1e-12 of the bounding-box diagonal to each other.
@@ -767,33 +829,41 @@ fn check_duplicate_nodes(nodes: &[Vec3]) -> Result<()> {
         hi = hi.sup(p);
     }
     let tol = 1e-12 * (hi - lo).norm().max(f64::MIN_POSITIVE);
-    let key = |p: &Vec3| -> [i64; 3] {
-        let q = (p - lo) / tol;
-        [q.x.floor() as i64, q.y.floor() as i64, q.z.floor() as i64]
-    };
-    let mut grid: FastMap<[i64; 3], Vec<usize>> = FastMap::default();
-    grid.reserve(nodes.len());
+    // Grid cells of size 2 tol: a node within tol of p lies in p's cell or in
+    // the neighbour on the side of the nearer cell wall, per axis (2^d cells).
+    // Nodes of a cell are chained through `next` (no list per cell).
+    let size = 2.0 * tol;
     let flat_z = hi.z == lo.z;
+    let mut head: FastMap<[i64; 3], usize> = FastMap::default();
+    head.reserve(nodes.len());
+    let mut next = vec![usize::MAX; nodes.len()];
     for (i, p) in nodes.iter().enumerate() {
-        let k = key(p);
-        let zr = if flat_z { 0..=0 } else { -1..=1 };
-        for dx in -1..=1 {
-            for dy in -1..=1 {
-                for dz in zr.clone() {
-                    if let Some(list) = grid.get(&[k[0] + dx, k[1] + dy, k[2] + dz]) {
-                        for &j in list {
-                            if (nodes[j] - p).norm() <= tol {
-                                return Err(Error::mesh(format!(
-                                    "nodes {j} and {i} coincide at {:?} (duplicate nodes)",
-                                    [p.x, p.y, p.z]
-                                )));
-                            }
+        let q = (p - lo) / size;
+        let k = [q.x.floor() as i64, q.y.floor() as i64, q.z.floor() as i64];
+        let side = |a: usize| if q[a] - q[a].floor() < 0.5 { -1 } else { 1 };
+        let zs = [0, side(2)];
+        let zs = if flat_z { &zs[..1] } else { &zs[..] };
+        for dx in [0, side(0)] {
+            for dy in [0, side(1)] {
+                for &dz in zs {
+                    let mut j = *head
+                        .get(&[k[0] + dx, k[1] + dy, k[2] + dz])
+                        .unwrap_or(&usize::MAX);
+                    while j != usize::MAX {
+                        if (nodes[j] - p).norm() <= tol {
+                            return Err(Error::mesh(format!(
+                                "nodes {j} and {i} coincide at {:?} (duplicate nodes)",
+                                [p.x, p.y, p.z]
+                            )));
                         }
+                        j = next[j];
                     }
                 }
             }
         }
-        grid.entry(k).or_default().push(i);
+        let h = head.entry(k).or_insert(usize::MAX);
+        next[i] = *h;
+        *h = i;
     }
     Ok(())
 }

@@ -13,8 +13,8 @@
 //! Everything is deterministic: the same input gives bitwise the same
 //! hierarchy and iterates whatever the thread count.
 
-use super::parallel::dot;
 use crate::error::{Error, Result};
+use crate::parallel::dot;
 use nalgebra::{DMatrix, DVector};
 use rayon::prelude::*;
 

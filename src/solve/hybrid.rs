@@ -17,12 +17,12 @@
 //! equations, balance and continuity) restores the balance to round-off.
 
 use super::amg::{pcg_from, Amg, AmgParams, Csr, Preconditioner};
-use super::parallel::{split_rows, sum_fixed};
 use crate::discretization::{
     local_mass_into, with_scratch, LocalWarnings, Method, CONDITION_REFUSE, CONDITION_WARN,
 };
 use crate::error::{Error, Result};
 use crate::mesh::Mesh;
+use crate::parallel::{split_rows, sum_fixed};
 use crate::problem::{FaceCondition, Problem};
 use faer::prelude::*;
 use faer::sparse::linalg::solvers::{Llt, SymbolicLlt};

@@ -8,7 +8,6 @@
 
 pub mod amg;
 pub mod hybrid;
-pub mod parallel;
 
 use crate::assembly::{assemble, matvec, residual_norms};
 use crate::discretization::{LocalWarnings, Method};
