@@ -1,16 +1,35 @@
 //! First solve vs re-solve with new tensors on the same mesh (HybridSolver reuse):
-//! cargo run --release --example resolve -- hex 32 mvem
+//! cargo run --release --example resolve -- hex 32 mvem [local|scattered]
+//!
+//! `local` (default) imitates one erosion step: K grows by 20 % in a ball of
+//! radius 0.15 (about 1.4 % of the cells); `scattered` multiplies K in every
+//! cell by 1 + 0.5 (c mod 7) / 7 (up to 43 %, no spatial correlation).
+//! Three ways to re-solve: `update` (new factorization / hierarchy),
+//! `reuse` (`update_reusing_preconditioner`: the old factorization or
+//! hierarchy preconditions CG on the new matrix), and `reuse + warm start`
+//! (also starting CG from the previous face pressures).
 use seepage::cases::Case;
 use seepage::mesh::generate;
 use seepage::solve::hybrid::{FaceSolverKind, HybridSolver};
-use seepage::tensor::Permeability;
+use seepage::tensor::{Permeability, Vec3};
 use std::time::Instant;
 
 fn main() {
     let a: Vec<String> = std::env::args().collect();
     let (kind, n, method) = (&a[1], a[2].parse().unwrap(), a[3].parse().unwrap());
+    let change = a.get(4).map_or("local", |s| s.as_str());
     let mesh = generate::named(kind, 3, n).unwrap();
     let pb = Case::Fvca6Test1.problem(&mesh).unwrap();
+    let mut pb2 = pb.clone();
+    let centre = Vec3::new(0.5, 0.5, 0.5);
+    for (c, k) in pb2.permeability.iter_mut().enumerate() {
+        let factor = match change {
+            "scattered" => 1.0 + 0.5 * ((c % 7) as f64) / 7.0,
+            _ if (mesh.cell_centroid(c) - centre).norm() < 0.15 => 1.2,
+            _ => 1.0,
+        };
+        *k = Permeability::new(3, *k.matrix() * factor).unwrap();
+    }
     for (name, fk) in [
         ("cholesky", FaceSolverKind::Cholesky),
         (
@@ -25,11 +44,6 @@ fn main() {
         let mut solver = HybridSolver::new(&pb, method, fk).unwrap();
         let first = solver.solve_problem(&pb, 3).unwrap();
         let t_first = t.elapsed().as_secs_f64();
-        // New tensors (scaled and perturbed per cell), same boundary faces.
-        let mut pb2 = pb.clone();
-        for (c, k) in pb2.permeability.iter_mut().enumerate() {
-            *k = Permeability::new(3, *k.matrix() * (1.0 + 0.5 * ((c % 7) as f64) / 7.0)).unwrap();
-        }
         let t = Instant::now();
         solver.update(&pb2).unwrap();
         let second = solver.solve_problem(&pb2, 3).unwrap();
@@ -39,14 +53,32 @@ fn main() {
         solver.update_reusing_preconditioner(&pb2).unwrap();
         let third = solver.solve_problem(&pb2, 3).unwrap();
         let t_reuse = t.elapsed().as_secs_f64();
-        let dp = second
-            .pressure
-            .iter()
-            .zip(&third.pressure)
-            .fold(0.0f64, |a, (x, y)| a.max((x - y).abs()));
+        let mut solver = HybridSolver::new(&pb, method, fk).unwrap();
+        let t = Instant::now();
+        solver.update_reusing_preconditioner(&pb2).unwrap();
+        let fourth = solver
+            .solve_problem_from(&pb2, 3, Some(&first.face_pressure))
+            .unwrap();
+        let t_warm = t.elapsed().as_secs_f64();
+        let dp = |x: &[f64]| {
+            second
+                .pressure
+                .iter()
+                .zip(x)
+                .fold(0.0f64, |a, (x, y)| a.max((x - y).abs()))
+        };
         println!(
-            "{{\"mesh\": \"{kind}\", \"n\": {n}, \"face_solver\": \"{name}\", \"unknowns\": {}, \"first_s\": {t_first:.3}, \"update_s\": {t_update:.3}, \"reuse_s\": {t_reuse:.3}, \"speedup_update\": {:.2}, \"speedup_reuse\": {:.2}, \"cg_first\": {}, \"cg_update\": {}, \"cg_reuse\": {}, \"max_dp\": {dp:.1e}}}",
-            first.unknowns, t_first / t_update, t_first / t_reuse, first.cg_iterations, second.cg_iterations, third.cg_iterations
+            "{{\"mesh\": \"{kind}\", \"n\": {n}, \"change\": \"{change}\", \"face_solver\": \"{name}\", \"unknowns\": {}, \"first_s\": {t_first:.3}, \"update_s\": {t_update:.3}, \"reuse_s\": {t_reuse:.3}, \"reuse_warm_s\": {t_warm:.3}, \"speedup_update\": {:.2}, \"speedup_reuse\": {:.2}, \"speedup_reuse_warm\": {:.2}, \"cg_first\": {}, \"cg_update\": {}, \"cg_reuse\": {}, \"cg_reuse_warm\": {}, \"max_dp_reuse\": {:.1e}, \"max_dp_warm\": {:.1e}}}",
+            first.unknowns,
+            t_first / t_update,
+            t_first / t_reuse,
+            t_first / t_warm,
+            first.cg_iterations,
+            second.cg_iterations,
+            third.cg_iterations,
+            fourth.cg_iterations,
+            dp(&third.pressure),
+            dp(&fourth.pressure)
         );
     }
 }

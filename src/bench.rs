@@ -4,7 +4,7 @@ use crate::cases::Case;
 use crate::discretization::Method;
 use crate::error::Result;
 use crate::mesh::{generate, gmsh, Mesh};
-use crate::postprocess::{errors, Errors};
+use crate::postprocess::{cell_velocities, errors, Errors};
 use crate::solve::{solve, SolveInfo, SolverParams};
 use std::time::Instant;
 
@@ -28,6 +28,12 @@ pub struct DarcyBench {
     pub t_mesh_s: f64,
     pub t_assemble_s: f64,
     pub t_solve_s: f64,
+    pub t_problem_s: f64,
+    pub t_velocities_s: f64,
+    pub t_errors_s: f64,
+    /// Mesh to velocities: everything a user's run does (all but the errors).
+    pub t_end_to_end_s: f64,
+    /// Including the error norms.
     pub t_total_s: f64,
     pub residual: f64,
     pub mass_balance_max: f64,
@@ -41,15 +47,33 @@ pub fn mesh_size(mesh: &Mesh) -> f64 {
         .fold(0.0, f64::max)
 }
 
+/// Timings of `run_on_mesh` beyond the solver's own.
+#[derive(Debug, Clone, Copy)]
+pub struct RunTimes {
+    /// K, boundary data and source quadrature.
+    pub t_problem_s: f64,
+    /// Cell velocities from the face fluxes.
+    pub t_velocities_s: f64,
+    /// Error norms against the exact solution (not part of a user's run).
+    pub t_errors_s: f64,
+}
+
 /// Solves `case` on the mesh and returns the errors and the solve info (with timings).
 pub fn run_on_mesh(
     case: Case,
     mesh: &Mesh,
     method: Method,
     params: &SolverParams,
-) -> Result<(Errors, SolveInfo)> {
+) -> Result<(Errors, SolveInfo, RunTimes)> {
+    let t = Instant::now();
     let pb = case.problem(mesh)?;
+    let t_problem_s = t.elapsed().as_secs_f64();
     let sol = solve(&pb, method, params)?;
+    let t = Instant::now();
+    let velocities = cell_velocities(mesh, &sol.flux);
+    let t_velocities_s = t.elapsed().as_secs_f64();
+    drop(velocities);
+    let t = Instant::now();
     let e = errors(
         mesh,
         &sol.flux,
@@ -57,7 +81,12 @@ pub fn run_on_mesh(
         |x| case.pressure(x),
         |x| case.velocity(x),
     );
-    Ok((e, sol.info))
+    let times = RunTimes {
+        t_problem_s,
+        t_velocities_s,
+        t_errors_s: t.elapsed().as_secs_f64(),
+    };
+    Ok((e, sol.info, times))
 }
 
 /// Runs `case` on the named mesh family at resolution `n`, or on a Gmsh file.
@@ -80,7 +109,8 @@ pub fn darcy_case(
         None => generate::named(mesh_kind, case.dim(), n)?,
     };
     let t_mesh_s = t0.elapsed().as_secs_f64();
-    let (e, info) = run_on_mesh(case, &mesh, method, params)?;
+    let (e, info, times) = run_on_mesh(case, &mesh, method, params)?;
+    let t_total_s = t0.elapsed().as_secs_f64();
     Ok(DarcyBench {
         case: case.name().into(),
         contrast,
@@ -100,7 +130,11 @@ pub fn darcy_case(
         t_mesh_s,
         t_assemble_s: info.t_assemble_s,
         t_solve_s: info.t_solve_s,
-        t_total_s: t0.elapsed().as_secs_f64(),
+        t_problem_s: times.t_problem_s,
+        t_velocities_s: times.t_velocities_s,
+        t_errors_s: times.t_errors_s,
+        t_end_to_end_s: t_total_s - times.t_errors_s,
+        t_total_s,
         residual: info.relative_residual,
         mass_balance_max: info.mass_balance_max,
         info,

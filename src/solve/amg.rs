@@ -14,7 +14,7 @@
 //! hierarchy and iterates whatever the thread count.
 
 use crate::error::{Error, Result};
-use crate::parallel::dot;
+use crate::parallel::{dot, split_rows};
 use nalgebra::{DMatrix, DVector};
 use rayon::prelude::*;
 
@@ -220,8 +220,10 @@ impl Csr {
 /// AMG parameters.
 #[derive(Debug, Clone, Copy)]
 pub struct AmgParams {
-    /// Strength threshold theta.
+    /// Strength threshold theta on the finest level.
     pub strength: f64,
+    /// Strength threshold on the coarser levels.
+    pub coarse_strength: f64,
     /// Stop coarsening at this many unknowns.
     pub max_coarse: usize,
     pub max_levels: usize,
@@ -235,6 +237,7 @@ impl Default for AmgParams {
     fn default() -> Self {
         AmgParams {
             strength: 0.08,
+            coarse_strength: 0.01,
             max_coarse: 400,
             max_levels: 25,
             omega: 4.0 / 3.0,
@@ -310,34 +313,104 @@ fn aggregate(a: &Csr, diag: &[f64], theta: f64) -> (Vec<usize>, usize) {
     (agg, count)
 }
 
-/// A with couplings weaker than theta removed and added to the diagonal.
-fn filtered(a: &Csr, diag: &[f64], theta: f64) -> Csr {
+/// Values of A_F, the matrix A with couplings weaker than theta removed and
+/// added to the diagonal, on A's pattern (rows in parallel).
+fn filtered_values(a: &Csr, diag: &[f64], theta: f64) -> Vec<f64> {
     if theta == 0.0 {
-        return a.clone();
+        return a.val.clone();
     }
-    let mut f = a.clone();
-    for i in 0..a.n_rows {
-        let (lo, hi) = (a.ptr[i], a.ptr[i + 1]);
-        let mut lumped = 0.0;
-        let mut dpos = None;
-        for k in lo..hi {
-            let j = a.idx[k];
-            if j == i {
-                dpos = Some(k);
-            } else if a.val[k].abs() < theta * (diag[i] * diag[j]).abs().sqrt() {
-                lumped += a.val[k];
-                f.val[k] = 0.0;
+    let mut val = a.val.clone();
+    split_rows(&mut val, &a.ptr)
+        .into_par_iter()
+        .enumerate()
+        .with_min_len(4096)
+        .for_each(|(i, row)| {
+            let cols = &a.idx[a.ptr[i]..a.ptr[i + 1]];
+            let mut lumped = 0.0;
+            let mut dpos = None;
+            for (k, &j) in cols.iter().enumerate() {
+                if j == i {
+                    dpos = Some(k);
+                } else if row[k].abs() < theta * (diag[i] * diag[j]).abs().sqrt() {
+                    lumped += row[k];
+                    row[k] = 0.0;
+                }
             }
-        }
-        // Lump only where the diagonal stays safely positive (entries of either
-        // sign appear in these face systems); elsewhere just drop them.
-        if let Some(k) = dpos {
-            if f.val[k] + lumped > 0.1 * f.val[k] {
-                f.val[k] += lumped;
+            // Lump only where the diagonal stays safely positive (entries of
+            // either sign appear in these face systems); elsewhere just drop them.
+            if let Some(k) = dpos {
+                if row[k] + lumped > 0.1 * row[k] {
+                    row[k] += lumped;
+                }
             }
+        });
+    val
+}
+
+/// The same matrix pattern with other values.
+fn with_values(a: &Csr, val: Vec<f64>) -> Csr {
+    Csr {
+        n_rows: a.n_rows,
+        n_cols: a.n_cols,
+        ptr: a.ptr.clone(),
+        idx: a.idx.clone(),
+        val,
+    }
+}
+
+/// Smoothed prolongator P = P_t - w D_F^-1 A_F P_t for the tentative
+/// prolongator of aggregates `agg` with weights `tent` (one nonzero per row),
+/// row by row: row i of A_F P_t gathers a_F,ij tent_j into column agg_j.
+fn smoothed_prolongator(
+    a: &Csr,
+    af: &[f64],
+    dinv: &[f64],
+    agg: &[usize],
+    tent: &[f64],
+    n_agg: usize,
+    w: f64,
+) -> Csr {
+    let rows: Vec<Vec<(usize, f64)>> = (0..a.n_rows)
+        .into_par_iter()
+        .with_min_len(4096)
+        .map(|i| {
+            let mut row: Vec<(usize, f64)> = Vec::with_capacity(8);
+            for k in a.ptr[i]..a.ptr[i + 1] {
+                let j = a.idx[k];
+                let v = -w * dinv[i] * af[k] * tent[j];
+                match row.iter_mut().find(|e| e.0 == agg[j]) {
+                    Some(e) => e.1 += v,
+                    None => row.push((agg[j], v)),
+                }
+            }
+            match row.iter_mut().find(|e| e.0 == agg[i]) {
+                Some(e) => e.1 += tent[i],
+                None => row.push((agg[i], tent[i])),
+            }
+            row.sort_unstable_by_key(|e| e.0);
+            row
+        })
+        .collect();
+    let mut ptr = Vec::with_capacity(a.n_rows + 1);
+    ptr.push(0);
+    for r in &rows {
+        ptr.push(ptr.last().unwrap() + r.len());
+    }
+    let mut idx = Vec::with_capacity(*ptr.last().unwrap());
+    let mut val = Vec::with_capacity(idx.capacity());
+    for r in rows {
+        for (j, v) in r {
+            idx.push(j);
+            val.push(v);
         }
     }
-    f
+    Csr {
+        n_rows: a.n_rows,
+        n_cols: n_agg,
+        ptr,
+        idx,
+        val,
+    }
 }
 
 /// Spectral radius of D^-1 A by power iteration (deterministic start).
@@ -373,47 +446,40 @@ impl Amg {
                     diag[i]
                 )));
             }
-            // Strength threshold on the finest level only: it makes aggregates
-            // follow strong (anisotropic) couplings there, while theta = 0 on the
-            // coarser, denser levels keeps the operator complexity low.
+            // The finest level's threshold makes aggregates follow strong
+            // (anisotropic) couplings; on the coarser, denser levels a small one
+            // drops only the weakest couplings, which keeps aggregates from
+            // swallowing whole neighbourhoods (theta = 0 coarsened 90k -> 858
+            // unknowns at 64^3 hexes and needed 48 CG iterations, 0.01 gives
+            // 90k -> 2.6k and 36) without raising the operator complexity much.
             let theta = if levels.is_empty() {
                 params.strength
             } else {
-                0.0
+                params.coarse_strength
             };
-            let (agg, nagg) = aggregate(&a, &diag, theta);
-            if nagg >= a.n_rows {
-                break; // no coarsening possible
+            let stalled = |nagg: usize| 5 * nagg >= 4 * a.n_rows;
+            let (mut agg, mut nagg) = aggregate(&a, &diag, theta);
+            if stalled(nagg) && theta > 0.0 {
+                // Too few strong couplings: aggregate on the whole graph.
+                (agg, nagg) = aggregate(&a, &diag, 0.0);
+            }
+            if stalled(nagg) {
+                break; // no useful coarsening: the direct solve takes over
             }
             let mut size = vec![0usize; nagg];
             for &g in &agg {
                 size[g] += 1;
             }
-            let tentative = Csr {
-                n_rows: a.n_rows,
-                n_cols: nagg,
-                ptr: (0..=a.n_rows).collect(),
-                idx: agg.clone(),
-                val: agg.iter().map(|&g| 1.0 / (size[g] as f64).sqrt()).collect(),
-            };
+            // Tentative prolongator: normalised constants per aggregate.
+            let tent: Vec<f64> = agg.iter().map(|&g| 1.0 / (size[g] as f64).sqrt()).collect();
             // Smooth with the filtered matrix A_F: weak couplings dropped and
             // lumped onto the diagonal (Vanek et al. 1996), so that the
             // prolongator does not smear across weak (anisotropic) directions.
-            let af = filtered(&a, &diag, theta);
+            let af = with_values(&a, filtered_values(&a, &diag, theta));
             let dinv: Vec<f64> = af.diagonal().iter().map(|d| 1.0 / d).collect();
             let rho = spectral_radius_dinv_a(&af, &dinv);
-            let w = params.omega / rho;
-            // P = P_t - w D_F^-1 A_F P_t
-            let ap = af.matmul(&tentative);
-            let mut p = ap;
-            for i in 0..p.n_rows {
-                for k in p.ptr[i]..p.ptr[i + 1] {
-                    p.val[k] *= -w * dinv[i];
-                    if p.idx[k] == agg[i] {
-                        p.val[k] += tentative.val[i];
-                    }
-                }
-            }
+            let p = smoothed_prolongator(&a, &af.val, &dinv, &agg, &tent, nagg, params.omega / rho);
+            drop(af);
             let r = p.transpose();
             let ap = a.matmul(&p);
             let ac = r.matmul(&ap);

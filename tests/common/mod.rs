@@ -27,7 +27,7 @@ pub fn rates(case: &str, mesh: &str, ns: &[usize], method: Method) -> (f64, f64,
     let mut errs = Vec::new();
     for &n in ns {
         let m = generate::named(mesh, case.dim(), n).unwrap();
-        let (e, info) = run_on_mesh(case, &m, method, &SolverParams::default()).unwrap();
+        let (e, info, _) = run_on_mesh(case, &m, method, &SolverParams::default()).unwrap();
         assert!(
             info.mass_balance_max < 1e-12,
             "mass balance {}",
