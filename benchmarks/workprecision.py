@@ -6,8 +6,9 @@
     cargo run --release --manifest-path benchmarks/charts/Cargo.toml   # charts into docs/
 
 Each run is one `seepage bench darcy --json` process under GNU time, so that
-its peak resident memory is measured too. Times are wall-clock seconds of the
-whole run (mesh, problem set-up, solve, velocity reconstruction and errors).
+its peak resident memory is measured too. Times are wall-clock seconds:
+t_end_to_end_s is mesh to velocities (mesh, problem set-up with the source
+quadrature, solve, velocity reconstruction), t_total_s adds the error norms.
 """
 import csv
 import json
@@ -33,10 +34,11 @@ WORK_PRECISION = [
 SCALING = [
     ("mvem", "amg-cg", "hex", [16, 32, 64, 100]),
     ("mvem", "hybrid-cholesky", "hex", [16, 32, 48]),
-    ("rt0", "amg-cg", "tet", [16, 32, 48]),
+    ("rt0", "amg-cg", "tet", [16, 32, 48, 56]),
 ]
 KEYS = ["case", "method", "solver", "mesh", "n", "cells", "faces", "dofs", "err_p", "err_flux", "err_vel",
-        "t_mesh_s", "t_assemble_s", "t_solve_s", "t_total_s", "residual", "mass_balance_max", "cg_iterations",
+        "t_mesh_s", "t_problem_s", "t_assemble_s", "t_solve_s", "t_velocities_s", "t_errors_s", "t_end_to_end_s",
+        "t_total_s", "residual", "mass_balance_max", "cg_iterations",
         "peak_rss_mb"]
 
 

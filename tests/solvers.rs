@@ -128,6 +128,30 @@ fn reused_solver_matches_a_fresh_one() {
     for (a, b) in pre.pressure.iter().zip(&fresh.pressure) {
         assert!((a - b).abs() <= 1e-10 * pmax, "{a} vs {b}");
     }
+    // Warm start from the previous face pressures: same answer, fewer iterations.
+    let first = HybridSolver::new(&pb, Method::Mvem, FaceSolverKind::Cholesky)
+        .unwrap()
+        .solve_problem(&pb, 3)
+        .unwrap();
+    let cold = lazy.solve_problem(&pb2, 0).unwrap();
+    let warm = lazy
+        .solve_problem_from(&pb2, 0, Some(&fresh.face_pressure))
+        .unwrap();
+    assert!(
+        warm.cg_iterations < cold.cg_iterations,
+        "{} vs {}",
+        warm.cg_iterations,
+        cold.cg_iterations
+    );
+    for (a, b) in warm.pressure.iter().zip(&fresh.pressure) {
+        assert!((a - b).abs() <= 1e-10 * pmax, "{a} vs {b}");
+    }
+    let e = lazy
+        .solve_problem_from(&pb2, 0, Some(&first.face_pressure[1..]))
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(e.contains("initial guess has"), "{e}");
     // Changing which faces carry a pressure needs a new solver: refused clearly.
     let mut pb3 = Problem::new(&mesh, field(1.0), Fluid::default()).unwrap();
     pb3.set_pressure("xmin", |_| 1.0).unwrap();
@@ -163,6 +187,33 @@ fn results_do_not_depend_on_the_thread_count() {
     for (a, b) in one.pressure.iter().zip(&two.pressure) {
         assert!((a - b).abs() <= 1e-14, "{a} vs {b}");
     }
+}
+
+#[test]
+fn amg_cg_is_bitwise_independent_of_the_thread_count() {
+    use seepage::cases::Case;
+    use seepage::solve::LinearSolver;
+    // 16^3 hexes: 13k face unknowns, enough for several smoother blocks,
+    // parallel CG chunks and parallel cell loops.
+    let mesh = generate::named("hex-perturbed", 3, 16).unwrap();
+    let pb = Case::Fvca6Test1.problem(&mesh).unwrap();
+    let params = SolverParams {
+        solver: LinearSolver::HybridAmgCg,
+        ..Default::default()
+    };
+    let run = |threads: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| solve(&pb, Method::Mvem, &params).unwrap())
+    };
+    let (one, two) = (run(1), run(2));
+    assert!(one.info.cg_iterations > 0);
+    assert_eq!(one.info.cg_iterations, two.info.cg_iterations);
+    let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    assert_eq!(bits(&one.flux), bits(&two.flux));
+    assert_eq!(bits(&one.pressure), bits(&two.pressure));
 }
 
 #[test]

@@ -151,22 +151,22 @@ fn main() -> Res<()> {
         std::fs::copy(root.join("benchmarks/out").join(f), data.join(f))?;
     }
     let wp = Table::read(&root.join("benchmarks/out/workprecision.csv"))?;
-    let sp = series(&wp, &["method", "solver", "mesh"], "t_total_s", "err_p")?;
-    let sf = series(&wp, &["method", "solver", "mesh"], "t_total_s", "err_flux")?;
+    let sp = series(&wp, &["method", "solver", "mesh"], "t_end_to_end_s", "err_p")?;
+    let sf = series(&wp, &["method", "solver", "mesh"], "t_end_to_end_s", "err_flux")?;
     both(
         "work-precision",
         &docs,
-        (&sp, "FVCA6 test 1: pressure error vs time", "wall time [s]", "relative L2 pressure error"),
-        (&sf, "FVCA6 test 1: flux error vs time", "wall time [s]", "relative L2 flux error"),
+        (&sp, "FVCA6 test 1: pressure error vs time", "wall time, mesh to velocities [s]", "relative L2 pressure error"),
+        (&sf, "FVCA6 test 1: flux error vs time", "wall time, mesh to velocities [s]", "relative L2 flux error"),
         SeriesLabelPosition::LowerLeft,
     )?;
     let sc = Table::read(&root.join("benchmarks/out/scaling.csv"))?;
-    let st = series(&sc, &["method", "solver", "mesh"], "cells", "t_total_s")?;
+    let st = series(&sc, &["method", "solver", "mesh"], "cells", "t_end_to_end_s")?;
     let sm = series(&sc, &["method", "solver", "mesh"], "cells", "peak_rss_mb")?;
     both(
         "scaling",
         &docs,
-        (&st, "FVCA6 test 1: time vs size", "cells", "wall time [s]"),
+        (&st, "FVCA6 test 1: time vs size", "cells", "wall time, mesh to velocities [s]"),
         (&sm, "FVCA6 test 1: peak memory vs size", "cells", "peak resident memory [MB]"),
         SeriesLabelPosition::UpperLeft,
     )?;
