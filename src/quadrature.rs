@@ -10,7 +10,7 @@
 //! - degree-2 variants (3-point triangle, 4-point tetrahedron) for smooth
 //!   integrands where the degree-4 cost is not needed ([Q4]).
 
-use crate::mesh::{simplex_signed_volume, Mesh};
+use crate::mesh::{simplex_signed_volume, CellKind, Mesh};
 use crate::tensor::Vec3;
 
 const TRI_RULE: [(f64, f64, f64); 6] = [
@@ -96,12 +96,14 @@ const TET_RULE_2: [([f64; 4], f64); 4] = {
     ]
 };
 
-/// Degree of a cell rule on each simplex of the cell's decomposition.
+/// Degree of a cell rule (on each simplex of the cell's decomposition, or of
+/// the tensor Gauss rule on planar hexahedra in each reference variable).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Degree {
-    /// Exact for quadratics (3 / 4 points per triangle / tetrahedron).
+    /// Exact for quadratics (3 / 4 points per triangle / tetrahedron; 2^3
+    /// Gauss points, degree 3 per variable, on a planar hexahedron).
     Two,
-    /// Exact for quartics (6 / 11 points).
+    /// Exact for quartics (6 / 11 points; 3^3 Gauss points, degree 5).
     Four,
 }
 
@@ -110,8 +112,93 @@ pub fn integrate_cell(mesh: &Mesh, c: usize, f: impl Fn(&Vec3) -> f64) -> f64 {
     integrate_cell_with(mesh, c, Degree::Four, f)
 }
 
-/// Integral of `f` over cell `c` with rules of `degree` on each simplex.
+/// Integral of `f` over cell `c` with rules of `degree`: tensor Gauss rules on
+/// hexahedra with planar faces ([Q5]), rules on each simplex of the cell's
+/// decomposition otherwise.
 pub fn integrate_cell_with(mesh: &Mesh, c: usize, degree: Degree, f: impl Fn(&Vec3) -> f64) -> f64 {
+    if mesh.cell_kind(c) == CellKind::Hex {
+        if let Some(x) = planar_hex_nodes(mesh, c) {
+            return integrate_trilinear(&x, degree, f);
+        }
+    }
+    integrate_simplices(mesh, c, degree, f)
+}
+
+/// Nodes of hexahedron `c` if all its faces are planar (to 1e-12 of the
+/// cell size): then the trilinear map of the reference cube is the cell
+/// itself, the same region as its face-fan decomposition.
+fn planar_hex_nodes(mesh: &Mesh, c: usize) -> Option<[Vec3; 8]> {
+    let n = mesh.cell_nodes(c);
+    let x: [Vec3; 8] = std::array::from_fn(|i| mesh.nodes()[n[i]]);
+    let h = mesh.cell_diameter(c);
+    let planar = mesh.cell_faces(c).iter().all(|&(f, _)| {
+        let p: Vec<Vec3> = mesh
+            .face_nodes(f)
+            .iter()
+            .map(|&k| mesh.nodes()[k])
+            .collect();
+        ((p[3] - p[0]).dot(&(p[1] - p[0]).cross(&(p[2] - p[0])))).abs() <= 1e-12 * h.powi(3)
+    });
+    planar.then_some(x)
+}
+
+/// Gauss-Legendre points and weights on [0, 1]: 2 points (degree 3) and 3 points (degree 5).
+const GAUSS_2: [(f64, f64); 2] = [
+    (0.211_324_865_405_187_1, 0.5),
+    (0.788_675_134_594_812_9, 0.5),
+];
+const GAUSS_3: [(f64, f64); 3] = [
+    (0.112_701_665_379_258_3, 5.0 / 18.0),
+    (0.5, 8.0 / 18.0),
+    (0.887_298_334_620_741_7, 5.0 / 18.0),
+];
+
+/// Integral over the trilinear image of [0,1]^3 with VTK hexahedron nodes `x`:
+/// sum_q w_q f(x(q)) det J(q), 2^3 points for `Degree::Two`, 3^3 for `Four`.
+fn integrate_trilinear(x: &[Vec3; 8], degree: Degree, f: impl Fn(&Vec3) -> f64) -> f64 {
+    let rule: &[(f64, f64)] = match degree {
+        Degree::Two => &GAUSS_2,
+        Degree::Four => &GAUSS_3,
+    };
+    // Reference coordinates of the VTK nodes.
+    const REF: [[f64; 3]; 8] = [
+        [0.0, 0.0, 0.0],
+        [1.0, 0.0, 0.0],
+        [1.0, 1.0, 0.0],
+        [0.0, 1.0, 0.0],
+        [0.0, 0.0, 1.0],
+        [1.0, 0.0, 1.0],
+        [1.0, 1.0, 1.0],
+        [0.0, 1.0, 1.0],
+    ];
+    let mut sum = 0.0;
+    for &(a, wa) in rule {
+        for &(b, wb) in rule {
+            for &(g, wg) in rule {
+                let q = [a, b, g];
+                let mut p = Vec3::zeros();
+                let mut jac = nalgebra::Matrix3::<f64>::zeros();
+                for (xi, r) in x.iter().zip(&REF) {
+                    // N = prod_k (r_k q_k + (1 - r_k)(1 - q_k)); dN/dq_k = (2 r_k - 1) prod_{l != k}.
+                    let t: [f64; 3] =
+                        std::array::from_fn(|k| r[k] * q[k] + (1.0 - r[k]) * (1.0 - q[k]));
+                    p += xi * (t[0] * t[1] * t[2]);
+                    for k in 0..3 {
+                        let d = (2.0 * r[k] - 1.0) * t[(k + 1) % 3] * t[(k + 2) % 3];
+                        for i in 0..3 {
+                            jac[(i, k)] += xi[i] * d;
+                        }
+                    }
+                }
+                sum += wa * wb * wg * jac.determinant() * f(&p);
+            }
+        }
+    }
+    sum
+}
+
+/// `integrate_cell_with` on the cell's simplex decomposition.
+fn integrate_simplices(mesh: &Mesh, c: usize, degree: Degree, f: impl Fn(&Vec3) -> f64) -> f64 {
     let dim = mesh.dim();
     let (tri, tet): (&[TriPoint], &[TetPoint]) = match degree {
         Degree::Two => (&TRI_RULE_2, &TET_RULE_2),
@@ -208,6 +295,48 @@ mod tests {
             .map(|c| integrate_cell(&m2, c, |x| x.x.powi(4) * x.y))
             .sum();
         assert!((total - 0.1).abs() < 1e-13, "{total}");
+    }
+
+    #[test]
+    fn gauss_rules_on_planar_hexahedra_agree_with_the_simplex_rules() {
+        // Affinely sheared boxes (planar faces): Gauss on the trilinear map and
+        // Keast on the 24-tetrahedron fan integrate the same polynomials exactly.
+        let m = structured(
+            &[2, 3, 2],
+            &[0.0; 3],
+            &[1.0; 3],
+            Filling::Boxes,
+            Distortion::None,
+        )
+        .unwrap()
+        .map_nodes(|x| Vec3::new(x.x + 0.3 * x.y, x.y + 0.2 * x.z, x.z + 0.1 * x.x))
+        .unwrap();
+        let f = |x: &Vec3| x.x.powi(4) + x.y * x.y * x.z - 3.0 * x.x * x.z;
+        for c in 0..m.n_cells() {
+            assert!(planar_hex_nodes(&m, c).is_some());
+            let g = integrate_cell_with(&m, c, Degree::Four, f);
+            let t = integrate_simplices(&m, c, Degree::Four, f);
+            assert!((g - t).abs() < 1e-14, "{g} vs {t}");
+            let vol = integrate_cell_with(&m, c, Degree::Two, |_| 1.0);
+            assert!((vol - m.cell_volume(c)).abs() < 1e-15, "{vol}");
+        }
+        // Non-planar faces (random node perturbation) use the simplex fan.
+        let k = structured(
+            &[2, 2, 2],
+            &[0.0; 3],
+            &[1.0; 3],
+            Filling::Boxes,
+            Distortion::Random {
+                alpha: 0.2,
+                seed: 3,
+            },
+        )
+        .unwrap();
+        assert!((0..k.n_cells()).any(|c| planar_hex_nodes(&k, c).is_none()));
+        for c in 0..k.n_cells() {
+            let vol = integrate_cell_with(&k, c, Degree::Two, |_| 1.0);
+            assert!((vol - k.cell_volume(c)).abs() < 1e-14, "{vol}");
+        }
     }
 
     #[test]
