@@ -23,13 +23,17 @@ const SMOOTHER_BLOCKS: usize = 64;
 /// Smaller blocks than this are not worth a task.
 const MIN_BLOCK_ROWS: usize = 8192;
 
+/// Column index type of `Csr`: 32 bits, so that a matrix-vector product moves
+/// 12 instead of 16 bytes per nonzero (these loops are memory-bound).
+pub type Col = u32;
+
 /// Compressed sparse rows with sorted column indices.
 #[derive(Debug, Clone)]
 pub struct Csr {
     pub n_rows: usize,
     pub n_cols: usize,
     pub ptr: Vec<usize>,
-    pub idx: Vec<usize>,
+    pub idx: Vec<Col>,
     pub val: Vec<f64>,
 }
 
@@ -42,7 +46,7 @@ impl Csr {
             n_rows: s.nrows(),
             n_cols: s.ncols(),
             ptr: s.col_ptr().to_vec(),
-            idx: s.row_idx().to_vec(),
+            idx: s.row_idx().iter().map(|&i| i as Col).collect(),
             val: r.val().to_vec(),
         }
     }
@@ -71,7 +75,7 @@ impl Csr {
             }
             row.sort_by_key(|e| e.0);
             for (c, v) in row {
-                idx.push(c);
+                idx.push(c as Col);
                 val.push(v);
             }
             ptr.push(idx.len());
@@ -88,7 +92,7 @@ impl Csr {
     pub fn nnz(&self) -> usize {
         self.val.len()
     }
-    fn row(&self, i: usize) -> (&[usize], &[f64]) {
+    fn row(&self, i: usize) -> (&[Col], &[f64]) {
         let (a, b) = (self.ptr[i], self.ptr[i + 1]);
         (&self.idx[a..b], &self.val[a..b])
     }
@@ -99,7 +103,7 @@ impl Csr {
             .with_min_len(4096)
             .for_each(|(i, yi)| {
                 let (c, v) = self.row(i);
-                *yi = c.iter().zip(v).map(|(&j, &a)| a * x[j]).sum();
+                *yi = c.iter().zip(v).map(|(&j, &a)| a * x[j as usize]).sum();
             });
     }
     /// r = b - A x.
@@ -109,7 +113,11 @@ impl Csr {
             .with_min_len(4096)
             .for_each(|(i, ri)| {
                 let (c, v) = self.row(i);
-                *ri = b[i] - c.iter().zip(v).map(|(&j, &a)| a * x[j]).sum::<f64>();
+                *ri = b[i]
+                    - c.iter()
+                        .zip(v)
+                        .map(|(&j, &a)| a * x[j as usize])
+                        .sum::<f64>();
             });
     }
     /// y += A x.
@@ -119,21 +127,28 @@ impl Csr {
             .with_min_len(4096)
             .for_each(|(i, yi)| {
                 let (c, v) = self.row(i);
-                *yi += c.iter().zip(v).map(|(&j, &a)| a * x[j]).sum::<f64>();
+                *yi += c
+                    .iter()
+                    .zip(v)
+                    .map(|(&j, &a)| a * x[j as usize])
+                    .sum::<f64>();
             });
     }
     pub fn diagonal(&self) -> Vec<f64> {
         (0..self.n_rows)
             .map(|i| {
                 let (c, v) = self.row(i);
-                c.iter().position(|&j| j == i).map(|k| v[k]).unwrap_or(0.0)
+                c.iter()
+                    .position(|&j| j as usize == i)
+                    .map(|k| v[k])
+                    .unwrap_or(0.0)
             })
             .collect()
     }
     pub fn transpose(&self) -> Csr {
         let mut count = vec![0usize; self.n_cols + 1];
         for &j in &self.idx {
-            count[j + 1] += 1;
+            count[j as usize + 1] += 1;
         }
         for j in 0..self.n_cols {
             count[j + 1] += count[j];
@@ -145,7 +160,8 @@ impl Csr {
         for i in 0..self.n_rows {
             let (c, v) = self.row(i);
             for (&j, &a) in c.iter().zip(v) {
-                idx[next[j]] = i;
+                let j = j as usize;
+                idx[next[j]] = i as Col;
                 val[next[j]] = a;
                 next[j] += 1;
             }
@@ -165,31 +181,32 @@ impl Csr {
     pub fn matmul(&self, b: &Csr) -> Csr {
         let chunks = (4 * rayon::current_num_threads()).max(1);
         let chunk = self.n_rows.div_ceil(chunks).max(1);
-        let parts: Vec<(Vec<usize>, Vec<usize>, Vec<f64>)> = (0..self.n_rows.div_ceil(chunk))
+        let parts: Vec<(Vec<usize>, Vec<Col>, Vec<f64>)> = (0..self.n_rows.div_ceil(chunk))
             .into_par_iter()
             .map(|ci| {
                 let rows = ci * chunk..((ci + 1) * chunk).min(self.n_rows);
                 let mut mark = vec![usize::MAX; b.n_cols];
                 let mut acc = vec![0.0; b.n_cols];
                 let mut len = Vec::with_capacity(rows.len());
-                let mut idx = Vec::new();
+                let mut idx: Vec<Col> = Vec::new();
                 let mut val = Vec::new();
                 for i in rows {
                     let start = idx.len();
                     let (ca, va) = self.row(i);
                     for (&k, &a) in ca.iter().zip(va) {
-                        let (cb, vb) = b.row(k);
+                        let (cb, vb) = b.row(k as usize);
                         for (&j, &bv) in cb.iter().zip(vb) {
-                            if mark[j] != i {
-                                mark[j] = i;
-                                acc[j] = 0.0;
+                            let ju = j as usize;
+                            if mark[ju] != i {
+                                mark[ju] = i;
+                                acc[ju] = 0.0;
                                 idx.push(j);
                             }
-                            acc[j] += a * bv;
+                            acc[ju] += a * bv;
                         }
                     }
                     idx[start..].sort_unstable();
-                    val.extend(idx[start..].iter().map(|&j| acc[j]));
+                    val.extend(idx[start..].iter().map(|&j| acc[j as usize]));
                     len.push(idx.len() - start);
                 }
                 (len, idx, val)
@@ -248,6 +265,8 @@ impl Default for AmgParams {
 
 struct Level {
     a: Csr,
+    /// l1 scaling of the smoother on `a`.
+    scale: Vec<f64>,
     p: Csr,
     r: Csr,
 }
@@ -267,8 +286,9 @@ fn aggregate(a: &Csr, diag: &[f64], theta: f64) -> (Vec<usize>, usize) {
         let (c, v) = a.row(i);
         c.iter()
             .zip(v)
-            .filter(|(&j, &x)| j != i && x.abs() >= theta * (diag[i] * diag[j]).abs().sqrt())
-            .map(|(&j, _)| j)
+            .map(|(&j, &x)| (j as usize, x))
+            .filter(|&(j, x)| j != i && x.abs() >= theta * (diag[i] * diag[j]).abs().sqrt())
+            .map(|(j, _)| j)
             .collect()
     };
     let nbrs: Vec<Vec<usize>> = (0..n)
@@ -329,6 +349,7 @@ fn filtered_values(a: &Csr, diag: &[f64], theta: f64) -> Vec<f64> {
             let mut lumped = 0.0;
             let mut dpos = None;
             for (k, &j) in cols.iter().enumerate() {
+                let j = j as usize;
                 if j == i {
                     dpos = Some(k);
                 } else if row[k].abs() < theta * (diag[i] * diag[j]).abs().sqrt() {
@@ -376,7 +397,7 @@ fn smoothed_prolongator(
         .map(|i| {
             let mut row: Vec<(usize, f64)> = Vec::with_capacity(8);
             for k in a.ptr[i]..a.ptr[i + 1] {
-                let j = a.idx[k];
+                let j = a.idx[k] as usize;
                 let v = -w * dinv[i] * af[k] * tent[j];
                 match row.iter_mut().find(|e| e.0 == agg[j]) {
                     Some(e) => e.1 += v,
@@ -400,7 +421,7 @@ fn smoothed_prolongator(
     let mut val = Vec::with_capacity(idx.capacity());
     for r in rows {
         for (j, v) in r {
-            idx.push(j);
+            idx.push(j as Col);
             val.push(v);
         }
     }
@@ -483,7 +504,8 @@ impl Amg {
             let r = p.transpose();
             let ap = a.matmul(&p);
             let ac = r.matmul(&ap);
-            levels.push(Level { a, p, r });
+            let scale = Self::l1_scaling(&a);
+            levels.push(Level { a, scale, p, r });
             a = ac;
         }
         let n = a.n_rows;
@@ -491,7 +513,7 @@ impl Amg {
         for i in 0..n {
             let (c, v) = a.row(i);
             for (&j, &x) in c.iter().zip(v) {
-                dense[(i, j)] = x;
+                dense[(i, j as usize)] = x;
             }
         }
         let coarse = dense
@@ -537,38 +559,64 @@ impl Amg {
         total as f64 / fine
     }
 
+    /// Row blocks of the hybrid smoother for n rows (a fixed count, independent
+    /// of the thread count).
+    fn smoother_block(n: usize) -> usize {
+        n.div_ceil(SMOOTHER_BLOCKS).max(MIN_BLOCK_ROWS)
+    }
+
+    /// 1 / (a_ii + sum_{j outside i's block} |a_ij|): the l1 scaling of the
+    /// hybrid smoother, fixed per level (computed once in the set-up).
+    fn l1_scaling(a: &Csr) -> Vec<f64> {
+        let block = Self::smoother_block(a.n_rows);
+        (0..a.n_rows)
+            .into_par_iter()
+            .with_min_len(4096)
+            .map(|i| {
+                let (start, end) = (i / block * block, (i / block + 1) * block);
+                let (c, v) = a.row(i);
+                let mut d = 0.0;
+                let mut l1 = 0.0;
+                for (&j, &aij) in c.iter().zip(v) {
+                    let j = j as usize;
+                    if j == i {
+                        d = aij;
+                    } else if j < start || j >= end {
+                        l1 += aij.abs();
+                    }
+                }
+                1.0 / (d + l1)
+            })
+            .collect()
+    }
+
     /// Hybrid l1 Gauss-Seidel: rows are cut into a fixed number of contiguous
     /// blocks (independent of the thread count); Gauss-Seidel inside a block,
-    /// l1-scaled Jacobi (values from before the sweep) across blocks. Blocks run in
-    /// parallel and the result is the same for any number of threads. The
-    /// backward sweep is the transpose of the forward one, so a forward
-    /// pre-smoothing and backward post-smoothing keep the V-cycle symmetric.
-    fn gauss_seidel(a: &Csr, b: &[f64], x: &mut [f64], forward: bool) {
-        let n = a.n_rows;
-        let block = n.div_ceil(SMOOTHER_BLOCKS).max(MIN_BLOCK_ROWS);
+    /// l1-scaled Jacobi (values from before the sweep) across blocks:
+    /// x_i += (b_i - sum_j a_ij y_j) * scale_i, with y_j the current value inside
+    /// the block and the old one outside. Blocks run in parallel and the result
+    /// is the same for any number of threads. The backward sweep is the
+    /// transpose of the forward one, so a forward pre-smoothing and backward
+    /// post-smoothing keep the V-cycle symmetric. Columns are sorted, so each
+    /// row splits into (before, inside, after) the block without branches.
+    fn gauss_seidel(a: &Csr, scale: &[f64], b: &[f64], x: &mut [f64], forward: bool) {
+        let block = Self::smoother_block(a.n_rows);
         let old = x.to_vec();
         x.par_chunks_mut(block).enumerate().for_each(|(bi, xb)| {
             let start = bi * block;
             let end = start + xb.len();
             let mut step = |i: usize| {
                 let (c, v) = a.row(i);
+                let lo = c.partition_point(|&j| (j as usize) < start);
+                let hi = lo + c[lo..].partition_point(|&j| (j as usize) < end);
                 let mut s = b[i];
-                let mut d = 0.0;
-                let mut l1 = 0.0;
-                for (&j, &aij) in c.iter().zip(v) {
-                    if j == i {
-                        d = aij;
-                    } else if j >= start && j < end {
-                        s -= aij * xb[j - start];
-                    } else {
-                        s -= aij * old[j];
-                        l1 += aij.abs();
-                    }
+                for k in (0..lo).chain(hi..c.len()) {
+                    s -= v[k] * old[c[k] as usize];
                 }
-                // l1 scaling of the couplings to other blocks (Baker, Falgout,
-                // Kolev & Yang 2011) keeps the hybrid sweep convergent for any
-                // SPD matrix, also far from diagonal dominance (Kershaw cells).
-                xb[i - start] += (s - d * xb[i - start]) / (d + l1);
+                for k in lo..hi {
+                    s -= v[k] * xb[c[k] as usize - start];
+                }
+                xb[i - start] += s * scale[i];
             };
             if forward {
                 (start..end).for_each(&mut step);
@@ -587,7 +635,7 @@ impl Amg {
         let l = &self.levels[level];
         x.iter_mut().for_each(|v| *v = 0.0);
         for _ in 0..self.sweeps {
-            Self::gauss_seidel(&l.a, b, x, true);
+            Self::gauss_seidel(&l.a, &l.scale, b, x, true);
         }
         let mut r = vec![0.0; l.a.n_rows];
         l.a.residual(b, x, &mut r);
@@ -598,7 +646,7 @@ impl Amg {
         self.vcycle(level + 1, &bc, &mut xc);
         l.p.matvec_add(&xc, x);
         for _ in 0..self.sweeps {
-            Self::gauss_seidel(&l.a, b, x, false);
+            Self::gauss_seidel(&l.a, &l.scale, b, x, false);
         }
     }
 }
@@ -761,7 +809,7 @@ mod tests {
             let mut d = DMatrix::zeros(m.n_rows, m.n_cols);
             for i in 0..m.n_rows {
                 for k in m.ptr[i]..m.ptr[i + 1] {
-                    d[(i, m.idx[k])] = m.val[k];
+                    d[(i, m.idx[k] as usize)] = m.val[k];
                 }
             }
             d

@@ -16,7 +16,7 @@
 //! lambda lose digits; iterative refinement on the full hybrid system (local
 //! equations, balance and continuity) restores the balance to round-off.
 
-use super::amg::{pcg_from, Amg, AmgParams, Csr, Preconditioner};
+use super::amg::{pcg_from, Amg, AmgParams, Col, Csr, Preconditioner};
 use crate::discretization::{
     local_mass_into, with_scratch, LocalWarnings, Method, CONDITION_REFUSE, CONDITION_WARN,
 };
@@ -26,7 +26,7 @@ use crate::parallel::{split_rows, sum_fixed};
 use crate::problem::{FaceCondition, Problem};
 use faer::prelude::*;
 use faer::sparse::linalg::solvers::{Llt, SymbolicLlt};
-use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
+use faer::sparse::{SparseColMat, SymbolicSparseColMat};
 use faer::Side;
 use rayon::prelude::*;
 
@@ -300,10 +300,12 @@ enum FaceSolver {
     },
 }
 
-fn faer_view(a: &Csr) -> Result<SparseColMatRef<'_, usize, f64>> {
-    // The face matrix is symmetric with full storage: its CSR arrays are CSC.
-    let sym = SymbolicSparseColMatRef::new_checked(a.n_rows, a.n_cols, &a.ptr, None, &a.idx);
-    Ok(SparseColMatRef::new(sym, &a.val))
+/// The face matrix for faer (symmetric with full storage: its CSR arrays are
+/// CSC), with faer's index type; a copy, made only on the Cholesky path.
+fn faer_matrix(a: &Csr) -> SparseColMat<usize, f64> {
+    let idx: Vec<usize> = a.idx.iter().map(|&j| j as usize).collect();
+    let sym = SymbolicSparseColMat::new_checked(a.n_rows, a.n_cols, a.ptr.clone(), None, idx);
+    SparseColMat::new(sym, a.val.clone())
 }
 
 impl FaceSolver {
@@ -314,7 +316,8 @@ impl FaceSolver {
     ) -> Result<FaceSolver> {
         match kind {
             FaceSolverKind::Cholesky => {
-                let view = faer_view(&matrix)?;
+                let owned = faer_matrix(&matrix);
+                let view = owned.as_ref();
                 let symbolic = match previous {
                     // Same pattern: the symbolic factorization carries over.
                     Some(FaceSolver::Cholesky { symbolic, .. }) => symbolic,
@@ -419,8 +422,8 @@ pub struct HybridSolver {
 
 /// Sparsity pattern of the face system: row r couples with every free face of
 /// the cells around face `face_of[r]` (sorted, full symmetric storage).
-fn face_pattern(mesh: &Mesh, index: &[usize], face_of: &[usize]) -> (Vec<usize>, Vec<usize>) {
-    let rows: Vec<Vec<usize>> = face_of
+fn face_pattern(mesh: &Mesh, index: &[usize], face_of: &[usize]) -> (Vec<usize>, Vec<Col>) {
+    let rows: Vec<Vec<Col>> = face_of
         .par_iter()
         .with_min_len(1024)
         .map(|&f| {
@@ -431,7 +434,8 @@ fn face_pattern(mesh: &Mesh, index: &[usize], face_of: &[usize]) -> (Vec<usize>,
                         mesh.cell_faces(c)
                             .iter()
                             .map(|&(g, _)| index[g])
-                            .filter(|&r| r != NONE),
+                            .filter(|&r| r != NONE)
+                            .map(|r| r as Col),
                     );
                 }
             }
@@ -465,6 +469,13 @@ impl HybridSolver {
                 face_of.push(f);
             }
         }
+        if face_of.len() > Col::MAX as usize {
+            return Err(Error::problem(format!(
+                "{} face unknowns exceed the {}-unknown limit of the face system's 32-bit indices",
+                face_of.len(),
+                Col::MAX
+            )));
+        }
         let layout = Layout::new(mesh);
         let (ptr, idx) = face_pattern(mesh, &index, &face_of);
         let (locals, warnings) = local_matrices(problem, method, &layout)?;
@@ -496,7 +507,7 @@ impl HybridSolver {
 
     /// Values of the face matrix sum_K S_K on the pattern (`ptr`, `idx`), rows
     /// in parallel, each entry summed over the cells in `Mesh::face_cells` order.
-    fn fill_values(&self, mesh: &Mesh, ptr: &[usize], idx: &[usize]) -> Vec<f64> {
+    fn fill_values(&self, mesh: &Mesh, ptr: &[usize], idx: &[Col]) -> Vec<f64> {
         let mut val = vec![0.0; idx.len()];
         let l = &self.locals;
         split_rows(&mut val, ptr)
@@ -516,7 +527,9 @@ impl HybridSolver {
                         if rg == NONE {
                             continue;
                         }
-                        let pos = cols.binary_search(&rg).expect("pattern covers the cell");
+                        let pos = cols
+                            .binary_search(&(rg as Col))
+                            .expect("pattern covers the cell");
                         row[pos] += l.minv[sq + i * n + j] - w[i] * w[j] / l.alpha[c];
                     }
                 }
