@@ -132,12 +132,10 @@ fn planar_hex_nodes(mesh: &Mesh, c: usize) -> Option<[Vec3; 8]> {
     let x: [Vec3; 8] = std::array::from_fn(|i| mesh.nodes()[n[i]]);
     let h = mesh.cell_diameter(c);
     let planar = mesh.cell_faces(c).iter().all(|&(f, _)| {
-        let p: Vec<Vec3> = mesh
-            .face_nodes(f)
-            .iter()
-            .map(|&k| mesh.nodes()[k])
-            .collect();
-        ((p[3] - p[0]).dot(&(p[1] - p[0]).cross(&(p[2] - p[0])))).abs() <= 1e-12 * h.powi(3)
+        let fnodes = mesh.face_nodes(f);
+        let p = |i: usize| mesh.nodes()[fnodes[i]];
+        let volume = (p(3) - p(0)).dot(&(p(1) - p(0)).cross(&(p(2) - p(0))));
+        volume.abs() <= 1e-12 * h.powi(3)
     });
     planar.then_some(x)
 }

@@ -103,6 +103,33 @@ struct Locals {
     alpha: Vec<f64>,
 }
 
+/// One cell's local matrices, borrowed from `Locals`.
+struct CellBlock<'a> {
+    m: &'a [f64],
+    minv: &'a [f64],
+    w: &'a [f64],
+    alpha: f64,
+}
+
+impl Locals {
+    fn cell(&self, lay: &Layout, c: usize) -> CellBlock<'_> {
+        let sq = lay.square[c]..lay.square[c + 1];
+        CellBlock {
+            m: &self.m[sq.clone()],
+            minv: &self.minv[sq],
+            w: &self.w[lay.slot[c]..lay.slot[c + 1]],
+            alpha: self.alpha[c],
+        }
+    }
+}
+
+impl CellBlock<'_> {
+    /// out = S x with S = M^-1 - w w^T / alpha.
+    fn s_times(&self, x: &[f64], out: &mut [f64]) {
+        s_times(self.minv, self.w, self.alpha, x, out)
+    }
+}
+
 /// out = S x with S = M^-1 - w w^T / alpha (one cell).
 fn s_times(minv: &[f64], w: &[f64], alpha: f64, x: &[f64], out: &mut [f64]) {
     let n = x.len();
@@ -520,8 +547,7 @@ impl HybridSolver {
                 for (_, c, i, _) in self.layout.face_sides(mesh, f) {
                     let faces = mesh.cell_faces(c);
                     let n = faces.len();
-                    let sq = self.layout.square[c];
-                    let w = &l.w[self.layout.slot[c]..self.layout.slot[c + 1]];
+                    let e = l.cell(&self.layout, c);
                     for (j, &(g, _)) in faces.iter().enumerate() {
                         let rg = self.index[g];
                         if rg == NONE {
@@ -530,7 +556,7 @@ impl HybridSolver {
                         let pos = cols
                             .binary_search(&(rg as Col))
                             .expect("pattern covers the cell");
-                        row[pos] += l.minv[sq + i * n + j] - w[i] * w[j] / l.alpha[c];
+                        row[pos] += e.minv[i * n + j] - e.w[i] * e.w[j] / e.alpha;
                     }
                 }
             });
@@ -620,19 +646,18 @@ impl HybridSolver {
             .with_min_len(256)
             .for_each(|(c, ((f0c, tc), p0c))| {
                 let (s0, n) = (lay.slot[c], f0c.len());
-                let minv = &l.minv[lay.square[c]..lay.square[c + 1]];
-                let w = &l.w[s0..s0 + n];
+                let e = l.cell(lay, c);
                 let g = &rhs.g_local[s0..s0 + n];
                 for i in 0..n {
-                    f0c[i] = minv[i * n..(i + 1) * n]
+                    f0c[i] = e.minv[i * n..(i + 1) * n]
                         .iter()
                         .zip(g)
                         .map(|(a, b)| a * b)
                         .sum();
                 }
-                *p0c = (rhs.f[c] - f0c.iter().sum::<f64>()) / l.alpha[c];
+                *p0c = (rhs.f[c] - f0c.iter().sum::<f64>()) / e.alpha;
                 for i in 0..n {
-                    f0c[i] += w[i] * *p0c;
+                    f0c[i] += e.w[i] * *p0c;
                 }
                 with_scratch(2 * n, |buf| {
                     let (lam_d, sd) = buf.split_at_mut(n);
@@ -643,7 +668,7 @@ impl HybridSolver {
                             0.0
                         };
                     }
-                    s_times(minv, w, l.alpha[c], lam_d, sd);
+                    e.s_times(lam_d, sd);
                     for i in 0..n {
                         tc[i] = f0c[i] - sd[i];
                     }
@@ -676,19 +701,18 @@ impl HybridSolver {
             .enumerate()
             .with_min_len(256)
             .map(|(c, fc)| {
-                let (s0, n) = (lay.slot[c], fc.len());
-                let minv = &l.minv[lay.square[c]..lay.square[c + 1]];
-                let w = &l.w[s0..s0 + n];
+                let n = fc.len();
+                let e = l.cell(lay, c);
                 with_scratch(2 * n, |buf| {
                     let (lam, sl) = buf.split_at_mut(n);
                     for (i, &(f, _)) in mesh.cell_faces(c).iter().enumerate() {
                         lam[i] = lambda[f];
                     }
-                    s_times(minv, w, l.alpha[c], lam, sl);
+                    e.s_times(lam, sl);
                     for i in 0..n {
                         fc[i] -= sl[i];
                     }
-                    p0[c] + w.iter().zip(lam.iter()).map(|(a, b)| a * b).sum::<f64>() / l.alpha[c]
+                    p0[c] + e.w.iter().zip(lam.iter()).map(|(a, b)| a * b).sum::<f64>() / e.alpha
                 })
             })
             .collect();
@@ -706,7 +730,7 @@ impl HybridSolver {
             .with_min_len(256)
             .map(|(c, gc)| {
                 let (s0, n) = (lay.slot[c], gc.len());
-                let m = &l.m[lay.square[c]..lay.square[c + 1]];
+                let m = l.cell(lay, c).m;
                 let flux = &s.flux[s0..s0 + n];
                 for (i, &(fc, _)) in mesh.cell_faces(c).iter().enumerate() {
                     let mf: f64 = m[i * n..(i + 1) * n]
