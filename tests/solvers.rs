@@ -366,3 +366,28 @@ fn matrix_free_residual_equals_the_assembled_one() {
         );
     }
 }
+
+#[test]
+fn auto_uses_amg_on_larger_3d_systems_and_falls_back_to_cholesky() {
+    use seepage::cases::Case;
+    use seepage::solve::LinearSolver;
+    // 20^3 hexes: 25,200 faces, above AUTO_AMG_MIN_3D.
+    let mesh = generate::named("hex", 3, 20).unwrap();
+    let iso = Case::Fvca6Test1.problem(&mesh).unwrap();
+    let s = solve(&iso, Method::Mvem, &SolverParams::default()).unwrap();
+    assert_eq!(s.info.solver, LinearSolver::HybridAmgCg);
+    assert!(s.info.auto_fallback.is_none());
+    // Rotated anisotropy 1e5: AMG-CG does not converge in the attempt's
+    // iterations; Cholesky takes over and the answer is still accepted.
+    let hard = Case::from_name("aniso-rot-3d")
+        .unwrap()
+        .with_contrast(1e5)
+        .unwrap()
+        .problem(&mesh)
+        .unwrap();
+    let s = solve(&hard, Method::Mvem, &SolverParams::default()).unwrap();
+    assert_eq!(s.info.solver, LinearSolver::HybridCholesky);
+    let why = s.info.auto_fallback.expect("fallback recorded");
+    assert!(why.contains("did not reach"), "{why}");
+    assert!(s.info.relative_residual <= 1e-9);
+}

@@ -27,14 +27,22 @@ pub enum LinearSolver {
     HybridCholesky,
     /// Hybridization and AMG-preconditioned conjugate gradients [S1]-[S3].
     HybridAmgCg,
-    /// Hybridized; Cholesky for 2D and for 3D up to `AUTO_DIRECT_MAX_3D` face
-    /// unknowns, AMG-CG beyond.
+    /// Hybridized; Cholesky in 2D and for small 3D systems, AMG-CG for larger
+    /// 3D ones, falling back to Cholesky up to `AUTO_DIRECT_MAX_3D` faces when
+    /// CG does not converge (strong anisotropy).
     Auto,
 }
 
 /// Largest 3D face system that `LinearSolver::Auto` factorizes directly
 /// (fill grows like n^(4/3); see docs/solvers.md).
 pub const AUTO_DIRECT_MAX_3D: usize = 150_000;
+
+/// 3D meshes with more faces than this go to AMG-CG first under `Auto`: it is
+/// 1.7-3x faster than Cholesky from ~10^4 face unknowns up (docs/solvers.md).
+pub const AUTO_AMG_MIN_3D: usize = 20_000;
+
+/// CG iterations an `Auto` AMG-CG attempt may take before the Cholesky fallback.
+const AUTO_CG_MAX_ITER: usize = 300;
 
 impl std::str::FromStr for LinearSolver {
     type Err = Error;
@@ -94,6 +102,9 @@ pub struct SolveInfo {
     pub t_assemble_s: f64,
     pub t_solve_s: f64,
     pub warnings: LocalWarnings,
+    /// Set when `Auto` tried AMG-CG, it did not converge, and Cholesky was
+    /// used instead: why AMG-CG failed.
+    pub auto_fallback: Option<String>,
 }
 
 /// Face fluxes (along face normals) and cell pressures.
@@ -135,7 +146,7 @@ pub fn resolve(solver: LinearSolver, problem: &Problem) -> LinearSolver {
     match solver {
         LinearSolver::Auto => {
             let mesh = problem.mesh;
-            if mesh.dim() == 2 || mesh.n_faces() <= AUTO_DIRECT_MAX_3D {
+            if mesh.dim() == 2 || mesh.n_faces() <= AUTO_AMG_MIN_3D {
                 LinearSolver::HybridCholesky
             } else {
                 LinearSolver::HybridAmgCg
@@ -147,6 +158,34 @@ pub fn resolve(solver: LinearSolver, problem: &Problem) -> LinearSolver {
 
 /// Discretizes `problem` with `method` and solves it.
 pub fn solve(problem: &Problem, method: Method, params: &SolverParams) -> Result<Solution> {
+    let resolved = resolve(params.solver, problem);
+    let fallback = params.solver == LinearSolver::Auto
+        && resolved == LinearSolver::HybridAmgCg
+        && problem.mesh.n_faces() <= AUTO_DIRECT_MAX_3D;
+    if !fallback {
+        return solve_with(problem, method, params, resolved);
+    }
+    let attempt = SolverParams {
+        cg_max_iter: params.cg_max_iter.min(AUTO_CG_MAX_ITER),
+        ..*params
+    };
+    match solve_with(problem, method, &attempt, resolved) {
+        Err(Error::Solver(msg)) if msg.contains("did not reach") => {
+            let mut s = solve_with(problem, method, params, LinearSolver::HybridCholesky)?;
+            s.info.auto_fallback = Some(msg);
+            Ok(s)
+        }
+        other => other,
+    }
+}
+
+/// `solve` with the concrete solver `resolved`.
+fn solve_with(
+    problem: &Problem,
+    method: Method,
+    params: &SolverParams,
+    resolved: LinearSolver,
+) -> Result<Solution> {
     let t0 = Instant::now();
     let nf = problem.mesh.n_faces();
     let max_mb = |x: &[f64]| {
@@ -154,7 +193,6 @@ pub fn solve(problem: &Problem, method: Method, params: &SolverParams) -> Result
             .into_iter()
             .fold(0.0f64, f64::max)
     };
-    let resolved = resolve(params.solver, problem);
     let mut cg_iterations = 0;
     let (x, rel, t_assemble_s, t1, unknowns, nonzeros, steps, warnings) = match resolved {
         LinearSolver::SparseLu => {
@@ -269,6 +307,7 @@ pub fn solve(problem: &Problem, method: Method, params: &SolverParams) -> Result
             t_assemble_s,
             t_solve_s,
             warnings,
+            auto_fallback: None,
         },
     })
 }
