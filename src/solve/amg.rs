@@ -38,18 +38,6 @@ pub struct Csr {
 }
 
 impl Csr {
-    /// From a symmetric CSC matrix (its CSC arrays are the CSR arrays of the same matrix).
-    pub fn from_symmetric_csc(a: &faer::sparse::SparseColMat<usize, f64>) -> Csr {
-        let r = a.as_ref();
-        let s = r.symbolic();
-        Csr {
-            n_rows: s.nrows(),
-            n_cols: s.ncols(),
-            ptr: s.col_ptr().to_vec(),
-            idx: s.row_idx().iter().map(|&i| i as Col).collect(),
-            val: r.val().to_vec(),
-        }
-    }
     /// The (2d+1)-point finite-difference Laplacian (Dirichlet) on a grid with
     /// `dims` points per axis, 1D to 3D: the standard AMG test matrix.
     pub fn laplacian(dims: &[usize]) -> Csr {
@@ -96,52 +84,53 @@ impl Csr {
         let (a, b) = (self.ptr[i], self.ptr[i + 1]);
         (&self.idx[a..b], &self.val[a..b])
     }
-    /// y = A x, rows in parallel (each row summed in a fixed order).
-    pub fn matvec(&self, x: &[f64], y: &mut [f64]) {
+    /// (A x)_i with A's pattern and the values `val` (A's own or a filtered
+    /// copy on the same pattern), summed in a fixed order.
+    fn row_times(&self, val: &[f64], i: usize, x: &[f64]) -> f64 {
+        let (a, b) = (self.ptr[i], self.ptr[i + 1]);
+        self.idx[a..b]
+            .iter()
+            .zip(&val[a..b])
+            .map(|(&j, &v)| v * x[j as usize])
+            .sum()
+    }
+    /// y_i = f(i, (A x)_i) for rows in parallel, A with values `val`.
+    fn rows_apply(
+        &self,
+        val: &[f64],
+        x: &[f64],
+        y: &mut [f64],
+        f: impl Fn(usize, f64, &mut f64) + Sync,
+    ) {
         y.par_iter_mut()
             .enumerate()
             .with_min_len(4096)
-            .for_each(|(i, yi)| {
-                let (c, v) = self.row(i);
-                *yi = c.iter().zip(v).map(|(&j, &a)| a * x[j as usize]).sum();
-            });
+            .for_each(|(i, yi)| f(i, self.row_times(val, i, x), yi));
+    }
+    /// y = A x, rows in parallel (each row summed in a fixed order).
+    pub fn matvec(&self, x: &[f64], y: &mut [f64]) {
+        self.rows_apply(&self.val, x, y, |_, ax, yi| *yi = ax);
     }
     /// r = b - A x.
     pub fn residual(&self, b: &[f64], x: &[f64], r: &mut [f64]) {
-        r.par_iter_mut()
-            .enumerate()
-            .with_min_len(4096)
-            .for_each(|(i, ri)| {
-                let (c, v) = self.row(i);
-                *ri = b[i]
-                    - c.iter()
-                        .zip(v)
-                        .map(|(&j, &a)| a * x[j as usize])
-                        .sum::<f64>();
-            });
+        self.rows_apply(&self.val, x, r, |i, ax, ri| *ri = b[i] - ax);
     }
     /// y += A x.
     pub fn matvec_add(&self, x: &[f64], y: &mut [f64]) {
-        y.par_iter_mut()
-            .enumerate()
-            .with_min_len(4096)
-            .for_each(|(i, yi)| {
-                let (c, v) = self.row(i);
-                *yi += c
-                    .iter()
-                    .zip(v)
-                    .map(|(&j, &a)| a * x[j as usize])
-                    .sum::<f64>();
-            });
+        self.rows_apply(&self.val, x, y, |_, ax, yi| *yi += ax);
     }
     pub fn diagonal(&self) -> Vec<f64> {
+        self.diagonal_of(&self.val)
+    }
+    /// Diagonal of the matrix with A's pattern and the values `val`.
+    fn diagonal_of(&self, val: &[f64]) -> Vec<f64> {
         (0..self.n_rows)
             .map(|i| {
-                let (c, v) = self.row(i);
-                c.iter()
+                let (a, b) = (self.ptr[i], self.ptr[i + 1]);
+                self.idx[a..b]
+                    .iter()
                     .position(|&j| j as usize == i)
-                    .map(|k| v[k])
-                    .unwrap_or(0.0)
+                    .map_or(0.0, |k| val[a + k])
             })
             .collect()
     }
@@ -368,17 +357,6 @@ fn filtered_values(a: &Csr, diag: &[f64], theta: f64) -> Vec<f64> {
     val
 }
 
-/// The same matrix pattern with other values.
-fn with_values(a: &Csr, val: Vec<f64>) -> Csr {
-    Csr {
-        n_rows: a.n_rows,
-        n_cols: a.n_cols,
-        ptr: a.ptr.clone(),
-        idx: a.idx.clone(),
-        val,
-    }
-}
-
 /// Smoothed prolongator P = P_t - w D_F^-1 A_F P_t for the tentative
 /// prolongator of aggregates `agg` with weights `tent` (one nonzero per row),
 /// row by row: row i of A_F P_t gathers a_F,ij tent_j into column agg_j.
@@ -434,8 +412,9 @@ fn smoothed_prolongator(
     }
 }
 
-/// Spectral radius of D^-1 A by power iteration (deterministic start).
-fn spectral_radius_dinv_a(a: &Csr, dinv: &[f64]) -> f64 {
+/// Spectral radius of D^-1 A by power iteration (deterministic start), A with
+/// the pattern of `a` and the values `val`.
+fn spectral_radius_dinv_a(a: &Csr, val: &[f64], dinv: &[f64]) -> f64 {
     let n = a.n_rows;
     let mut x: Vec<f64> = (0..n)
         .map(|i| 1.0 + ((i * 7919) % 101) as f64 / 101.0)
@@ -445,8 +424,7 @@ fn spectral_radius_dinv_a(a: &Csr, dinv: &[f64]) -> f64 {
     for _ in 0..15 {
         let nx = x.iter().map(|v| v * v).sum::<f64>().sqrt();
         x.iter_mut().for_each(|v| *v /= nx);
-        a.matvec(&x, &mut y);
-        y.iter_mut().zip(dinv).for_each(|(v, d)| *v *= d);
+        a.rows_apply(val, &x, &mut y, |i, ax, yi| *yi = ax * dinv[i]);
         rho = y.iter().map(|v| v * v).sum::<f64>().sqrt();
         std::mem::swap(&mut x, &mut y);
     }
@@ -496,10 +474,10 @@ impl Amg {
             // Smooth with the filtered matrix A_F: weak couplings dropped and
             // lumped onto the diagonal (Vanek et al. 1996), so that the
             // prolongator does not smear across weak (anisotropic) directions.
-            let af = with_values(&a, filtered_values(&a, &diag, theta));
-            let dinv: Vec<f64> = af.diagonal().iter().map(|d| 1.0 / d).collect();
-            let rho = spectral_radius_dinv_a(&af, &dinv);
-            let p = smoothed_prolongator(&a, &af.val, &dinv, &agg, &tent, nagg, params.omega / rho);
+            let af = filtered_values(&a, &diag, theta);
+            let dinv: Vec<f64> = a.diagonal_of(&af).iter().map(|d| 1.0 / d).collect();
+            let rho = spectral_radius_dinv_a(&a, &af, &dinv);
+            let p = smoothed_prolongator(&a, &af, &dinv, &agg, &tent, nagg, params.omega / rho);
             drop(af);
             let r = p.transpose();
             let ap = a.matmul(&p);
