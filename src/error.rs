@@ -18,6 +18,10 @@ pub enum Error {
     /// The linear solver failed or produced an unacceptable result.
     #[error("solver failed: {0}")]
     Solver(String),
+    /// An iterative solver stopped at its iteration limit above its tolerance
+    /// (a direct solver may still succeed).
+    #[error("solver failed: {0}")]
+    NotConverged(String),
     /// A file could not be parsed; names the file and, where known, the line.
     #[error("{file}{}: {message}", line.map(|l| format!(":{l}")).unwrap_or_default())]
     Parse {

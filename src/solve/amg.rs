@@ -745,7 +745,7 @@ pub fn pcg_from(
             .for_each(|(p, z)| *p = z + beta * *p);
     }
     let rel = dot(&r, &r).sqrt() / bnorm;
-    Err(Error::Solver(format!(
+    Err(Error::NotConverged(format!(
         "AMG-CG did not reach {rtol:e} in {max_iter} iterations (relative residual {rel:e})"
     )))
 }

@@ -170,7 +170,7 @@ pub fn solve(problem: &Problem, method: Method, params: &SolverParams) -> Result
         ..*params
     };
     match solve_with(problem, method, &attempt, resolved) {
-        Err(Error::Solver(msg)) if msg.contains("did not reach") => {
+        Err(Error::NotConverged(msg)) => {
             let mut s = solve_with(problem, method, params, LinearSolver::HybridCholesky)?;
             s.info.auto_fallback = Some(msg);
             Ok(s)
