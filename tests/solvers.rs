@@ -161,6 +161,78 @@ fn reused_solver_matches_a_fresh_one() {
 }
 
 #[test]
+fn partial_update_matches_a_fresh_solver() {
+    use seepage::solve::hybrid::{solve_hybrid, FaceSolverKind, HybridSolver};
+    let mesh = generate::named("tet", 3, 5).unwrap();
+    let k = |a: f64| Permeability::from_row_major(3, &[a, 0.3, 0.0, 0.3, 1.0, 0.2, 0.0, 0.2, 0.7]);
+    let mut pb = Problem::new(
+        &mesh,
+        vec![k(1.0).unwrap(); mesh.n_cells()],
+        Fluid::default(),
+    )
+    .unwrap();
+    pb.set_pressure("xmin", |_| 1.0).unwrap();
+    pb.set_pressure("xmax", |_| 0.0).unwrap();
+    // An erosion-like step: K grows in a few cells only (a partial update).
+    let mut pb2 = pb.clone();
+    let changed: Vec<usize> = (0..mesh.n_cells()).step_by(17).collect();
+    for &c in &changed {
+        pb2.permeability[c] = k(4.0).unwrap();
+    }
+    assert!(changed.len() * 10 < mesh.n_cells());
+    for kind in [
+        FaceSolverKind::Cholesky,
+        FaceSolverKind::AmgCg {
+            rtol: 1e-12,
+            max_iter: 500,
+        },
+    ] {
+        let fresh = solve_hybrid(&pb2, Method::Rt0, kind, 3).unwrap();
+        let mut solver = HybridSolver::new(&pb, Method::Rt0, kind).unwrap();
+        solver.update(&pb2).unwrap();
+        let updated = solver.solve_problem(&pb2, 3).unwrap();
+        // Same local matrices and face matrix as a fresh build: the same bits.
+        assert_eq!(updated.flux, fresh.flux, "{kind:?}");
+        assert_eq!(updated.pressure, fresh.pressure, "{kind:?}");
+        assert_eq!(
+            updated.warnings.max_local_condition,
+            fresh.warnings.max_local_condition
+        );
+        assert_eq!(
+            updated.warnings.worst_condition_cell,
+            fresh.warnings.worst_condition_cell
+        );
+        // Old preconditioner, warm start: the same answer to the CG tolerance.
+        let first = HybridSolver::new(&pb, Method::Rt0, kind).unwrap();
+        let start = first.solve_problem(&pb, 3).unwrap().face_pressure;
+        let mut lazy = first;
+        lazy.update_reusing_preconditioner(&pb2).unwrap();
+        let warm = lazy.solve_problem_from(&pb2, 3, Some(&start)).unwrap();
+        let pmax = fresh.pressure.iter().fold(0.0f64, |a, p| a.max(p.abs()));
+        for (a, b) in warm.pressure.iter().zip(&fresh.pressure) {
+            assert!((a - b).abs() <= 1e-10 * pmax, "{kind:?}: {a} vs {b}");
+        }
+        // A second update back to the first tensors restores the first matrix.
+        lazy.update(&pb).unwrap();
+        let back = lazy.solve_problem(&pb, 3).unwrap();
+        let again = solve_hybrid(&pb, Method::Rt0, kind, 3).unwrap();
+        assert_eq!(back.pressure, again.pressure, "{kind:?}");
+    }
+    // A problem on another mesh is refused with both sizes named.
+    let other = generate::named("tet", 3, 4).unwrap();
+    let mut pb3 = Problem::new(
+        &other,
+        vec![k(1.0).unwrap(); other.n_cells()],
+        Fluid::default(),
+    )
+    .unwrap();
+    pb3.set_pressure("xmin", |_| 1.0).unwrap();
+    let mut solver = HybridSolver::new(&pb, Method::Rt0, FaceSolverKind::Cholesky).unwrap();
+    let e = solver.update(&pb3).unwrap_err().to_string();
+    assert!(e.contains("the solver was built for"), "{e}");
+}
+
+#[test]
 fn results_do_not_depend_on_the_thread_count() {
     let mesh = generate::named("tet-perturbed", 3, 6).unwrap();
     let k = vec![

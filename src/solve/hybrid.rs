@@ -22,8 +22,9 @@ use crate::discretization::{
 };
 use crate::error::{Error, Result};
 use crate::mesh::Mesh;
-use crate::parallel::{split_rows, sum_fixed};
+use crate::parallel::split_rows;
 use crate::problem::{FaceCondition, Problem};
+use crate::tensor::Permeability;
 use faer::prelude::*;
 use faer::sparse::linalg::solvers::{Llt, SymbolicLlt};
 use faer::sparse::{SparseColMat, SymbolicSparseColMat};
@@ -124,19 +125,22 @@ impl Locals {
 }
 
 impl CellBlock<'_> {
-    /// out = S x with S = M^-1 - w w^T / alpha.
-    fn s_times(&self, x: &[f64], out: &mut [f64]) {
-        s_times(self.minv, self.w, self.alpha, x, out)
-    }
-}
-
-/// out = S x with S = M^-1 - w w^T / alpha (one cell).
-fn s_times(minv: &[f64], w: &[f64], alpha: f64, x: &[f64], out: &mut [f64]) {
-    let n = x.len();
-    let wx: f64 = w.iter().zip(x).map(|(a, b)| a * b).sum::<f64>() / alpha;
-    for i in 0..n {
-        let row = &minv[i * n..(i + 1) * n];
-        out[i] = row.iter().zip(x).map(|(a, b)| a * b).sum::<f64>() - w[i] * wx;
+    /// out = S x with S = M^-1 - w w^T / alpha; returns w^T x / alpha.
+    ///
+    /// S annihilates constants (S 1 = w - w alpha / alpha = 0), so x is first
+    /// shifted by its mean c: face pressures carry a common offset (p = 1 + ...
+    /// in FVCA6) that would otherwise cancel in M^-1 x - w (w^T x) / alpha and
+    /// cost digits in the recovered fluxes. Likewise w^T x / alpha = c +
+    /// w^T (x - c) / alpha, since w^T 1 = alpha.
+    fn s_times(&self, x: &[f64], out: &mut [f64]) -> f64 {
+        let n = x.len();
+        let c = x.iter().sum::<f64>() / n as f64;
+        let wx: f64 = self.w.iter().zip(x).map(|(a, b)| a * (b - c)).sum::<f64>() / self.alpha;
+        for i in 0..n {
+            let row = &self.minv[i * n..(i + 1) * n];
+            out[i] = row.iter().zip(x).map(|(a, b)| a * (b - c)).sum::<f64>() - self.w[i] * wx;
+        }
+        c + wx
     }
 }
 
@@ -198,70 +202,133 @@ fn norm1(a: &[f64]) -> f64 {
         .fold(0.0, f64::max)
 }
 
+/// Per-cell diagnostics of the local matrices, kept so that a partial update
+/// (only some cells' tensors changed) can rebuild `LocalWarnings` exactly.
+#[derive(Clone, Copy, Default)]
+struct CellStats {
+    tpfa_nonpositive: u32,
+    condition: f64,
+}
+
+/// Local matrices of cell `c` into its slices of `Locals` (M, M^-1, w, alpha).
+fn cell_locals(
+    problem: &Problem,
+    method: Method,
+    c: usize,
+    mc: &mut [f64],
+    minvc: &mut [f64],
+    wc: &mut [f64],
+    ac: &mut f64,
+) -> Result<CellStats> {
+    let mesh = problem.mesh;
+    let mut warn = LocalWarnings::default();
+    local_mass_into(
+        mesh,
+        c,
+        &problem.permeability[c],
+        problem.fluid.viscosity,
+        method,
+        &mut warn,
+        mc,
+    )?;
+    if !spd_inverse(mc, minvc) {
+        return Err(Error::Solver(format!(
+            "local mass matrix of cell {c} is not positive definite (degenerate cell?)"
+        )));
+    }
+    let n = wc.len();
+    for i in 0..n {
+        wc[i] = minvc[i * n..(i + 1) * n].iter().sum();
+    }
+    *ac = wc.iter().sum();
+    let condition = norm1(mc) * norm1(minvc);
+    if !(condition <= CONDITION_REFUSE) {
+        return Err(Error::Solver(format!(
+            "cell {c} is too degenerate to solve accurately: local mass matrix condition {condition:.1e} \
+             (aspect ratio {:.1e}); fix or refine the mesh there",
+            mesh.cell_aspect_ratio(c)
+        )));
+    }
+    Ok(CellStats {
+        tpfa_nonpositive: warn.tpfa_nonpositive_half_transmissibilities as u32,
+        condition,
+    })
+}
+
 /// Local matrices of every cell, in parallel (values independent of the thread
 /// count: each cell is computed alone).
 fn local_matrices(
     problem: &Problem,
     method: Method,
     layout: &Layout,
-) -> Result<(Locals, LocalWarnings)> {
-    let mesh = problem.mesh;
-    let nc = mesh.n_cells();
+) -> Result<(Locals, Vec<CellStats>)> {
+    let nc = problem.mesh.n_cells();
     let mut m = vec![0.0; *layout.square.last().unwrap_or(&0)];
     let mut minv = vec![0.0; m.len()];
     let mut w = vec![0.0; layout.n_slots()];
     let mut alpha = vec![0.0; nc];
-    let per_cell: Vec<Result<(usize, f64)>> = split_rows(&mut m, &layout.square)
+    let stats: Vec<Result<CellStats>> = split_rows(&mut m, &layout.square)
         .into_par_iter()
         .zip(split_rows(&mut minv, &layout.square))
         .zip(split_rows(&mut w, &layout.slot))
         .zip(alpha.par_iter_mut())
         .enumerate()
-        .map(|(c, (((mc, minvc), wc), ac))| {
-            let mut warn = LocalWarnings::default();
-            local_mass_into(
-                mesh,
-                c,
-                &problem.permeability[c],
-                problem.fluid.viscosity,
-                method,
-                &mut warn,
-                mc,
-            )?;
-            if !spd_inverse(mc, minvc) {
-                return Err(Error::Solver(format!(
-                    "local mass matrix of cell {c} is not positive definite (degenerate cell?)"
-                )));
-            }
-            let n = wc.len();
-            for i in 0..n {
-                wc[i] = minvc[i * n..(i + 1) * n].iter().sum();
-            }
-            *ac = wc.iter().sum();
-            let cond = norm1(mc) * norm1(minvc);
-            if !(cond <= CONDITION_REFUSE) {
-                return Err(Error::Solver(format!(
-                    "cell {c} is too degenerate to solve accurately: local mass matrix condition {cond:.1e} \
-                     (aspect ratio {:.1e}); fix or refine the mesh there",
-                    mesh.cell_aspect_ratio(c)
-                )));
-            }
-            Ok((warn.tpfa_nonpositive_half_transmissibilities, cond))
+        .map(|(c, (((mc, minvc), wc), ac))| cell_locals(problem, method, c, mc, minvc, wc, ac))
+        .collect();
+    // Sequentially, so that the first failing cell is the one reported.
+    let stats: Result<Vec<CellStats>> = stats.into_iter().collect();
+    Ok((Locals { m, minv, w, alpha }, stats?))
+}
+
+/// Recomputes the local matrices of the cells `cells` only (in parallel into
+/// scratch, then copied into place; the first failing cell in `cells` order is
+/// reported).
+fn update_local_matrices(
+    problem: &Problem,
+    method: Method,
+    layout: &Layout,
+    cells: &[usize],
+    locals: &mut Locals,
+    stats: &mut [CellStats],
+) -> Result<()> {
+    type CellData = (Vec<f64>, Vec<f64>, Vec<f64>, f64, CellStats);
+    let fresh: Vec<Result<CellData>> = cells
+        .par_iter()
+        .with_min_len(64)
+        .map(|&c| {
+            let n = layout.slot[c + 1] - layout.slot[c];
+            let (mut m, mut minv, mut w, mut a) =
+                (vec![0.0; n * n], vec![0.0; n * n], vec![0.0; n], 0.0);
+            let st = cell_locals(problem, method, c, &mut m, &mut minv, &mut w, &mut a)?;
+            Ok((m, minv, w, a, st))
         })
         .collect();
+    let fresh: Result<Vec<CellData>> = fresh.into_iter().collect();
+    for (&c, (m, minv, w, a, st)) in cells.iter().zip(fresh?) {
+        let sq = layout.square[c]..layout.square[c + 1];
+        locals.m[sq.clone()].copy_from_slice(&m);
+        locals.minv[sq].copy_from_slice(&minv);
+        locals.w[layout.slot[c]..layout.slot[c + 1]].copy_from_slice(&w);
+        locals.alpha[c] = a;
+        stats[c] = st;
+    }
+    Ok(())
+}
+
+/// The solve-wide warnings from the per-cell diagnostics (first worst cell).
+fn warnings_of(stats: &[CellStats]) -> LocalWarnings {
     let mut warnings = LocalWarnings::default();
-    for (c, r) in per_cell.into_iter().enumerate() {
-        let (k, cond) = r?;
-        warnings.tpfa_nonpositive_half_transmissibilities += k;
-        if cond > warnings.max_local_condition {
-            warnings.max_local_condition = cond;
+    for (c, st) in stats.iter().enumerate() {
+        warnings.tpfa_nonpositive_half_transmissibilities += st.tpfa_nonpositive as usize;
+        if st.condition > warnings.max_local_condition {
+            warnings.max_local_condition = st.condition;
             warnings.worst_condition_cell = c;
         }
-        if cond > CONDITION_WARN {
+        if st.condition > CONDITION_WARN {
             warnings.ill_conditioned_cells += 1;
         }
     }
-    Ok((Locals { m, minv, w, alpha }, warnings))
+    warnings
 }
 
 /// Right-hand side of the hybrid system.
@@ -304,8 +371,11 @@ impl Preconditioner for LltPreconditioner<'_> {
     }
 }
 
-/// Relative CG tolerance of a refinement correction: each step gains 4 digits.
-const CORRECTION_RTOL: f64 = 1e-4;
+/// Refinement goes on until averaging the two sides' fluxes leaves every cell
+/// balanced to this relative level ...
+const BALANCE_TARGET: f64 = 1e-14;
+/// ... and the local equations hold to this componentwise backward error.
+const LOCAL_BACKWARD_ERROR_TARGET: f64 = 1e-14;
 
 enum FaceSolver {
     Cholesky {
@@ -390,8 +460,14 @@ impl FaceSolver {
 
     /// Solves the face system from the initial guess `x0` (zero if `None`);
     /// returns the CG iterations (0 for Cholesky). A correction (iterative
-    /// refinement) needs only a few digits: CG then stops at `CORRECTION_RTOL`.
-    fn solve(&self, b: &[f64], x0: Option<&[f64]>, correction: bool) -> Result<(Vec<f64>, usize)> {
+    /// refinement) needs only the digits its caller asks for: CG then stops at
+    /// that relative tolerance (never tighter than the solver's own).
+    fn solve(
+        &self,
+        b: &[f64],
+        x0: Option<&[f64]>,
+        correction: Option<f64>,
+    ) -> Result<(Vec<f64>, usize)> {
         match self {
             FaceSolver::Cholesky {
                 llt, stale: false, ..
@@ -400,7 +476,7 @@ impl FaceSolver {
                 Ok(((0..b.len()).map(|i| x[(i, 0)]).collect(), 0))
             }
             FaceSolver::Cholesky { llt, matrix, .. } => {
-                let tol = if correction { CORRECTION_RTOL } else { 1e-12 };
+                let tol = correction.unwrap_or(1e-12);
                 let (x, info) = pcg_from(matrix, b, x0, &LltPreconditioner(llt), tol, 500)?;
                 Ok((x, info.iterations))
             }
@@ -410,11 +486,7 @@ impl FaceSolver {
                 max_iter,
                 ..
             } => {
-                let tol = if correction {
-                    rtol.max(CORRECTION_RTOL)
-                } else {
-                    *rtol
-                };
+                let tol = correction.map_or(*rtol, |c| c.max(*rtol));
                 let (x, info) = pcg_from(self.matrix(), b, x0, amg.as_ref(), tol, *max_iter)?;
                 Ok((x, info.iterations))
             }
@@ -443,9 +515,18 @@ pub struct HybridSolver {
     face_of: Vec<usize>,
     layout: Layout,
     locals: Locals,
+    stats: Vec<CellStats>,
+    /// The tensors and viscosity the local matrices were computed from: an
+    /// update recomputes only the cells whose tensor changed.
+    tensors: Vec<Permeability>,
+    viscosity: f64,
     face: Option<FaceSolver>,
     warnings: LocalWarnings,
 }
+
+/// Above this fraction of changed cells an update recomputes every cell and
+/// refills every row (cheaper than gathering the affected rows).
+const PARTIAL_UPDATE_MAX_FRACTION: f64 = 0.25;
 
 /// Sparsity pattern of the face system: row r couples with every free face of
 /// the cells around face `face_of[r]` (sorted, full symmetric storage).
@@ -505,15 +586,18 @@ impl HybridSolver {
         }
         let layout = Layout::new(mesh);
         let (ptr, idx) = face_pattern(mesh, &index, &face_of);
-        let (locals, warnings) = local_matrices(problem, method, &layout)?;
+        let (locals, stats) = local_matrices(problem, method, &layout)?;
         let mut solver = HybridSolver {
             method,
             index,
             face_of,
             layout,
             locals,
+            warnings: warnings_of(&stats),
+            stats,
+            tensors: problem.permeability.clone(),
+            viscosity: problem.fluid.viscosity,
             face: None,
-            warnings,
         };
         let n = solver.face_of.len();
         let val = solver.fill_values(mesh, &ptr, &idx);
@@ -533,40 +617,69 @@ impl HybridSolver {
     }
 
     /// Values of the face matrix sum_K S_K on the pattern (`ptr`, `idx`), rows
-    /// in parallel, each entry summed over the cells in `Mesh::face_cells` order.
+    /// in parallel.
     fn fill_values(&self, mesh: &Mesh, ptr: &[usize], idx: &[Col]) -> Vec<f64> {
         let mut val = vec![0.0; idx.len()];
-        let l = &self.locals;
         split_rows(&mut val, ptr)
             .into_par_iter()
             .with_min_len(1024)
             .enumerate()
-            .for_each(|(r, row)| {
-                let f = self.face_of[r];
-                let cols = &idx[ptr[r]..ptr[r + 1]];
-                for (_, c, i, _) in self.layout.face_sides(mesh, f) {
-                    let faces = mesh.cell_faces(c);
-                    let n = faces.len();
-                    let e = l.cell(&self.layout, c);
-                    for (j, &(g, _)) in faces.iter().enumerate() {
-                        let rg = self.index[g];
-                        if rg == NONE {
-                            continue;
-                        }
-                        let pos = cols
-                            .binary_search(&(rg as Col))
-                            .expect("pattern covers the cell");
-                        row[pos] += e.minv[i * n + j] - e.w[i] * e.w[j] / e.alpha;
-                    }
-                }
-            });
+            .for_each(|(r, row)| self.fill_row(mesh, r, &idx[ptr[r]..ptr[r + 1]], row));
         val
     }
 
+    /// Row r of the face matrix on its columns `cols`: each entry summed over
+    /// the cells of face r in `Mesh::face_cells` order.
+    fn fill_row(&self, mesh: &Mesh, r: usize, cols: &[Col], row: &mut [f64]) {
+        row.fill(0.0);
+        for (_, c, i, _) in self.layout.face_sides(mesh, self.face_of[r]) {
+            let faces = mesh.cell_faces(c);
+            let n = faces.len();
+            let e = self.locals.cell(&self.layout, c);
+            for (j, &(g, _)) in faces.iter().enumerate() {
+                let rg = self.index[g];
+                if rg == NONE {
+                    continue;
+                }
+                let pos = cols
+                    .binary_search(&(rg as Col))
+                    .expect("pattern covers the cell");
+                row[pos] += e.minv[i * n + j] - e.w[i] * e.w[j] / e.alpha;
+            }
+        }
+    }
+
+    /// Refills the rows `rows` of `a` (all rows if `None`) from the current
+    /// local matrices, in parallel.
+    fn refill_rows(&self, mesh: &Mesh, a: &mut Csr, rows: Option<&[usize]>) {
+        let Some(rows) = rows else {
+            a.val = self.fill_values(mesh, &a.ptr, &a.idx);
+            return;
+        };
+        let (ptr, idx) = (&a.ptr, &a.idx);
+        let fresh: Vec<Vec<f64>> = rows
+            .par_iter()
+            .with_min_len(256)
+            .map(|&r| {
+                let mut row = vec![0.0; ptr[r + 1] - ptr[r]];
+                self.fill_row(mesh, r, &idx[ptr[r]..ptr[r + 1]], &mut row);
+                row
+            })
+            .collect();
+        for (&r, row) in rows.iter().zip(fresh) {
+            a.val[ptr[r]..ptr[r + 1]].copy_from_slice(&row);
+        }
+    }
+
     /// New tensors, fluid or boundary values on the same mesh with the same set
-    /// of pressure faces: recomputes local matrices and the numeric factorization.
+    /// of pressure faces: recomputes the local matrices of the cells whose
+    /// tensor changed (all cells if the viscosity did) and the numeric
+    /// factorization or AMG hierarchy, reusing the pattern and the symbolic
+    /// Cholesky factorization.
     pub fn update(&mut self, problem: &Problem) -> Result<()> {
-        let matrix = self.refill(problem)?;
+        let rows = self.refresh_locals(problem)?;
+        let mut matrix = self.face().matrix().clone();
+        self.refill_rows(problem.mesh, &mut matrix, rows.as_deref());
         let kind = self.face().kind();
         let previous = self.face.take();
         self.face = Some(FaceSolver::build(kind, matrix, previous)?);
@@ -578,20 +691,39 @@ impl HybridSolver {
     /// cheaper when tensors change moderately between solves (the erosion
     /// loop), and still solved to the same tolerance.
     pub fn update_reusing_preconditioner(&mut self, problem: &Problem) -> Result<()> {
-        let new = self.refill(problem)?;
-        match self.face.as_mut().expect("built in new()") {
-            FaceSolver::Cholesky { matrix, stale, .. } => {
-                *matrix = new;
-                *stale = true;
-            }
-            FaceSolver::AmgCg { operator, .. } => *operator = Some(new),
+        let rows = self.refresh_locals(problem)?;
+        if rows.as_ref().is_some_and(|r| r.is_empty()) {
+            return Ok(()); // only boundary values or sources changed
         }
+        let mut face = self.face.take().expect("built in new()");
+        let matrix = match &mut face {
+            FaceSolver::Cholesky { matrix, stale, .. } => {
+                *stale = true;
+                matrix
+            }
+            FaceSolver::AmgCg { operator, amg, .. } => {
+                operator.get_or_insert_with(|| amg.fine_matrix().clone())
+            }
+        };
+        self.refill_rows(problem.mesh, matrix, rows.as_deref());
+        self.face = Some(face);
         Ok(())
     }
 
-    /// Checks the boundary pattern, recomputes cell matrices and refills the face matrix.
-    fn refill(&mut self, problem: &Problem) -> Result<Csr> {
+    /// Checks that `problem` fits this solver (same mesh size and pressure
+    /// faces), recomputes the local matrices of the changed cells and returns
+    /// the face-system rows to refill (`None`: all of them).
+    fn refresh_locals(&mut self, problem: &Problem) -> Result<Option<Vec<usize>>> {
         let mesh = problem.mesh;
+        if mesh.n_cells() != self.tensors.len() || mesh.n_faces() != self.index.len() {
+            return Err(Error::problem(format!(
+                "problem has {} cells and {} faces, the solver was built for {} and {}",
+                mesh.n_cells(),
+                mesh.n_faces(),
+                self.tensors.len(),
+                self.index.len()
+            )));
+        }
         if let Some(f) = (0..mesh.n_faces()).find(|&f| {
             let is_p = matches!(problem.face_condition[f], Some(FaceCondition::Pressure(_)));
             is_p != (self.index[f] == NONE)
@@ -600,19 +732,43 @@ impl HybridSolver {
                 "face {f} changed between pressure and flux condition: build a new solver"
             )));
         }
-        let (locals, warnings) = local_matrices(problem, self.method, &self.layout)?;
-        self.locals = locals;
-        self.warnings = warnings;
-        let old = self.face().matrix();
-        let (ptr, idx) = (old.ptr.clone(), old.idx.clone());
-        let val = self.fill_values(mesh, &ptr, &idx);
-        Ok(Csr {
-            n_rows: old.n_rows,
-            n_cols: old.n_cols,
-            ptr,
-            idx,
-            val,
-        })
+        let changed: Vec<usize> = if problem.fluid.viscosity != self.viscosity {
+            (0..mesh.n_cells()).collect()
+        } else {
+            (0..mesh.n_cells())
+                .into_par_iter()
+                .with_min_len(4096)
+                .filter(|&c| problem.permeability[c] != self.tensors[c])
+                .collect()
+        };
+        let full = changed.len() as f64 > PARTIAL_UPDATE_MAX_FRACTION * mesh.n_cells() as f64;
+        let rows = if full {
+            let (locals, stats) = local_matrices(problem, self.method, &self.layout)?;
+            self.locals = locals;
+            self.stats = stats;
+            None
+        } else {
+            update_local_matrices(
+                problem,
+                self.method,
+                &self.layout,
+                &changed,
+                &mut self.locals,
+                &mut self.stats,
+            )?;
+            let mut rows: Vec<usize> = changed
+                .iter()
+                .flat_map(|&c| mesh.cell_faces(c).iter().map(|&(f, _)| self.index[f]))
+                .filter(|&r| r != NONE)
+                .collect();
+            rows.sort_unstable();
+            rows.dedup();
+            Some(rows)
+        };
+        self.warnings = warnings_of(&self.stats);
+        self.tensors.clone_from(&problem.permeability);
+        self.viscosity = problem.fluid.viscosity;
+        Ok(rows)
     }
 
     /// Unknowns and stored nonzeros of the face system.
@@ -628,7 +784,7 @@ impl HybridSolver {
         mesh: &Mesh,
         rhs: &Rhs,
         guess: Option<&[f64]>,
-        correction: bool,
+        correction: Option<f64>,
     ) -> Result<(State, usize)> {
         let l = &self.locals;
         let lay = &self.layout;
@@ -708,23 +864,28 @@ impl HybridSolver {
                     for (i, &(f, _)) in mesh.cell_faces(c).iter().enumerate() {
                         lam[i] = lambda[f];
                     }
-                    e.s_times(lam, sl);
+                    let mean = e.s_times(lam, sl);
                     for i in 0..n {
                         fc[i] -= sl[i];
                     }
-                    p0[c] + e.w.iter().zip(lam.iter()).map(|(a, b)| a * b).sum::<f64>() / e.alpha
+                    p0[c] + mean
                 })
             })
             .collect();
         Ok((State { flux, p, lambda }, iterations))
     }
 
-    /// Residual of the full hybrid system at `s`, as a right-hand side.
-    fn residual(&self, mesh: &Mesh, rhs: &Rhs, s: &State) -> Rhs {
+    /// Residual of the full hybrid system at `s`, as a right-hand side, and
+    /// the largest componentwise backward error of the local equations,
+    /// |r_i| / (|G_i| + sum_j |M_ij F_j| + |p| + |lambda_i|) (Oettli-Prager;
+    /// Higham, Accuracy and Stability of Numerical Algorithms, 2002, thm 7.3):
+    /// with a pressure offset (p ~ 1 while M F ~ h) the residual itself cannot
+    /// drop below eps |p|, whatever the solver does.
+    fn residual(&self, mesh: &Mesh, rhs: &Rhs, s: &State) -> (Rhs, f64) {
         let l = &self.locals;
         let lay = &self.layout;
         let mut g_local = vec![0.0; lay.n_slots()];
-        let f: Vec<f64> = split_rows(&mut g_local, &lay.slot)
+        let per_cell: Vec<(f64, f64)> = split_rows(&mut g_local, &lay.slot)
             .into_par_iter()
             .enumerate()
             .with_min_len(256)
@@ -732,17 +893,23 @@ impl HybridSolver {
                 let (s0, n) = (lay.slot[c], gc.len());
                 let m = l.cell(lay, c).m;
                 let flux = &s.flux[s0..s0 + n];
+                let mut berr = 0.0f64;
                 for (i, &(fc, _)) in mesh.cell_faces(c).iter().enumerate() {
-                    let mf: f64 = m[i * n..(i + 1) * n]
-                        .iter()
-                        .zip(flux)
-                        .map(|(a, b)| a * b)
-                        .sum();
+                    let row = &m[i * n..(i + 1) * n];
+                    let mf: f64 = row.iter().zip(flux).map(|(a, b)| a * b).sum();
+                    let size: f64 = row.iter().zip(flux).map(|(a, b)| (a * b).abs()).sum();
                     gc[i] = rhs.g_local[s0 + i] - mf + s.p[c] - s.lambda[fc];
+                    let scale =
+                        rhs.g_local[s0 + i].abs() + size + s.p[c].abs() + s.lambda[fc].abs();
+                    if scale > 0.0 {
+                        berr = berr.max(gc[i].abs() / scale);
+                    }
                 }
-                rhs.f[c] - flux.iter().sum::<f64>()
+                (rhs.f[c] - flux.iter().sum::<f64>(), berr)
             })
             .collect();
+        let local_berr = per_cell.iter().fold(0.0f64, |a, &(_, b)| a.max(b));
+        let f: Vec<f64> = per_cell.into_iter().map(|(f, _)| f).collect();
         // Pressure faces have no continuity equation.
         let g_face: Vec<f64> = (0..mesh.n_faces())
             .into_par_iter()
@@ -756,12 +923,13 @@ impl HybridSolver {
                 }
             })
             .collect();
-        Rhs {
+        let r = Rhs {
             g_local,
             f,
             g_face,
             lambda_d: vec![0.0; mesh.n_faces()],
-        }
+        };
+        (r, local_berr)
     }
 
     /// Largest relative cell imbalance that averaging the broken fluxes of `s`
@@ -789,11 +957,6 @@ impl HybridSolver {
             })
             .reduce(|| 0.0, f64::max)
     }
-}
-
-fn rhs_norm(r: &Rhs) -> f64 {
-    let sq = |v: &[f64]| sum_fixed(v.len(), |i| v[i] * v[i]);
-    (sq(&r.g_local) + sq(&r.f) + sq(&r.g_face)).sqrt()
 }
 
 fn add(a: &[f64], b: &[f64]) -> Vec<f64> {
@@ -890,34 +1053,38 @@ impl HybridSolver {
             g_face,
             lambda_d,
         };
-        let (mut state, mut iterations) = h.solve(mesh, &rhs, guess, false)?;
-        let scale = rhs_norm(&rhs).max(f64::MIN_POSITIVE);
-        let mut r = h.residual(mesh, &rhs, &state);
-        let mut rn = rhs_norm(&r);
+        let (mut state, mut iterations) = h.solve(mesh, &rhs, guess, None)?;
+        let (mut r, mut berr) = h.residual(mesh, &rhs, &state);
+        let mut imbalance = h.imbalance(problem, &r, &state);
+        // How far from round-off: averaged fluxes balancing every cell, local
+        // equations satisfied to their componentwise round-off level.
+        let merit = |imbalance: f64, berr: f64| {
+            (imbalance / BALANCE_TARGET).max(berr / LOCAL_BACKWARD_ERROR_TARGET)
+        };
         let mut steps = 0;
-        // Refine while the averaged fluxes would leave a cell out of balance
-        // (continuity residual) by more than round-off, or the whole residual is large.
-        while steps < refinement_steps
-            && (h.imbalance(problem, &r, &state) > 1e-14 || rn > 1e-12 * scale)
-        {
-            let (d, it) = h.solve(mesh, &r, None, true)?;
+        while steps < refinement_steps && merit(imbalance, berr) > 1.0 {
+            // The imbalance falls with the face residual: CG needs only the
+            // digits it lacks, with one to spare.
+            let rtol = (0.1 * BALANCE_TARGET / imbalance).clamp(1e-8, 1e-2);
+            let (d, it) = h.solve(mesh, &r, None, Some(rtol))?;
             iterations += it;
             let trial = State {
                 flux: add(&state.flux, &d.flux),
                 p: add(&state.p, &d.p),
                 lambda: add(&state.lambda, &d.lambda),
             };
-            let rt = h.residual(mesh, &rhs, &trial);
-            let rtn = rhs_norm(&rt);
+            let (rt, bt) = h.residual(mesh, &rhs, &trial);
+            let it_imbalance = h.imbalance(problem, &rt, &trial);
             steps += 1;
-            if !(rtn < rn) {
+            let (before, after) = (merit(imbalance, berr), merit(it_imbalance, bt));
+            if !(after < before) {
                 break;
             }
-            let stalled = rtn > 0.5 * rn;
             state = trial;
             r = rt;
-            rn = rtn;
-            if stalled {
+            berr = bt;
+            imbalance = it_imbalance;
+            if after > 0.5 * before {
                 break; // at round-off
             }
         }
