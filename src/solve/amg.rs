@@ -8,7 +8,9 @@
 //! spectral radius of D^-1 A (power iteration); Galerkin coarse operators
 //! A_c = P^T A P; coarsest level by dense Cholesky. One V-cycle with
 //! symmetric Gauss-Seidel (forward before, backward after the coarse
-//! correction) is a symmetric preconditioner.
+//! correction) is a symmetric preconditioner. The V-cycle's matrices are
+//! stored in single precision (vectors and sums in double; see `Level`), CG
+//! runs on the double-precision matrix.
 //!
 //! Everything is deterministic: the same input gives bitwise the same
 //! hierarchy and iterates whatever the thread count.
@@ -20,6 +22,8 @@ use rayon::prelude::*;
 
 /// Number of smoother blocks (fixed, so results do not depend on the thread count).
 const SMOOTHER_BLOCKS: usize = 64;
+/// Smoother blocks swept together by one task (see `Amg::gauss_seidel`).
+const INTERLEAVED_BLOCKS: usize = 4;
 /// Smaller blocks than this are not worth a task.
 const MIN_BLOCK_ROWS: usize = 8192;
 
@@ -27,14 +31,80 @@ const MIN_BLOCK_ROWS: usize = 8192;
 /// 12 instead of 16 bytes per nonzero (these loops are memory-bound).
 pub type Col = u32;
 
+/// Matrix value types: f64, and f32 for the matrices of the V-cycle.
+pub trait Value: Copy + Send + Sync + Into<f64> {}
+impl Value for f64 {}
+impl Value for f32 {}
+
+/// sum_k v_k x[c_k - offset] in double precision, with four partial sums
+/// (a fixed order, so still deterministic): a single running sum would make
+/// every product wait for the previous addition.
+#[inline]
+fn gather_dot<V: Value>(cols: &[Col], vals: &[V], x: &[f64], offset: usize) -> f64 {
+    let mut acc = [0.0f64; 4];
+    let (c4, v4) = (cols.chunks_exact(4), vals.chunks_exact(4));
+    let (cr, vr) = (c4.remainder(), v4.remainder());
+    for (c, v) in c4.zip(v4) {
+        for t in 0..4 {
+            acc[t] += v[t].into() * x[c[t] as usize - offset];
+        }
+    }
+    let mut s = (acc[0] + acc[1]) + (acc[2] + acc[3]);
+    for (&c, &v) in cr.iter().zip(vr) {
+        s += v.into() * x[c as usize - offset];
+    }
+    s
+}
+
 /// Compressed sparse rows with sorted column indices.
 #[derive(Debug, Clone)]
-pub struct Csr {
+pub struct Csr<T = f64> {
     pub n_rows: usize,
     pub n_cols: usize,
     pub ptr: Vec<usize>,
     pub idx: Vec<Col>,
-    pub val: Vec<f64>,
+    pub val: Vec<T>,
+}
+
+impl<T: Value> Csr<T> {
+    pub fn nnz(&self) -> usize {
+        self.val.len()
+    }
+    fn row(&self, i: usize) -> (&[Col], &[T]) {
+        let (a, b) = (self.ptr[i], self.ptr[i + 1]);
+        (&self.idx[a..b], &self.val[a..b])
+    }
+    /// (A x)_i with A's pattern and the values `val` (A's own or a filtered
+    /// copy on the same pattern), summed in a fixed order in double precision.
+    fn row_times<V: Value>(&self, val: &[V], i: usize, x: &[f64]) -> f64 {
+        let (a, b) = (self.ptr[i], self.ptr[i + 1]);
+        gather_dot(&self.idx[a..b], &val[a..b], x, 0)
+    }
+    /// y_i = f(i, (A x)_i) for rows in parallel, A with values `val`.
+    fn rows_apply<V: Value>(
+        &self,
+        val: &[V],
+        x: &[f64],
+        y: &mut [f64],
+        f: impl Fn(usize, f64, &mut f64) + Sync,
+    ) {
+        y.par_iter_mut()
+            .enumerate()
+            .with_min_len(4096)
+            .for_each(|(i, yi)| f(i, self.row_times(val, i, x), yi));
+    }
+    /// y = A x, rows in parallel (each row summed in a fixed order).
+    pub fn matvec(&self, x: &[f64], y: &mut [f64]) {
+        self.rows_apply(&self.val, x, y, |_, ax, yi| *yi = ax);
+    }
+    /// r = b - A x.
+    pub fn residual(&self, b: &[f64], x: &[f64], r: &mut [f64]) {
+        self.rows_apply(&self.val, x, r, |i, ax, ri| *ri = b[i] - ax);
+    }
+    /// y += A x.
+    pub fn matvec_add(&self, x: &[f64], y: &mut [f64]) {
+        self.rows_apply(&self.val, x, y, |_, ax, yi| *yi += ax);
+    }
 }
 
 impl Csr {
@@ -77,50 +147,36 @@ impl Csr {
         }
     }
 
-    pub fn nnz(&self) -> usize {
-        self.val.len()
-    }
-    fn row(&self, i: usize) -> (&[Col], &[f64]) {
-        let (a, b) = (self.ptr[i], self.ptr[i + 1]);
-        (&self.idx[a..b], &self.val[a..b])
-    }
-    /// (A x)_i with A's pattern and the values `val` (A's own or a filtered
-    /// copy on the same pattern), summed in a fixed order.
-    fn row_times(&self, val: &[f64], i: usize, x: &[f64]) -> f64 {
-        let (a, b) = (self.ptr[i], self.ptr[i + 1]);
-        self.idx[a..b]
-            .iter()
-            .zip(&val[a..b])
-            .map(|(&j, &v)| v * x[j as usize])
-            .sum()
-    }
-    /// y_i = f(i, (A x)_i) for rows in parallel, A with values `val`.
-    fn rows_apply(
-        &self,
-        val: &[f64],
-        x: &[f64],
-        y: &mut [f64],
-        f: impl Fn(usize, f64, &mut f64) + Sync,
-    ) {
-        y.par_iter_mut()
-            .enumerate()
-            .with_min_len(4096)
-            .for_each(|(i, yi)| f(i, self.row_times(val, i, x), yi));
-    }
-    /// y = A x, rows in parallel (each row summed in a fixed order).
-    pub fn matvec(&self, x: &[f64], y: &mut [f64]) {
-        self.rows_apply(&self.val, x, y, |_, ax, yi| *yi = ax);
-    }
-    /// r = b - A x.
-    pub fn residual(&self, b: &[f64], x: &[f64], r: &mut [f64]) {
-        self.rows_apply(&self.val, x, r, |i, ax, ri| *ri = b[i] - ax);
-    }
-    /// y += A x.
-    pub fn matvec_add(&self, x: &[f64], y: &mut [f64]) {
-        self.rows_apply(&self.val, x, y, |_, ax, yi| *yi += ax);
-    }
     pub fn diagonal(&self) -> Vec<f64> {
         self.diagonal_of(&self.val)
+    }
+    /// The power of two nearest the largest entry's magnitude (0 if none).
+    fn magnitude_shift(&self) -> i32 {
+        let max = self.val.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        if max > 0.0 && max.is_finite() {
+            max.log2().round() as i32
+        } else {
+            0
+        }
+    }
+    /// The matrix 2^-shift A (an exact scaling) rounded to single precision.
+    /// With `magnitude_shift` the values lie near 1, far from f32's under- and
+    /// overflow, whatever the units of the problem.
+    fn to_single(&self, shift: i32) -> Csr<f32> {
+        let s = 2f64.powi(-shift);
+        let val = self
+            .val
+            .par_iter()
+            .with_min_len(4096)
+            .map(|&v| (v * s) as f32)
+            .collect();
+        Csr {
+            n_rows: self.n_rows,
+            n_cols: self.n_cols,
+            ptr: self.ptr.clone(),
+            idx: self.idx.clone(),
+            val,
+        }
     }
     /// Diagonal of the matrix with A's pattern and the values `val`.
     fn diagonal_of(&self, val: &[f64]) -> Vec<f64> {
@@ -252,16 +308,33 @@ impl Default for AmgParams {
     }
 }
 
+/// One level of the V-cycle. Its matrices are stored in single precision
+/// (the V-cycle is memory-bound; vectors and sums stay double): the
+/// preconditioner is then a V-cycle for a rounded operator, still symmetric
+/// positive definite, since the l1 smoother keeps M + M^T - A positive
+/// definite for any matrix with a positive diagonal; CG itself runs on the
+/// double-precision matrix, so the solution's accuracy is unchanged.
 struct Level {
-    a: Csr,
-    /// l1 scaling of the smoother on `a`.
+    /// 2^-shift A, rounded.
+    a: Csr<f32>,
+    shift: i32,
+    smoother: Smoother,
+    p: Csr<f32>,
+    r: Csr<f32>,
+}
+
+/// The hybrid l1 Gauss-Seidel smoother of one level (`Amg::smoother`).
+struct Smoother {
+    /// Per row: 1 / (a_ii + sum of |a_ij| outside the row's block).
     scale: Vec<f64>,
-    p: Csr,
-    r: Csr,
+    /// Per row: the offsets in the row where its columns enter and leave its block.
+    split: Vec<[u32; 2]>,
 }
 
 /// A smoothed-aggregation hierarchy.
 pub struct Amg {
+    /// The matrix the hierarchy was built for (double precision).
+    fine: Csr,
     levels: Vec<Level>,
     sweeps: usize,
     coarse_a: Csr,
@@ -433,10 +506,15 @@ fn spectral_radius_dinv_a(a: &Csr, val: &[f64], dinv: &[f64]) -> f64 {
 
 impl Amg {
     /// Builds the hierarchy for the SPD matrix `a`.
-    pub fn new(a: Csr, params: &AmgParams) -> Result<Amg> {
+    pub fn new(fine: Csr, params: &AmgParams) -> Result<Amg> {
         let mut levels = Vec::new();
-        let mut a = a;
-        while a.n_rows > params.max_coarse && levels.len() + 1 < params.max_levels {
+        // The double-precision matrix of the current level below the finest.
+        let mut coarser: Option<Csr> = None;
+        loop {
+            let a = coarser.as_ref().unwrap_or(&fine);
+            if a.n_rows <= params.max_coarse || levels.len() + 1 >= params.max_levels {
+                break;
+            }
             let diag = a.diagonal();
             if let Some(i) = diag.iter().position(|&d| !(d > 0.0)) {
                 return Err(Error::Solver(format!(
@@ -457,10 +535,10 @@ impl Amg {
                 params.coarse_strength
             };
             let stalled = |nagg: usize| 5 * nagg >= 4 * a.n_rows;
-            let (mut agg, mut nagg) = aggregate(&a, &diag, theta);
+            let (mut agg, mut nagg) = aggregate(a, &diag, theta);
             if stalled(nagg) && theta > 0.0 {
                 // Too few strong couplings: aggregate on the whole graph.
-                (agg, nagg) = aggregate(&a, &diag, 0.0);
+                (agg, nagg) = aggregate(a, &diag, 0.0);
             }
             if stalled(nagg) {
                 break; // no useful coarsening: the direct solve takes over
@@ -474,18 +552,28 @@ impl Amg {
             // Smooth with the filtered matrix A_F: weak couplings dropped and
             // lumped onto the diagonal (Vanek et al. 1996), so that the
             // prolongator does not smear across weak (anisotropic) directions.
-            let af = filtered_values(&a, &diag, theta);
+            let af = filtered_values(a, &diag, theta);
             let dinv: Vec<f64> = a.diagonal_of(&af).iter().map(|d| 1.0 / d).collect();
-            let rho = spectral_radius_dinv_a(&a, &af, &dinv);
-            let p = smoothed_prolongator(&a, &af, &dinv, &agg, &tent, nagg, params.omega / rho);
+            let rho = spectral_radius_dinv_a(a, &af, &dinv);
+            let p = smoothed_prolongator(a, &af, &dinv, &agg, &tent, nagg, params.omega / rho);
             drop(af);
             let r = p.transpose();
             let ap = a.matmul(&p);
             let ac = r.matmul(&ap);
-            let scale = Self::l1_scaling(&a);
-            levels.push(Level { a, scale, p, r });
-            a = ac;
+            drop(ap);
+            let shift = a.magnitude_shift();
+            let single = a.to_single(shift);
+            let smoother = Self::smoother(&single);
+            levels.push(Level {
+                a: single,
+                shift,
+                smoother,
+                p: p.to_single(0),
+                r: r.to_single(0),
+            });
+            coarser = Some(ac);
         }
+        let a = coarser.unwrap_or_else(|| fine.clone());
         let n = a.n_rows;
         let mut dense = DMatrix::zeros(n, n);
         for i in 0..n {
@@ -498,6 +586,7 @@ impl Amg {
             .cholesky()
             .ok_or_else(|| Error::Solver("AMG: coarsest matrix is not positive definite".into()))?;
         Ok(Amg {
+            fine,
             levels,
             sweeps: params.sweeps,
             coarse_a: a,
@@ -518,7 +607,7 @@ impl Amg {
 
     /// The matrix the hierarchy was built for.
     pub fn fine_matrix(&self) -> &Csr {
-        self.levels.first().map(|l| &l.a).unwrap_or(&self.coarse_a)
+        &self.fine
     }
 
     pub fn n_levels(&self) -> usize {
@@ -543,29 +632,33 @@ impl Amg {
         n.div_ceil(SMOOTHER_BLOCKS).max(MIN_BLOCK_ROWS)
     }
 
-    /// 1 / (a_ii + sum_{j outside i's block} |a_ij|): the l1 scaling of the
-    /// hybrid smoother, fixed per level (computed once in the set-up).
-    fn l1_scaling(a: &Csr) -> Vec<f64> {
+    /// The hybrid smoother of `a`, fixed per level (computed once in the
+    /// set-up): per row, the l1 scaling 1 / (a_ii + sum_{j outside i's block}
+    /// |a_ij|) and where its sorted columns enter and leave the row's block.
+    fn smoother<T: Value>(a: &Csr<T>) -> Smoother {
         let block = Self::smoother_block(a.n_rows);
-        (0..a.n_rows)
+        let rows: Vec<(f64, [u32; 2])> = (0..a.n_rows)
             .into_par_iter()
             .with_min_len(4096)
             .map(|i| {
                 let (start, end) = (i / block * block, (i / block + 1) * block);
                 let (c, v) = a.row(i);
-                let mut d = 0.0;
-                let mut l1 = 0.0;
-                for (&j, &aij) in c.iter().zip(v) {
-                    let j = j as usize;
-                    if j == i {
-                        d = aij;
-                    } else if j < start || j >= end {
-                        l1 += aij.abs();
-                    }
-                }
-                1.0 / (d + l1)
+                let lo = c.partition_point(|&j| (j as usize) < start);
+                let hi = lo + c[lo..].partition_point(|&j| (j as usize) < end);
+                let l1: f64 = v[..lo]
+                    .iter()
+                    .chain(&v[hi..])
+                    .map(|&x| x.into().abs())
+                    .sum();
+                let d = c[lo..hi]
+                    .iter()
+                    .position(|&j| j as usize == i)
+                    .map_or(0.0, |k| v[lo + k].into());
+                (1.0 / (d + l1), [lo as u32, hi as u32])
             })
-            .collect()
+            .collect();
+        let (scale, split) = rows.into_iter().unzip();
+        Smoother { scale, split }
     }
 
     /// Hybrid l1 Gauss-Seidel: rows are cut into a fixed number of contiguous
@@ -575,33 +668,40 @@ impl Amg {
     /// the block and the old one outside. Blocks run in parallel and the result
     /// is the same for any number of threads. The backward sweep is the
     /// transpose of the forward one, so a forward pre-smoothing and backward
-    /// post-smoothing keep the V-cycle symmetric. Columns are sorted, so each
-    /// row splits into (before, inside, after) the block without branches.
-    fn gauss_seidel(a: &Csr, scale: &[f64], b: &[f64], x: &mut [f64], forward: bool) {
+    /// post-smoothing keep the V-cycle symmetric. Each row's (before, inside,
+    /// after) split at its block bounds comes from the set-up.
+    fn gauss_seidel<T: Value>(a: &Csr<T>, sm: &Smoother, b: &[f64], x: &mut [f64], forward: bool) {
         let block = Self::smoother_block(a.n_rows);
         let old = x.to_vec();
-        x.par_chunks_mut(block).enumerate().for_each(|(bi, xb)| {
-            let start = bi * block;
-            let end = start + xb.len();
-            let mut step = |i: usize| {
-                let (c, v) = a.row(i);
-                let lo = c.partition_point(|&j| (j as usize) < start);
-                let hi = lo + c[lo..].partition_point(|&j| (j as usize) < end);
-                let mut s = b[i];
-                for k in (0..lo).chain(hi..c.len()) {
-                    s -= v[k] * old[c[k] as usize];
+        let step = |xb: &mut [f64], start: usize, i: usize| {
+            let (c, v) = a.row(i);
+            let [lo, hi] = sm.split[i].map(|k| k as usize);
+            let outside =
+                gather_dot(&c[..lo], &v[..lo], &old, 0) + gather_dot(&c[hi..], &v[hi..], &old, 0);
+            let inside = gather_dot(&c[lo..hi], &v[lo..hi], xb, start);
+            xb[i - start] += (b[i] - outside - inside) * sm.scale[i];
+        };
+        // Each task sweeps INTERLEAVED_BLOCKS blocks in lockstep: row k of one
+        // block does not depend on row k of another, so the processor overlaps
+        // their dependency chains (row i waits for x_{i-1} within a block).
+        // Blocks are independent, so the grouping does not change the result.
+        x.par_chunks_mut(block * INTERLEAVED_BLOCKS)
+            .enumerate()
+            .for_each(|(gi, group)| {
+                let mut blocks: Vec<(usize, &mut [f64])> = group
+                    .chunks_mut(block)
+                    .enumerate()
+                    .map(|(k, xb)| ((gi * INTERLEAVED_BLOCKS + k) * block, xb))
+                    .collect();
+                for k in 0..block {
+                    let k = if forward { k } else { block - 1 - k };
+                    for (start, xb) in blocks.iter_mut() {
+                        if k < xb.len() {
+                            step(xb, *start, *start + k);
+                        }
+                    }
                 }
-                for k in lo..hi {
-                    s -= v[k] * xb[c[k] as usize - start];
-                }
-                xb[i - start] += s * scale[i];
-            };
-            if forward {
-                (start..end).for_each(&mut step);
-            } else {
-                (start..end).rev().for_each(&mut step);
-            }
-        });
+            });
     }
 
     fn vcycle(&self, level: usize, b: &[f64], x: &mut [f64]) {
@@ -611,20 +711,24 @@ impl Amg {
             return;
         }
         let l = &self.levels[level];
+        // This level's matrix is 2^-shift A: smooth on 2^-shift A x = 2^-shift b.
+        let down = 2f64.powi(-l.shift);
+        let bs: Vec<f64> = b.par_iter().with_min_len(4096).map(|v| v * down).collect();
         x.iter_mut().for_each(|v| *v = 0.0);
         for _ in 0..self.sweeps {
-            Self::gauss_seidel(&l.a, &l.scale, b, x, true);
+            Self::gauss_seidel(&l.a, &l.smoother, &bs, x, true);
         }
         let mut r = vec![0.0; l.a.n_rows];
-        l.a.residual(b, x, &mut r);
+        l.a.residual(&bs, x, &mut r);
         let mut bc = vec![0.0; l.r.n_rows];
-        l.r.matvec(&r, &mut bc);
+        let up = 2f64.powi(l.shift);
+        l.r.rows_apply(&l.r.val, &r, &mut bc, |_, rr, y| *y = rr * up);
         drop(r);
         let mut xc = vec![0.0; l.r.n_rows];
         self.vcycle(level + 1, &bc, &mut xc);
         l.p.matvec_add(&xc, x);
         for _ in 0..self.sweeps {
-            Self::gauss_seidel(&l.a, &l.scale, b, x, false);
+            Self::gauss_seidel(&l.a, &l.smoother, &bs, x, false);
         }
     }
 }
