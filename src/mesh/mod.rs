@@ -269,8 +269,27 @@ impl Mesh {
             .for_each(|r| r.sort_unstable());
         let key = |k: usize| &sorted[slot_ptr[k]..slot_ptr[k + 1]];
         let oriented = |k: usize| &slot_nodes[slot_ptr[k]..slot_ptr[k + 1]];
-        let mut order: Vec<usize> = (0..n_slots).collect();
-        order.par_sort_unstable_by(|&a, &b| key(a).cmp(key(b)).then(a.cmp(&b)));
+        // Slots ordered by (key, slot): a counting sort on the key's smallest
+        // node, then each bucket (the few faces around one node) sorted alone,
+        // which gives the order of a full sort in linear time.
+        let mut bucket = vec![0usize; nodes.len() + 1];
+        for k in 0..n_slots {
+            bucket[key(k)[0] + 1] += 1;
+        }
+        for n in 0..nodes.len() {
+            bucket[n + 1] += bucket[n];
+        }
+        let mut order = vec![0usize; n_slots];
+        let mut next = bucket.clone();
+        for k in 0..n_slots {
+            let b = &mut next[key(k)[0]];
+            order[*b] = k;
+            *b += 1;
+        }
+        split_rows(&mut order, &bucket)
+            .into_par_iter()
+            .with_min_len(1024)
+            .for_each(|b| b.sort_unstable_by(|&x, &y| key(x).cmp(key(y)).then(x.cmp(&y))));
         // Equal keys are the sides of one face; the lower slot comes first.
         const NONE: usize = usize::MAX;
         let mut partner = vec![NONE; n_slots];

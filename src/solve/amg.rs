@@ -22,6 +22,8 @@ use rayon::prelude::*;
 
 /// Number of smoother blocks (fixed, so results do not depend on the thread count).
 const SMOOTHER_BLOCKS: usize = 64;
+/// Power iterations for rho(D^-1 A_F).
+const POWER_ITERATIONS: usize = 8;
 /// Smoother blocks swept together by one task (see `Amg::gauss_seidel`).
 const INTERLEAVED_BLOCKS: usize = 4;
 /// Smaller blocks than this are not worth a task.
@@ -54,6 +56,15 @@ fn gather_dot<V: Value>(cols: &[Col], vals: &[V], x: &[f64], offset: usize) -> f
         s += v.into() * x[c as usize - offset];
     }
     s
+}
+
+/// 2^-shift v, rounded to single precision (rows in parallel).
+fn single_values(val: &[f64], shift: i32) -> Vec<f32> {
+    let s = 2f64.powi(-shift);
+    val.par_iter()
+        .with_min_len(4096)
+        .map(|&v| (v * s) as f32)
+        .collect()
 }
 
 /// Compressed sparse rows with sorted column indices.
@@ -159,28 +170,34 @@ impl Csr {
             0
         }
     }
-    /// The matrix 2^-shift A (an exact scaling) rounded to single precision.
-    /// With `magnitude_shift` the values lie near 1, far from f32's under- and
-    /// overflow, whatever the units of the problem.
+    /// The matrix 2^-shift A (an exact scaling) rounded to single precision,
+    /// its pattern moved, not copied. With `magnitude_shift` the values lie
+    /// near 1, far from f32's under- and overflow, whatever the units.
+    fn into_single(self, shift: i32) -> Csr<f32> {
+        let val = single_values(&self.val, shift);
+        Csr {
+            n_rows: self.n_rows,
+            n_cols: self.n_cols,
+            ptr: self.ptr,
+            idx: self.idx,
+            val,
+        }
+    }
+    /// `into_single` of a matrix that stays in double precision too.
     fn to_single(&self, shift: i32) -> Csr<f32> {
-        let s = 2f64.powi(-shift);
-        let val = self
-            .val
-            .par_iter()
-            .with_min_len(4096)
-            .map(|&v| (v * s) as f32)
-            .collect();
         Csr {
             n_rows: self.n_rows,
             n_cols: self.n_cols,
             ptr: self.ptr.clone(),
             idx: self.idx.clone(),
-            val,
+            val: single_values(&self.val, shift),
         }
     }
     /// Diagonal of the matrix with A's pattern and the values `val`.
     fn diagonal_of(&self, val: &[f64]) -> Vec<f64> {
         (0..self.n_rows)
+            .into_par_iter()
+            .with_min_len(4096)
             .map(|i| {
                 let (a, b) = (self.ptr[i], self.ptr[i + 1]);
                 self.idx[a..b]
@@ -286,6 +303,9 @@ pub struct AmgParams {
     pub strength: f64,
     /// Strength threshold on the coarser levels.
     pub coarse_strength: f64,
+    /// Couplings of the coarse operators below this relative size are lumped
+    /// onto the diagonal (`sparsified`); 0 keeps the Galerkin operators.
+    pub coarse_drop: f64,
     /// Stop coarsening at this many unknowns.
     pub max_coarse: usize,
     pub max_levels: usize,
@@ -300,6 +320,7 @@ impl Default for AmgParams {
         AmgParams {
             strength: 0.08,
             coarse_strength: 0.01,
+            coarse_drop: 0.01,
             max_coarse: 400,
             max_levels: 25,
             omega: 4.0 / 3.0,
@@ -430,6 +451,66 @@ fn filtered_values(a: &Csr, diag: &[f64], theta: f64) -> Vec<f64> {
     val
 }
 
+/// The Galerkin coarse operator with its weakest couplings, |a_ij| < theta
+/// sqrt(a_ii a_jj), removed and added to the diagonal (a non-Galerkin coarse
+/// level; Falgout & Schroder, SIAM J. Sci. Comput. 36, 2014). The criterion is
+/// symmetric and lumping keeps row sums, so the result is symmetric and the
+/// constants stay in its near-null space. The smoothed prolongator's wide
+/// stencil makes these operators dense (70 nonzeros per row on the second
+/// level of 100^3 hexahedra); theta = 0.01 removes about 60 % of them for two
+/// more CG iterations. If lumping would take a diagonal below half its value
+/// (strongly non-M-matrix rows), the level is kept as it is.
+fn sparsified(a: Csr, theta: f64) -> Csr {
+    if theta == 0.0 {
+        return a;
+    }
+    let diag = a.diagonal();
+    let rows: Vec<Option<(Vec<Col>, Vec<f64>)>> = (0..a.n_rows)
+        .into_par_iter()
+        .with_min_len(1024)
+        .map(|i| {
+            let (c, v) = a.row(i);
+            let mut cols = Vec::with_capacity(c.len());
+            let mut vals = Vec::with_capacity(c.len());
+            let mut lumped = 0.0;
+            let mut dpos = None;
+            for (&j, &x) in c.iter().zip(v) {
+                let ju = j as usize;
+                if ju == i {
+                    dpos = Some(cols.len());
+                } else if x.abs() < theta * (diag[i] * diag[ju]).abs().sqrt() {
+                    lumped += x;
+                    continue;
+                }
+                cols.push(j);
+                vals.push(x);
+            }
+            let k = dpos?;
+            vals[k] += lumped;
+            (vals[k] > 0.5 * diag[i]).then_some((cols, vals))
+        })
+        .collect();
+    if rows.iter().any(|r| r.is_none()) {
+        return a;
+    }
+    let mut ptr = Vec::with_capacity(a.n_rows + 1);
+    ptr.push(0);
+    let mut idx = Vec::new();
+    let mut val = Vec::new();
+    for (c, v) in rows.into_iter().flatten() {
+        idx.extend(c);
+        val.extend(v);
+        ptr.push(idx.len());
+    }
+    Csr {
+        n_rows: a.n_rows,
+        n_cols: a.n_cols,
+        ptr,
+        idx,
+        val,
+    }
+}
+
 /// Smoothed prolongator P = P_t - w D_F^-1 A_F P_t for the tentative
 /// prolongator of aggregates `agg` with weights `tent` (one nonzero per row),
 /// row by row: row i of A_F P_t gathers a_F,ij tent_j into column agg_j.
@@ -494,7 +575,7 @@ fn spectral_radius_dinv_a(a: &Csr, val: &[f64], dinv: &[f64]) -> f64 {
         .collect();
     let mut y = vec![0.0; n];
     let mut rho = 0.0;
-    for _ in 0..15 {
+    for _ in 0..POWER_ITERATIONS {
         let nx = x.iter().map(|v| v * v).sum::<f64>().sqrt();
         x.iter_mut().for_each(|v| *v /= nx);
         a.rows_apply(val, &x, &mut y, |i, ax, yi| *yi = ax * dinv[i]);
@@ -559,17 +640,21 @@ impl Amg {
             drop(af);
             let r = p.transpose();
             let ap = a.matmul(&p);
-            let ac = r.matmul(&ap);
+            let ac = sparsified(r.matmul(&ap), params.coarse_drop);
             drop(ap);
             let shift = a.magnitude_shift();
-            let single = a.to_single(shift);
+            // Below the finest level the double-precision matrix is not kept.
+            let single = match coarser.take() {
+                Some(c) => c.into_single(shift),
+                None => fine.to_single(shift),
+            };
             let smoother = Self::smoother(&single);
             levels.push(Level {
                 a: single,
                 shift,
                 smoother,
-                p: p.to_single(0),
-                r: r.to_single(0),
+                p: p.into_single(0),
+                r: r.into_single(0),
             });
             coarser = Some(ac);
         }
@@ -661,7 +746,7 @@ impl Amg {
         Smoother { scale, split }
     }
 
-    /// Hybrid l1 Gauss-Seidel: rows are cut into a fixed number of contiguous
+    /// Hybrid l1 Gauss-Seidel on A x = b_scale b: rows are cut into a fixed number of contiguous
     /// blocks (independent of the thread count); Gauss-Seidel inside a block,
     /// l1-scaled Jacobi (values from before the sweep) across blocks:
     /// x_i += (b_i - sum_j a_ij y_j) * scale_i, with y_j the current value inside
@@ -670,7 +755,14 @@ impl Amg {
     /// transpose of the forward one, so a forward pre-smoothing and backward
     /// post-smoothing keep the V-cycle symmetric. Each row's (before, inside,
     /// after) split at its block bounds comes from the set-up.
-    fn gauss_seidel<T: Value>(a: &Csr<T>, sm: &Smoother, b: &[f64], x: &mut [f64], forward: bool) {
+    fn gauss_seidel<T: Value>(
+        a: &Csr<T>,
+        sm: &Smoother,
+        b: &[f64],
+        b_scale: f64,
+        x: &mut [f64],
+        forward: bool,
+    ) {
         let block = Self::smoother_block(a.n_rows);
         let old = x.to_vec();
         let step = |xb: &mut [f64], start: usize, i: usize| {
@@ -679,7 +771,7 @@ impl Amg {
             let outside =
                 gather_dot(&c[..lo], &v[..lo], &old, 0) + gather_dot(&c[hi..], &v[hi..], &old, 0);
             let inside = gather_dot(&c[lo..hi], &v[lo..hi], xb, start);
-            xb[i - start] += (b[i] - outside - inside) * sm.scale[i];
+            xb[i - start] += (b[i] * b_scale - outside - inside) * sm.scale[i];
         };
         // Each task sweeps INTERLEAVED_BLOCKS blocks in lockstep: row k of one
         // block does not depend on row k of another, so the processor overlaps
@@ -713,13 +805,12 @@ impl Amg {
         let l = &self.levels[level];
         // This level's matrix is 2^-shift A: smooth on 2^-shift A x = 2^-shift b.
         let down = 2f64.powi(-l.shift);
-        let bs: Vec<f64> = b.par_iter().with_min_len(4096).map(|v| v * down).collect();
         x.iter_mut().for_each(|v| *v = 0.0);
         for _ in 0..self.sweeps {
-            Self::gauss_seidel(&l.a, &l.smoother, &bs, x, true);
+            Self::gauss_seidel(&l.a, &l.smoother, b, down, x, true);
         }
         let mut r = vec![0.0; l.a.n_rows];
-        l.a.residual(&bs, x, &mut r);
+        l.a.rows_apply(&l.a.val, x, &mut r, |i, ax, ri| *ri = b[i] * down - ax);
         let mut bc = vec![0.0; l.r.n_rows];
         let up = 2f64.powi(l.shift);
         l.r.rows_apply(&l.r.val, &r, &mut bc, |_, rr, y| *y = rr * up);
@@ -728,7 +819,7 @@ impl Amg {
         self.vcycle(level + 1, &bc, &mut xc);
         l.p.matvec_add(&xc, x);
         for _ in 0..self.sweeps {
-            Self::gauss_seidel(&l.a, &l.smoother, &bs, x, false);
+            Self::gauss_seidel(&l.a, &l.smoother, b, down, x, false);
         }
     }
 }
@@ -860,6 +951,55 @@ mod tests {
 
     fn laplacian(m: usize) -> Csr {
         Csr::laplacian(&[m, m])
+    }
+
+    #[test]
+    fn sparsified_coarse_operator_keeps_symmetry_and_row_sums() {
+        // A Galerkin operator of the Poisson matrix: dense enough to have weak couplings.
+        let a = laplacian(40);
+        let amg = Amg::new(
+            a.clone(),
+            &AmgParams {
+                coarse_drop: 0.0,
+                ..AmgParams::default()
+            },
+        )
+        .unwrap();
+        let l = &amg.levels[0];
+        let p = Csr {
+            n_rows: l.p.n_rows,
+            n_cols: l.p.n_cols,
+            ptr: l.p.ptr.clone(),
+            idx: l.p.idx.clone(),
+            val: l.p.val.iter().map(|&v| v as f64).collect(),
+        };
+        let ac = p.transpose().matmul(&a.matmul(&p));
+        let theta = 0.05;
+        let sp = sparsified(ac.clone(), theta);
+        assert!(sp.nnz() < ac.nnz(), "{} vs {}", sp.nnz(), ac.nnz());
+        let d = ac.diagonal();
+        let dense = |m: &Csr| {
+            let mut x = vec![vec![0.0; m.n_cols]; m.n_rows];
+            for i in 0..m.n_rows {
+                let (c, v) = m.row(i);
+                for (&j, &y) in c.iter().zip(v) {
+                    x[i][j as usize] = y;
+                }
+            }
+            x
+        };
+        let (full, kept) = (dense(&ac), dense(&sp));
+        for i in 0..ac.n_rows {
+            let (s0, s1): (f64, f64) = (full[i].iter().sum(), kept[i].iter().sum());
+            assert!((s0 - s1).abs() <= 1e-12 * d[i], "row {i}: sum {s0} vs {s1}");
+            for j in 0..ac.n_cols {
+                assert_eq!(kept[i][j], kept[j][i], "({i}, {j})");
+                let weak = full[i][j].abs() < theta * (d[i] * d[j]).sqrt();
+                if i != j {
+                    assert_eq!(kept[i][j], if weak { 0.0 } else { full[i][j] });
+                }
+            }
+        }
     }
 
     #[test]
