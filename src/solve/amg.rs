@@ -24,8 +24,6 @@ use rayon::prelude::*;
 const SMOOTHER_BLOCKS: usize = 64;
 /// Power iterations for rho(D^-1 A_F).
 const POWER_ITERATIONS: usize = 8;
-/// Smoother blocks swept together by one task (see `Amg::gauss_seidel`).
-const INTERLEAVED_BLOCKS: usize = 4;
 /// Smaller blocks than this are not worth a task.
 const MIN_BLOCK_ROWS: usize = 8192;
 
@@ -773,27 +771,15 @@ impl Amg {
             let inside = gather_dot(&c[lo..hi], &v[lo..hi], xb, start);
             xb[i - start] += (b[i] * b_scale - outside - inside) * sm.scale[i];
         };
-        // Each task sweeps INTERLEAVED_BLOCKS blocks in lockstep: row k of one
-        // block does not depend on row k of another, so the processor overlaps
-        // their dependency chains (row i waits for x_{i-1} within a block).
-        // Blocks are independent, so the grouping does not change the result.
-        x.par_chunks_mut(block * INTERLEAVED_BLOCKS)
-            .enumerate()
-            .for_each(|(gi, group)| {
-                let mut blocks: Vec<(usize, &mut [f64])> = group
-                    .chunks_mut(block)
-                    .enumerate()
-                    .map(|(k, xb)| ((gi * INTERLEAVED_BLOCKS + k) * block, xb))
-                    .collect();
-                for k in 0..block {
-                    let k = if forward { k } else { block - 1 - k };
-                    for (start, xb) in blocks.iter_mut() {
-                        if k < xb.len() {
-                            step(xb, *start, *start + k);
-                        }
-                    }
-                }
-            });
+        x.par_chunks_mut(block).enumerate().for_each(|(bi, xb)| {
+            let start = bi * block;
+            let rows = start..start + xb.len();
+            if forward {
+                rows.for_each(|i| step(xb, start, i));
+            } else {
+                rows.rev().for_each(|i| step(xb, start, i));
+            }
+        });
     }
 
     fn vcycle(&self, level: usize, b: &[f64], x: &mut [f64]) {
