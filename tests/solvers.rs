@@ -165,14 +165,16 @@ fn partial_update_matches_a_fresh_solver() {
     use seepage::solve::hybrid::{solve_hybrid, FaceSolverKind, HybridSolver};
     let mesh = generate::named("tet", 3, 5).unwrap();
     let k = |a: f64| Permeability::from_row_major(3, &[a, 0.3, 0.0, 0.3, 1.0, 0.2, 0.0, 0.2, 0.7]);
-    let mut pb = Problem::new(
-        &mesh,
-        vec![k(1.0).unwrap(); mesh.n_cells()],
-        Fluid::default(),
-    )
-    .unwrap();
-    pb.set_pressure("xmin", |_| 1.0).unwrap();
-    pb.set_pressure("xmax", |_| 0.0).unwrap();
+    // K = k everywhere, p = 1 on xmin (and 0 on xmax if `both`).
+    fn uniform(mesh: &Mesh, k: Permeability, both: bool) -> Problem<'_> {
+        let mut pb = Problem::new(mesh, vec![k; mesh.n_cells()], Fluid::default()).unwrap();
+        pb.set_pressure("xmin", |_| 1.0).unwrap();
+        if both {
+            pb.set_pressure("xmax", |_| 0.0).unwrap();
+        }
+        pb
+    }
+    let pb = uniform(&mesh, k(1.0).unwrap(), true);
     // An erosion-like step: K grows in a few cells only (a partial update).
     let mut pb2 = pb.clone();
     let changed: Vec<usize> = (0..mesh.n_cells()).step_by(17).collect();
@@ -220,13 +222,7 @@ fn partial_update_matches_a_fresh_solver() {
     }
     // A problem on another mesh is refused with both sizes named.
     let other = generate::named("tet", 3, 4).unwrap();
-    let mut pb3 = Problem::new(
-        &other,
-        vec![k(1.0).unwrap(); other.n_cells()],
-        Fluid::default(),
-    )
-    .unwrap();
-    pb3.set_pressure("xmin", |_| 1.0).unwrap();
+    let pb3 = uniform(&other, k(1.0).unwrap(), false);
     let mut solver = HybridSolver::new(&pb, Method::Rt0, FaceSolverKind::Cholesky).unwrap();
     let e = solver.update(&pb3).unwrap_err().to_string();
     assert!(e.contains("the solver was built for"), "{e}");
