@@ -328,7 +328,7 @@ impl Default for AmgParams {
 }
 
 /// One level of the V-cycle. Its matrices are stored in single precision
-/// (the V-cycle is memory-bound; vectors and sums stay double): the
+/// (two thirds of the bytes per nonzero; vectors and sums stay double): the
 /// preconditioner is then a V-cycle for a rounded operator, still symmetric
 /// positive definite, since the l1 smoother keeps M + M^T - A positive
 /// definite for any matrix with a positive diagonal; CG itself runs on the
@@ -744,11 +744,11 @@ impl Amg {
         Smoother { scale, split }
     }
 
-    /// Hybrid l1 Gauss-Seidel on A x = b_scale b: rows are cut into a fixed number of contiguous
-    /// blocks (independent of the thread count); Gauss-Seidel inside a block,
-    /// l1-scaled Jacobi (values from before the sweep) across blocks:
-    /// x_i += (b_i - sum_j a_ij y_j) * scale_i, with y_j the current value inside
-    /// the block and the old one outside. Blocks run in parallel and the result
+    /// Hybrid l1 Gauss-Seidel on A x = b_scale b: rows are cut into a fixed
+    /// number of contiguous blocks (independent of the thread count);
+    /// Gauss-Seidel inside a block, l1-scaled Jacobi (values from before the
+    /// sweep) across blocks: x_i += (b_scale b_i - sum_j a_ij y_j) scale_i,
+    /// with y_j the current value inside the block and the old one outside. Blocks run in parallel and the result
     /// is the same for any number of threads. The backward sweep is the
     /// transpose of the forward one, so a forward pre-smoothing and backward
     /// post-smoothing keep the V-cycle symmetric. Each row's (before, inside,

@@ -1,8 +1,8 @@
 //! Hybridized mixed solve [S1]: fluxes are broken per cell and continuity is
 //! enforced by face multipliers lambda (face pressures). Each cell's fluxes and
 //! pressure are eliminated locally, leaving an SPD system for lambda on the
-//! faces without a pressure condition, solved by sparse Cholesky; fluxes and
-//! pressures are then recovered cell by cell. Gives the saddle-point solution
+//! faces without a pressure condition, solved by sparse Cholesky or AMG-CG;
+//! fluxes and pressures are then recovered cell by cell. Gives the saddle-point solution
 //! of [E2] (to round-off; tested) at a fraction of the cost.
 //!
 //! Per cell, with local outward fluxes F, M F - 1 p + lambda = G and 1^T F = f:
@@ -505,8 +505,9 @@ impl FaceSolver {
 }
 
 /// The hybridized system of one mesh, method and set of pressure faces,
-/// factorized; `update` refactorizes for new tensors or boundary values reusing
-/// the sparsity pattern and the symbolic Cholesky factorization.
+/// factorized (or with its AMG hierarchy); `update` recomputes the cells whose
+/// tensor changed and refactorizes, reusing the sparsity pattern and the
+/// symbolic Cholesky factorization.
 pub struct HybridSolver {
     method: Method,
     /// Face -> row of the face system (`NONE` on pressure faces).
