@@ -285,6 +285,53 @@ fn amg_cg_is_bitwise_independent_of_the_thread_count() {
 }
 
 #[test]
+fn amg_cg_works_in_any_units() {
+    // The single-precision V-cycle scales each level by a power of two, so the
+    // units do not matter: from K ~ 1e-45 m^2 to 1e+45 (the face matrix scales
+    // like K / mu; unscaled, f32 underflows at the ends and CG breaks down
+    // with NaN, checked by disabling the scaling) the iterations are the same
+    // as for K ~ 1, and a clay (1e-20) is well inside.
+    use seepage::solve::hybrid::{solve_hybrid, FaceSolverKind};
+    let mesh = generate::named("hex-perturbed", 3, 8).unwrap();
+    let mut iterations = Vec::new();
+    for scale in [1e-45, 1e-20, 1.0, 1e20, 1e45] {
+        let k = Permeability::from_row_major(3, &[1.0, 0.2, 0.0, 0.2, 1.0, 0.1, 0.0, 0.1, 0.5])
+            .unwrap();
+        let k = Permeability::new(3, *k.matrix() * scale).unwrap();
+        let fluid = Fluid {
+            viscosity: 1e-3,
+            ..Fluid::default()
+        };
+        let mut pb = Problem::new(&mesh, vec![k; mesh.n_cells()], fluid).unwrap();
+        pb.set_pressure("xmin", |x| 1e5 * (1.0 + x.y)).unwrap();
+        pb.set_pressure("xmax", |_| 0.0).unwrap();
+        let kind = FaceSolverKind::AmgCg {
+            rtol: 1e-10,
+            max_iter: 200,
+        };
+        let amg = solve_hybrid(&pb, Method::Mvem, kind, 3).unwrap();
+        let chol = solve_hybrid(&pb, Method::Mvem, FaceSolverKind::Cholesky, 3).unwrap();
+        for (a, b) in amg.pressure.iter().zip(&chol.pressure) {
+            assert!((a - b).abs() <= 1e-8 * 2e5, "K x {scale:e}: {a} vs {b}");
+        }
+        let qmax = chol.flux.iter().fold(0.0f64, |m, q| m.max(q.abs()));
+        assert!(qmax > 0.0 && qmax.is_finite());
+        for (a, b) in amg.flux.iter().zip(&chol.flux) {
+            assert!(
+                (a - b).abs() <= 1e-8 * qmax,
+                "K x {scale:e}: flux {a} vs {b}"
+            );
+        }
+        iterations.push(amg.cg_iterations);
+    }
+    // Same iteration count whatever the units (the scaling is exact).
+    assert!(
+        iterations.iter().all(|&i| i == iterations[2]),
+        "{iterations:?}"
+    );
+}
+
+#[test]
 fn amg_cg_matches_cholesky_and_converges_fast_under_anisotropy() {
     use seepage::cases::Case;
     use seepage::solve::hybrid::{solve_hybrid, FaceSolverKind};
