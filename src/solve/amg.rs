@@ -693,6 +693,11 @@ impl Amg {
         &self.fine
     }
 
+    /// The matrix the hierarchy was built for, dropping the hierarchy.
+    pub fn into_fine_matrix(self) -> Csr {
+        self.fine
+    }
+
     pub fn n_levels(&self) -> usize {
         self.levels.len() + 1
     }

@@ -406,19 +406,20 @@ fn faer_matrix(a: &Csr) -> SparseColMat<usize, f64> {
 }
 
 impl FaceSolver {
+    /// The face solver of `kind` for `matrix`; `symbolic` is the symbolic
+    /// Cholesky factorization of a previous matrix with the same pattern.
     fn build(
         kind: FaceSolverKind,
         matrix: Csr,
-        previous: Option<FaceSolver>,
+        symbolic: Option<SymbolicLlt<usize>>,
     ) -> Result<FaceSolver> {
         match kind {
             FaceSolverKind::Cholesky => {
                 let owned = faer_matrix(&matrix);
                 let view = owned.as_ref();
-                let symbolic = match previous {
-                    // Same pattern: the symbolic factorization carries over.
-                    Some(FaceSolver::Cholesky { symbolic, .. }) => symbolic,
-                    _ => SymbolicLlt::try_new(view.symbolic(), Side::Lower)
+                let symbolic = match symbolic {
+                    Some(symbolic) => symbolic,
+                    None => SymbolicLlt::try_new(view.symbolic(), Side::Lower)
                         .map_err(|e| Error::Solver(format!("symbolic Cholesky failed: {e:?}")))?,
                 };
                 let llt = Llt::try_new_with_symbolic(symbolic.clone(), view, Side::Lower).map_err(
@@ -436,7 +437,6 @@ impl FaceSolver {
                 })
             }
             FaceSolverKind::AmgCg { rtol, max_iter } => {
-                drop(previous); // release the old hierarchy first
                 let amg = Box::new(Amg::new(matrix, &AmgParams::default())?);
                 Ok(FaceSolver::AmgCg {
                     operator: None,
@@ -445,6 +445,20 @@ impl FaceSolver {
                     max_iter,
                 })
             }
+        }
+    }
+
+    /// The current face matrix and the symbolic Cholesky factorization (its
+    /// pattern's), releasing the factorization or hierarchy.
+    fn into_parts(self) -> (Csr, Option<SymbolicLlt<usize>>) {
+        match self {
+            FaceSolver::Cholesky {
+                matrix, symbolic, ..
+            } => (matrix, Some(symbolic)),
+            FaceSolver::AmgCg {
+                operator: Some(a), ..
+            } => (a, None),
+            FaceSolver::AmgCg { amg, .. } => (amg.into_fine_matrix(), None),
         }
     }
 
@@ -522,7 +536,6 @@ pub struct HybridSolver {
     tensors: Vec<Permeability>,
     viscosity: f64,
     face: Option<FaceSolver>,
-    warnings: LocalWarnings,
 }
 
 /// Above this fraction of changed cells an update recomputes every cell and
@@ -594,7 +607,6 @@ impl HybridSolver {
             face_of,
             layout,
             locals,
-            warnings: warnings_of(&stats),
             stats,
             tensors: problem.permeability.clone(),
             viscosity: problem.fluid.viscosity,
@@ -613,8 +625,12 @@ impl HybridSolver {
         Ok(solver)
     }
 
-    fn face(&self) -> &FaceSolver {
-        self.face.as_ref().expect("face solver is built in new()")
+    /// The face solver; missing only after an update whose factorization or
+    /// AMG set-up failed (that update reported why).
+    fn face(&self) -> Result<&FaceSolver> {
+        self.face.as_ref().ok_or_else(|| {
+            Error::Solver("the last update of this solver failed: build a new solver".into())
+        })
     }
 
     /// Values of the face matrix sum_K S_K on the pattern (`ptr`, `idx`), rows
@@ -678,12 +694,12 @@ impl HybridSolver {
     /// factorization or AMG hierarchy, reusing the pattern and the symbolic
     /// Cholesky factorization.
     pub fn update(&mut self, problem: &Problem) -> Result<()> {
+        let kind = self.face()?.kind();
         let rows = self.refresh_locals(problem)?;
-        let mut matrix = self.face().matrix().clone();
+        let face = self.face.take().expect("checked above");
+        let (mut matrix, symbolic) = face.into_parts();
         self.refill_rows(problem.mesh, &mut matrix, rows.as_deref());
-        let kind = self.face().kind();
-        let previous = self.face.take();
-        self.face = Some(FaceSolver::build(kind, matrix, previous)?);
+        self.face = Some(FaceSolver::build(kind, matrix, symbolic)?);
         Ok(())
     }
 
@@ -692,11 +708,12 @@ impl HybridSolver {
     /// cheaper when tensors change moderately between solves (the erosion
     /// loop), and still solved to the same tolerance.
     pub fn update_reusing_preconditioner(&mut self, problem: &Problem) -> Result<()> {
+        self.face()?;
         let rows = self.refresh_locals(problem)?;
         if rows.as_ref().is_some_and(|r| r.is_empty()) {
             return Ok(()); // only boundary values or sources changed
         }
-        let mut face = self.face.take().expect("built in new()");
+        let mut face = self.face.take().expect("checked above");
         let matrix = match &mut face {
             FaceSolver::Cholesky { matrix, stale, .. } => {
                 *stale = true;
@@ -766,16 +783,21 @@ impl HybridSolver {
             rows.dedup();
             Some(rows)
         };
-        self.warnings = warnings_of(&self.stats);
-        self.tensors.clone_from(&problem.permeability);
+        if full {
+            self.tensors.clone_from(&problem.permeability);
+        } else {
+            for &c in &changed {
+                self.tensors[c] = problem.permeability[c];
+            }
+        }
         self.viscosity = problem.fluid.viscosity;
         Ok(rows)
     }
 
     /// Unknowns and stored nonzeros of the face system.
-    pub fn size(&self) -> (usize, usize) {
-        let a = self.face().matrix();
-        (a.n_rows, a.nnz())
+    pub fn size(&self) -> Result<(usize, usize)> {
+        let a = self.face()?.matrix();
+        Ok((a.n_rows, a.nnz()))
     }
 
     /// Solves the hybrid system for one right-hand side, from the face-pressure
@@ -842,7 +864,7 @@ impl HybridSolver {
             .collect();
         drop(t);
         let x0: Option<Vec<f64>> = guess.map(|g| self.face_of.iter().map(|&f| g[f]).collect());
-        let (x, iterations) = self.face().solve(&b, x0.as_deref(), correction)?;
+        let (x, iterations) = self.face()?.solve(&b, x0.as_deref(), correction)?;
         let lambda: Vec<f64> = (0..mesh.n_faces())
             .into_par_iter()
             .with_min_len(4096)
@@ -1107,7 +1129,7 @@ impl HybridSolver {
                 sum / count
             })
             .collect();
-        let (unknowns, nonzeros) = h.size();
+        let (unknowns, nonzeros) = h.size()?;
         Ok(HybridOutput {
             flux,
             pressure: state.p,
@@ -1116,7 +1138,7 @@ impl HybridSolver {
             cg_iterations: iterations,
             unknowns,
             nonzeros,
-            warnings: h.warnings.clone(),
+            warnings: warnings_of(&h.stats),
             t_assemble_s: 0.0,
         })
     }
