@@ -20,35 +20,6 @@ use crate::tensor::Vec3;
 use rayon::prelude::*;
 use std::collections::{BTreeMap, HashMap};
 
-/// A fast non-cryptographic hasher for integer keys (FxHash's multiply-rotate
-/// step); the mesh maps hash millions of small integer arrays, where std's
-/// SipHash dominated the build time. Keys come from the mesh itself, not from
-/// an adversary.
-#[derive(Default, Clone, Copy)]
-struct FxHasher(u64);
-
-impl std::hash::Hasher for FxHasher {
-    fn finish(&self) -> u64 {
-        self.0
-    }
-    fn write(&mut self, bytes: &[u8]) {
-        for &b in bytes {
-            self.write_u64(b as u64);
-        }
-    }
-    fn write_u64(&mut self, v: u64) {
-        self.0 = (self.0.rotate_left(5) ^ v).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
-    }
-    fn write_usize(&mut self, v: usize) {
-        self.write_u64(v as u64);
-    }
-    fn write_i64(&mut self, v: i64) {
-        self.write_u64(v as u64);
-    }
-}
-
-type FastMap<K, V> = HashMap<K, V, std::hash::BuildHasherDefault<FxHasher>>;
-
 /// Marker for "no cell" on the outer side of a boundary face.
 pub const NO_CELL: usize = usize::MAX;
 
@@ -121,19 +92,30 @@ struct Csr<T> {
     data: Vec<T>,
 }
 
-impl<T: Clone> Csr<T> {
-    fn new() -> Self {
-        Csr {
-            ptr: vec![0],
-            data: Vec::new(),
-        }
-    }
-    fn push(&mut self, row: &[T]) {
-        self.data.extend_from_slice(row);
-        self.ptr.push(self.data.len());
-    }
+impl<T> Csr<T> {
     fn row(&self, i: usize) -> &[T] {
         &self.data[self.ptr[i]..self.ptr[i + 1]]
+    }
+}
+
+impl<T: Copy + Default + Send + Sync> Csr<T> {
+    /// The lists `row(0), .., row(n - 1)`, copied in parallel.
+    fn from_rows<'a>(n: usize, row: impl Fn(usize) -> &'a [T] + Sync) -> Self
+    where
+        T: 'a,
+    {
+        let mut ptr = Vec::with_capacity(n + 1);
+        ptr.push(0);
+        for r in 0..n {
+            ptr.push(ptr[r] + row(r).len());
+        }
+        let mut data = vec![T::default(); ptr[n]];
+        split_rows(&mut data, &ptr)
+            .into_par_iter()
+            .enumerate()
+            .with_min_len(4096)
+            .for_each(|(r, out)| out.copy_from_slice(row(r)));
+        Csr { ptr, data }
     }
 }
 
@@ -255,12 +237,15 @@ impl Mesh {
         let mut slot_ptr = vec![0usize];
         let mut slot_nodes: Vec<usize> = Vec::with_capacity(cells.len() * 24);
         let mut slot_cell: Vec<usize> = Vec::with_capacity(cells.len() * 6);
+        let mut cell_slots = Vec::with_capacity(cells.len() + 1);
+        cell_slots.push(0);
         for (c, spec) in cells.iter().enumerate() {
             for_each_local_face(spec, |lf| {
                 slot_nodes.extend_from_slice(lf);
                 slot_ptr.push(slot_nodes.len());
                 slot_cell.push(c);
             });
+            cell_slots.push(slot_cell.len());
         }
         let n_slots = slot_cell.len();
         let mut sorted = slot_nodes.clone();
@@ -325,34 +310,44 @@ impl Mesh {
             i = j;
         }
         // Faces are numbered in order of first appearance (cell by cell); the
-        // first side sees the face with sign +1.
-        let mut cell_kind = Vec::with_capacity(cells.len());
-        let mut cell_nodes = Csr::new();
-        let mut cell_faces: Csr<(usize, f64)> = Csr::new();
-        let mut face_nodes: Csr<usize> = Csr::new();
-        let mut face_cells: Vec<[usize; 2]> = Vec::with_capacity(n_slots / 2 + 1);
-        let mut face_of_slot = vec![NONE; n_slots];
-        let mut row = Vec::new();
-        let mut k = 0;
-        for (c, spec) in cells.iter().enumerate() {
-            row.clear();
-            while k < n_slots && slot_cell[k] == c {
-                let p = partner[k];
-                if p == NONE || p > k {
-                    face_of_slot[k] = face_cells.len();
-                    face_nodes.push(oriented(k));
-                    face_cells.push([c, if p == NONE { NO_CELL } else { slot_cell[p] }]);
-                    row.push((face_of_slot[k], 1.0));
-                } else {
-                    face_of_slot[k] = face_of_slot[p];
-                    row.push((face_of_slot[k], -1.0));
-                }
-                k += 1;
+        // first side sees the face with sign +1. A face's number is the count
+        // of first sides before it (a prefix sum), so the tables fill in parallel.
+        let is_first = |k: usize| partner[k] == NONE || partner[k] > k;
+        let mut first_slot = Vec::with_capacity(n_slots / 2 + 1);
+        let mut number = vec![NONE; n_slots];
+        for (k, number) in number.iter_mut().enumerate() {
+            if is_first(k) {
+                *number = first_slot.len();
+                first_slot.push(k);
             }
-            cell_kind.push(spec.kind);
-            cell_nodes.push(&spec.nodes);
-            cell_faces.push(&row);
         }
+        let face_of_slot: Vec<(usize, f64)> = (0..n_slots)
+            .into_par_iter()
+            .with_min_len(4096)
+            .map(|k| {
+                if is_first(k) {
+                    (number[k], 1.0)
+                } else {
+                    (number[partner[k]], -1.0)
+                }
+            })
+            .collect();
+        drop(number);
+        let face_cells: Vec<[usize; 2]> = first_slot
+            .par_iter()
+            .with_min_len(4096)
+            .map(|&k| {
+                let p = partner[k];
+                [slot_cell[k], if p == NONE { NO_CELL } else { slot_cell[p] }]
+            })
+            .collect();
+        let face_nodes = Csr::from_rows(first_slot.len(), |f| oriented(first_slot[f]));
+        let cell_nodes = Csr::from_rows(cells.len(), |c| &cells[c].nodes[..]);
+        let cell_faces = Csr {
+            ptr: cell_slots,
+            data: face_of_slot,
+        };
+        let cell_kind: Vec<CellKind> = cells.iter().map(|spec| spec.kind).collect();
 
         let nf = face_cells.len();
         let mut face_area = Vec::with_capacity(nf);
@@ -836,55 +831,101 @@ fn check_cell(dim: usize, c: usize, spec: &CellSpec, n_nodes: usize) -> Result<(
     Ok(())
 }
 
-/// Rejects nodes closer than 1e-12 of the bounding-box diagonal to each other.
+/// Rejects nodes closer than 1e-12 of the bounding-box diagonal to each other;
+/// of several such pairs, the one with the lowest later node is reported.
 fn check_duplicate_nodes(nodes: &[Vec3]) -> Result<()> {
     if nodes.len() < 2 {
         return Ok(());
     }
-    let mut lo = Vec3::repeat(f64::INFINITY);
-    let mut hi = Vec3::repeat(f64::NEG_INFINITY);
-    for p in nodes {
-        lo = lo.inf(p);
-        hi = hi.sup(p);
-    }
+    let (lo, hi) = nodes
+        .par_iter()
+        .fold(
+            || (Vec3::repeat(f64::INFINITY), Vec3::repeat(f64::NEG_INFINITY)),
+            |(lo, hi), p| (lo.inf(p), hi.sup(p)),
+        )
+        .reduce(
+            || (Vec3::repeat(f64::INFINITY), Vec3::repeat(f64::NEG_INFINITY)),
+            |(l1, h1), (l2, h2)| (l1.inf(&l2), h1.sup(&h2)),
+        );
     let tol = 1e-12 * (hi - lo).norm().max(f64::MIN_POSITIVE);
-    // Grid cells of size 2 tol: a node within tol of p lies in p's cell or in
-    // the neighbour on the side of the nearer cell wall, per axis (2^d cells).
-    // Nodes of a cell are chained through `next` (no list per cell).
-    let size = 2.0 * tol;
-    let flat_z = hi.z == lo.z;
-    let mut head: FastMap<[i64; 3], usize> = FastMap::default();
-    head.reserve(nodes.len());
-    let mut next = vec![usize::MAX; nodes.len()];
-    for (i, p) in nodes.iter().enumerate() {
+    // Bins of 64 tol, nodes sorted by bin (in parallel): a node within tol of
+    // p lies in p's bin or, where p is within tol of a bin wall, across that
+    // wall, which is true of few nodes; bins are still far smaller than any
+    // mesh spacing, so a bin rarely holds two nodes.
+    let size = 64.0 * tol;
+    let bin_of = |p: &Vec3| {
         let q = (p - lo) / size;
-        let k = [q.x.floor() as i64, q.y.floor() as i64, q.z.floor() as i64];
-        let side = |a: usize| if q[a] - q[a].floor() < 0.5 { -1 } else { 1 };
-        let zs = [0, side(2)];
-        let zs = if flat_z { &zs[..1] } else { &zs[..] };
-        for dx in [0, side(0)] {
-            for dy in [0, side(1)] {
-                for &dz in zs {
-                    let mut j = *head
-                        .get(&[k[0] + dx, k[1] + dy, k[2] + dz])
-                        .unwrap_or(&usize::MAX);
-                    while j != usize::MAX {
-                        if (nodes[j] - p).norm() <= tol {
-                            return Err(Error::mesh(format!(
-                                "nodes {j} and {i} coincide at {:?} (duplicate nodes)",
-                                [p.x, p.y, p.z]
-                            )));
+        [q.x.floor() as i64, q.y.floor() as i64, q.z.floor() as i64]
+    };
+    let mut sorted: Vec<([i64; 3], usize)> = nodes
+        .par_iter()
+        .enumerate()
+        .map(|(i, p)| (bin_of(p), i))
+        .collect();
+    sorted.par_sort_unstable();
+    let in_bin = |b: [i64; 3]| {
+        let start = sorted.partition_point(|e| e.0 < b);
+        sorted[start..]
+            .iter()
+            .take_while(move |e| e.0 == b)
+            .map(|e| e.1)
+    };
+    // In sorted order, a node's own bin is the run around it; only the few
+    // nodes near a wall search for a neighbouring bin.
+    let clash = (0..sorted.len())
+        .into_par_iter()
+        .with_min_len(4096)
+        .filter_map(|s| {
+            let (b, i) = sorted[s];
+            let p = &nodes[i];
+            let (mut lo_run, mut hi_run) = (s, s + 1);
+            while lo_run > 0 && sorted[lo_run - 1].0 == b {
+                lo_run -= 1;
+            }
+            while hi_run < sorted.len() && sorted[hi_run].0 == b {
+                hi_run += 1;
+            }
+            // Per axis: the neighbouring bin on the side of a wall within tol.
+            let mut steps = [[0i64; 2]; 3];
+            for (a, step) in steps.iter_mut().enumerate() {
+                let lower = lo[a] + b[a] as f64 * size;
+                if p[a] - lower <= tol {
+                    step[1] = -1;
+                } else if lower + size - p[a] <= tol {
+                    step[1] = 1;
+                }
+            }
+            let near = |a: usize| &steps[a][..1 + (steps[a][1] != 0) as usize];
+            let mut first: Option<usize> = None;
+            let mut consider = |j: usize| {
+                if j < i && (nodes[j] - p).norm() <= tol {
+                    first = Some(first.map_or(j, |f| f.min(j)));
+                }
+            };
+            for dx in near(0) {
+                for dy in near(1) {
+                    for dz in near(2) {
+                        if (dx, dy, dz) == (&0, &0, &0) {
+                            sorted[lo_run..hi_run].iter().for_each(|e| consider(e.1));
+                        } else {
+                            in_bin([b[0] + dx, b[1] + dy, b[2] + dz]).for_each(&mut consider);
                         }
-                        j = next[j];
                     }
                 }
             }
+            first.map(|j| (i, j))
+        })
+        .min();
+    match clash {
+        Some((i, j)) => {
+            let p = nodes[i];
+            Err(Error::mesh(format!(
+                "nodes {j} and {i} coincide at {:?} (duplicate nodes)",
+                [p.x, p.y, p.z]
+            )))
         }
-        let h = head.entry(k).or_insert(usize::MAX);
-        next[i] = *h;
-        *h = i;
+        None => Ok(()),
     }
-    Ok(())
 }
 
 #[cfg(test)]
@@ -916,6 +957,49 @@ mod tests {
             s += n * m.face_area(f);
         }
         assert!(s.norm() < 1e-15);
+    }
+
+    /// The binned search finds exactly the pairs a brute-force search finds,
+    /// including pairs on both sides of a bin wall, in every axis.
+    #[test]
+    fn duplicate_search_matches_brute_force_across_bin_walls() {
+        let diag = 3f64.sqrt();
+        let tol = 1e-12 * diag;
+        let wall = 64.0 * tol * 1000.0; // a bin wall (bins of 64 tol from 0)
+        for axis in 0..3 {
+            for (offset, gap, swap) in [
+                (0.3, 0.5, false),
+                (0.3, 0.5, true),
+                (-0.2, 0.9, false),
+                (0.1, 0.9, true),
+                (0.1, 1.5, false),
+                (0.6, 0.99, true),
+            ] {
+                let mut nodes = vec![Vec3::zeros(), Vec3::new(1.0, 1.0, 1.0)];
+                let mut p = Vec3::new(0.25, 0.5, 0.75);
+                p[axis] = wall + offset * tol;
+                let mut q = p;
+                q[axis] -= gap * tol;
+                nodes.push(Vec3::new(0.9, 0.1, 0.4));
+                if swap {
+                    (p, q) = (q, p);
+                }
+                nodes.push(p);
+                nodes.push(q);
+                let brute = (0..nodes.len())
+                    .flat_map(|i| (0..i).map(move |j| (i, j)))
+                    .find(|&(i, j)| (nodes[i] - nodes[j]).norm() <= tol);
+                let found = check_duplicate_nodes(&nodes).err().map(|e| e.to_string());
+                match brute {
+                    Some((i, j)) => {
+                        let e = found.expect("pair within tol not found");
+                        assert!(e.contains(&format!("nodes {j} and {i} coincide")), "{e}");
+                    }
+                    None => assert!(found.is_none(), "{found:?}"),
+                }
+                assert_eq!(brute.is_some(), gap <= 1.0, "axis {axis} gap {gap}");
+            }
+        }
     }
 
     #[test]
