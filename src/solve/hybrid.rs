@@ -17,6 +17,7 @@
 //! equations, balance and continuity) restores the balance to round-off.
 
 use super::amg::{pcg_from, Amg, AmgParams, Col, Csr, Preconditioner};
+use super::cholesky::{self, Cholesky};
 use crate::discretization::{
     local_mass_into, with_scratch, LocalWarnings, Method, CONDITION_REFUSE, CONDITION_WARN,
 };
@@ -25,10 +26,7 @@ use crate::mesh::Mesh;
 use crate::parallel::split_rows;
 use crate::problem::{FaceCondition, Problem};
 use crate::tensor::Permeability;
-use faer::prelude::*;
-use faer::sparse::linalg::solvers::{Llt, SymbolicLlt};
-use faer::sparse::{SparseColMat, SymbolicSparseColMat};
-use faer::Side;
+use crate::tensor::Vec3;
 use rayon::prelude::*;
 
 const NONE: usize = usize::MAX;
@@ -360,14 +358,11 @@ pub enum FaceSolverKind {
 }
 
 /// An older Cholesky factorization used as the preconditioner of a newer matrix.
-struct LltPreconditioner<'a>(&'a Llt<usize, f64>);
+struct LltPreconditioner<'a>(&'a Cholesky);
 
 impl Preconditioner for LltPreconditioner<'_> {
     fn apply(&self, r: &[f64], z: &mut [f64]) {
-        let x = self.0.solve(&Mat::from_fn(r.len(), 1, |i, _| r[i]));
-        for (i, zi) in z.iter_mut().enumerate() {
-            *zi = x[(i, 0)];
-        }
+        z.copy_from_slice(&self.0.solve(r));
     }
 }
 
@@ -379,8 +374,7 @@ const LOCAL_BACKWARD_ERROR_TARGET: f64 = 1e-14;
 
 enum FaceSolver {
     Cholesky {
-        symbolic: SymbolicLlt<usize>,
-        llt: Llt<usize, f64>,
+        llt: Cholesky,
         /// The current matrix.
         matrix: Csr,
         /// Set after `update_reusing_preconditioner`: `llt` belongs to an older
@@ -397,40 +391,24 @@ enum FaceSolver {
     },
 }
 
-/// The face matrix for faer (symmetric with full storage: its CSR arrays are
-/// CSC), with faer's index type; a copy, made only on the Cholesky path.
-fn faer_matrix(a: &Csr) -> SparseColMat<usize, f64> {
-    let idx: Vec<usize> = a.idx.iter().map(|&j| j as usize).collect();
-    let sym = SymbolicSparseColMat::new_checked(a.n_rows, a.n_cols, a.ptr.clone(), None, idx);
-    SparseColMat::new(sym, a.val.clone())
-}
-
 impl FaceSolver {
     /// The face solver of `kind` for `matrix`; `symbolic` is the symbolic
-    /// Cholesky factorization of a previous matrix with the same pattern.
+    /// Cholesky factorization of a previous matrix with the same pattern, and
+    /// `coords` the unknowns' positions (for the nested-dissection ordering).
     fn build(
         kind: FaceSolverKind,
         matrix: Csr,
-        symbolic: Option<SymbolicLlt<usize>>,
+        symbolic: Option<cholesky::Symbolic>,
+        coords: Option<&[Vec3]>,
     ) -> Result<FaceSolver> {
         match kind {
             FaceSolverKind::Cholesky => {
-                let owned = faer_matrix(&matrix);
-                let view = owned.as_ref();
                 let symbolic = match symbolic {
                     Some(symbolic) => symbolic,
-                    None => SymbolicLlt::try_new(view.symbolic(), Side::Lower)
-                        .map_err(|e| Error::Solver(format!("symbolic Cholesky failed: {e:?}")))?,
+                    None => cholesky::analyse(&matrix, coords)?,
                 };
-                let llt = Llt::try_new_with_symbolic(symbolic.clone(), view, Side::Lower).map_err(
-                    |e| {
-                        Error::Solver(format!(
-                            "Cholesky of the hybridized system failed ({e:?}): not SPD"
-                        ))
-                    },
-                )?;
+                let llt = Cholesky::factorize(symbolic, &matrix)?;
                 Ok(FaceSolver::Cholesky {
-                    symbolic,
                     llt,
                     matrix,
                     stale: false,
@@ -450,11 +428,9 @@ impl FaceSolver {
 
     /// The current face matrix and the symbolic Cholesky factorization (its
     /// pattern's), releasing the factorization or hierarchy.
-    fn into_parts(self) -> (Csr, Option<SymbolicLlt<usize>>) {
+    fn into_parts(self) -> (Csr, Option<cholesky::Symbolic>) {
         match self {
-            FaceSolver::Cholesky {
-                matrix, symbolic, ..
-            } => (matrix, Some(symbolic)),
+            FaceSolver::Cholesky { matrix, llt, .. } => (matrix, Some(llt.symbolic().clone())),
             FaceSolver::AmgCg {
                 operator: Some(a), ..
             } => (a, None),
@@ -485,10 +461,7 @@ impl FaceSolver {
         match self {
             FaceSolver::Cholesky {
                 llt, stale: false, ..
-            } => {
-                let x = llt.solve(&Mat::from_fn(b.len(), 1, |i, _| b[i]));
-                Ok(((0..b.len()).map(|i| x[(i, 0)]).collect(), 0))
-            }
+            } => Ok((llt.solve(b), 0)),
             FaceSolver::Cholesky { llt, matrix, .. } => {
                 let tol = correction.unwrap_or(1e-12);
                 let (x, info) = pcg_from(matrix, b, x0, &LltPreconditioner(llt), tol, 500)?;
@@ -621,7 +594,20 @@ impl HybridSolver {
             idx,
             val,
         };
-        solver.face = Some(FaceSolver::build(kind, matrix, None)?);
+        // In 3D, nested dissection on the face centroids orders the Cholesky
+        // factorization: 2-2.5x less fill than AMD and 1.8-2.2x faster numeric
+        // factorizations (32^3 hexes: 17.7M against 43.4M entries in L). In 2D
+        // AMD stays: this bisection gave 27.4M against AMD's 21.6M at 512^2
+        // quads (docs/solvers.md).
+        let coords: Option<Vec<Vec3>> =
+            (matches!(kind, FaceSolverKind::Cholesky) && mesh.dim() == 3).then(|| {
+                solver
+                    .face_of
+                    .iter()
+                    .map(|&f| mesh.face_centroid(f))
+                    .collect()
+            });
+        solver.face = Some(FaceSolver::build(kind, matrix, None, coords.as_deref())?);
         Ok(solver)
     }
 
@@ -699,7 +685,7 @@ impl HybridSolver {
         let face = self.face.take().expect("checked above");
         let (mut matrix, symbolic) = face.into_parts();
         self.refill_rows(problem.mesh, &mut matrix, rows.as_deref());
-        self.face = Some(FaceSolver::build(kind, matrix, symbolic)?);
+        self.face = Some(FaceSolver::build(kind, matrix, symbolic, None)?);
         Ok(())
     }
 
@@ -1141,5 +1127,34 @@ impl HybridSolver {
             warnings: warnings_of(&h.stats),
             t_assemble_s: 0.0,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mesh::generate;
+    use crate::problem::Fluid;
+
+    /// The 3D face systems are ordered by nested dissection because it leaves
+    /// far less fill than AMD there (on the 7-point Laplacian the two are
+    /// within 10 % of each other; the face systems couple every face of two
+    /// cells, and AMD does poorly on them).
+    #[test]
+    fn nested_dissection_beats_amd_on_3d_face_systems() {
+        for (kind, method) in [("hex", Method::Mvem), ("tet", Method::Rt0)] {
+            let mesh = generate::named(kind, 3, 16).unwrap();
+            let k = Permeability::from_row_major(3, &[1.0, 0.5, 0.0, 0.5, 1.0, 0.5, 0.0, 0.5, 1.0])
+                .unwrap();
+            let mut pb = Problem::new(&mesh, vec![k; mesh.n_cells()], Fluid::default()).unwrap();
+            pb.set_pressure_everywhere(|x| x.x).unwrap();
+            let h = HybridSolver::new(&pb, method, FaceSolverKind::Cholesky).unwrap();
+            let Some(FaceSolver::Cholesky { llt, matrix, .. }) = &h.face else {
+                panic!("not a Cholesky solver");
+            };
+            let nd = llt.symbolic().len_val();
+            let amd = cholesky::analyse(matrix, None).unwrap().len_val();
+            assert!((nd as f64) < 0.8 * amd as f64, "{kind}: {nd} vs AMD {amd}");
+        }
     }
 }

@@ -7,7 +7,9 @@
 //! judged on the same scale.
 
 pub mod amg;
+pub mod cholesky;
 pub mod hybrid;
+pub mod ordering;
 
 use crate::assembly::{assemble, matvec, residual_norms};
 use crate::discretization::{LocalWarnings, Method};

@@ -1,0 +1,153 @@
+//! Sparse Cholesky factorization LL^T of the SPD face system: faer's
+//! supernodal factorization, ordered by our nested dissection
+//! (`ordering`) where the unknowns' positions are known and by faer's AMD
+//! otherwise. The symbolic part (ordering, elimination tree, supernodes) is
+//! shared between factorizations of matrices with the same pattern.
+
+use super::amg::Csr;
+use super::ordering::nested_dissection;
+use crate::error::{Error, Result};
+use crate::tensor::Vec3;
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::perm::PermRef;
+use faer::sparse::linalg::cholesky::{
+    factorize_symbolic_cholesky, LltRef, SymbolicCholesky, SymmetricOrdering,
+};
+use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
+use faer::{Conj, MatMut, Side};
+use std::sync::Arc;
+
+/// Symbolic factorization, shared by the factorizations of one pattern.
+pub type Symbolic = Arc<SymbolicCholesky<usize>>;
+
+/// The numeric factor of one matrix.
+pub struct Cholesky {
+    symbolic: Symbolic,
+    values: Vec<f64>,
+}
+
+/// The pattern of `a` with faer's index type (its CSR arrays are the CSC
+/// arrays of the symmetric matrix).
+fn faer_indices(a: &Csr) -> Vec<usize> {
+    a.idx.iter().map(|&j| j as usize).collect()
+}
+
+/// Symbolic factorization of the pattern of `a`; nested dissection on
+/// `coords` (one point per unknown) if given, else AMD.
+pub fn analyse(a: &Csr, coords: Option<&[Vec3]>) -> Result<Symbolic> {
+    let idx = faer_indices(a);
+    let pattern = SymbolicSparseColMatRef::new_checked(a.n_rows, a.n_cols, &a.ptr, None, &idx);
+    let fail = |e| Error::Solver(format!("symbolic Cholesky failed: {e:?}"));
+    let symbolic = match coords {
+        Some(coords) => {
+            let fwd = nested_dissection(&a.ptr, &a.idx, coords);
+            let mut inv = vec![0; fwd.len()];
+            for (k, &v) in fwd.iter().enumerate() {
+                inv[v] = k;
+            }
+            let perm = PermRef::new_checked(&fwd, &inv, fwd.len());
+            factorize_symbolic_cholesky(
+                pattern,
+                Side::Lower,
+                SymmetricOrdering::Custom(perm),
+                Default::default(),
+            )
+            .map_err(fail)?
+        }
+        None => factorize_symbolic_cholesky(
+            pattern,
+            Side::Lower,
+            SymmetricOrdering::Amd,
+            Default::default(),
+        )
+        .map_err(fail)?,
+    };
+    Ok(Arc::new(symbolic))
+}
+
+impl Cholesky {
+    /// Numeric factorization of `a` (pattern of `symbolic`).
+    pub fn factorize(symbolic: Symbolic, a: &Csr) -> Result<Cholesky> {
+        let idx = faer_indices(a);
+        let pattern = SymbolicSparseColMatRef::new_checked(a.n_rows, a.n_cols, &a.ptr, None, &idx);
+        let matrix = SparseColMatRef::new(pattern, &a.val);
+        let mut values = vec![0.0; symbolic.len_val()];
+        let par = faer::get_global_parallelism();
+        let mut mem = MemBuffer::try_new(
+            symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default()),
+        )
+        .map_err(|_| Error::Solver("out of memory for the Cholesky workspace".into()))?;
+        symbolic
+            .factorize_numeric_llt(
+                &mut values,
+                matrix,
+                Side::Lower,
+                Default::default(),
+                par,
+                MemStack::new(&mut mem),
+                Default::default(),
+            )
+            .map_err(|e| {
+                Error::Solver(format!(
+                    "Cholesky of the hybridized system failed ({e:?}): not SPD"
+                ))
+            })?;
+        Ok(Cholesky { symbolic, values })
+    }
+
+    pub fn symbolic(&self) -> &Symbolic {
+        &self.symbolic
+    }
+
+    /// x = A^-1 b.
+    pub fn solve(&self, b: &[f64]) -> Vec<f64> {
+        let mut x = b.to_vec();
+        let par = faer::get_global_parallelism();
+        let mut mem = MemBuffer::new(self.symbolic.solve_in_place_scratch::<f64>(1, par));
+        let n = x.len();
+        LltRef::new(&self.symbolic, &self.values).solve_in_place_with_conj(
+            Conj::No,
+            MatMut::from_column_major_slice_mut(&mut x, n, 1),
+            par,
+            MemStack::new(&mut mem),
+        );
+        x
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// On the 7-point Laplacian of a 20^3 grid, the factors ordered by nested
+    /// dissection and by AMD both solve the system to round-off.
+    #[test]
+    fn both_orderings_solve_to_round_off() {
+        let m = 20;
+        let a = Csr::laplacian(&[m, m, m]);
+        let coords: Vec<Vec3> = (0..a.n_rows)
+            .map(|k| Vec3::new((k % m) as f64, ((k / m) % m) as f64, (k / (m * m)) as f64))
+            .collect();
+        let b: Vec<f64> = (0..a.n_rows)
+            .map(|i| ((i * 7919) % 13) as f64 - 6.0)
+            .collect();
+        for coords in [Some(&coords[..]), None] {
+            let symbolic = analyse(&a, coords).unwrap();
+            let x = Cholesky::factorize(symbolic, &a).unwrap().solve(&b);
+            let mut r = vec![0.0; a.n_rows];
+            a.residual(&b, &x, &mut r);
+            let rel = r.iter().map(|v| v * v).sum::<f64>().sqrt()
+                / b.iter().map(|v| v * v).sum::<f64>().sqrt();
+            assert!(rel < 1e-14, "relative residual {rel:e}");
+        }
+    }
+
+    #[test]
+    fn indefinite_matrix_is_refused() {
+        let mut a = Csr::laplacian(&[5, 5]);
+        a.val[0] = -4.0;
+        let symbolic = analyse(&a, None).unwrap();
+        let e = Cholesky::factorize(symbolic, &a).err().unwrap().to_string();
+        assert!(e.contains("not SPD"), "{e}");
+    }
+}
