@@ -486,8 +486,9 @@ fn matrix_free_residual_equals_the_assembled_one() {
 fn auto_uses_amg_on_larger_3d_systems_and_falls_back_to_cholesky() {
     use seepage::cases::Case;
     use seepage::solve::LinearSolver;
-    // 20^3 hexes: 25,200 faces, above AUTO_AMG_MIN_3D.
-    let mesh = generate::named("hex", 3, 20).unwrap();
+    // 24^3 hexes: 43,200 faces, above AUTO_AMG_MIN_3D.
+    let mesh = generate::named("hex", 3, 24).unwrap();
+    assert!(mesh.n_faces() > seepage::solve::AUTO_AMG_MIN_3D);
     let iso = Case::Fvca6Test1.problem(&mesh).unwrap();
     let s = solve(&iso, Method::Mvem, &SolverParams::default()).unwrap();
     assert_eq!(s.info.solver, LinearSolver::HybridAmgCg);

@@ -36,12 +36,14 @@ pub enum LinearSolver {
 }
 
 /// Largest 3D face system that `LinearSolver::Auto` factorizes directly
-/// (fill grows like n^(4/3); see docs/solvers.md).
-pub const AUTO_DIRECT_MAX_3D: usize = 150_000;
+/// (fill grows like n^(4/3); 48^3 hexes, 339k faces: 6.5 s and 1.4 GB with
+/// the nested-dissection ordering; see docs/solvers.md).
+pub const AUTO_DIRECT_MAX_3D: usize = 400_000;
 
-/// 3D meshes with more faces than this go to AMG-CG first under `Auto`: it is
-/// 1.7-3x faster than Cholesky from ~10^4 face unknowns up (docs/solvers.md).
-pub const AUTO_AMG_MIN_3D: usize = 20_000;
+/// 3D meshes with more faces than this go to AMG-CG first under `Auto`: the
+/// two break even near 25,000 faces (20^3 hexes), and AMG-CG is 1.3-1.6x
+/// faster at 43-51k faces (docs/solvers.md).
+pub const AUTO_AMG_MIN_3D: usize = 30_000;
 
 /// CG iterations an `Auto` AMG-CG attempt may take before the Cholesky fallback.
 const AUTO_CG_MAX_ITER: usize = 300;
