@@ -594,19 +594,19 @@ impl HybridSolver {
             idx,
             val,
         };
-        // In 3D, nested dissection on the face centroids orders the Cholesky
-        // factorization: 2-2.5x less fill than AMD and 1.8-2.2x faster numeric
-        // factorizations (32^3 hexes: 17.7M against 43.4M entries in L). In 2D
-        // AMD stays: this bisection gave 27.4M against AMD's 21.6M at 512^2
-        // quads (docs/solvers.md).
-        let coords: Option<Vec<Vec3>> =
-            (matches!(kind, FaceSolverKind::Cholesky) && mesh.dim() == 3).then(|| {
-                solver
-                    .face_of
-                    .iter()
-                    .map(|&f| mesh.face_centroid(f))
-                    .collect()
-            });
+        // Nested dissection on the face centroids orders the Cholesky
+        // factorization. In 3D: 2-2.5x less fill than AMD and 1.8-2.2x faster
+        // numeric factorizations (32^3 hexes: 17.7M against 43.4M entries in
+        // L). In 2D it leaves more fill than AMD (27.4M against 21.6M at 512^2
+        // quads) but factorizes as fast and is ordered in half the time
+        // (docs/solvers.md).
+        let coords: Option<Vec<Vec3>> = matches!(kind, FaceSolverKind::Cholesky).then(|| {
+            solver
+                .face_of
+                .iter()
+                .map(|&f| mesh.face_centroid(f))
+                .collect()
+        });
         solver.face = Some(FaceSolver::build(kind, matrix, None, coords.as_deref())?);
         Ok(solver)
     }

@@ -14,9 +14,12 @@
 
 use super::amg::Col;
 use crate::tensor::Vec3;
+use std::sync::atomic::{AtomicU32, Ordering::Relaxed};
 
 /// Subsets of at most this many unknowns are not dissected further.
 const LEAF: usize = 64;
+/// Halves of at least this many unknowns are ordered in parallel.
+const PARALLEL_MIN: usize = 20_000;
 
 /// Elimination order (position -> unknown) of the symmetric pattern
 /// `ptr`/`idx` (full storage; the diagonal may be present), whose unknown `i`
@@ -25,12 +28,12 @@ pub fn nested_dissection(ptr: &[usize], idx: &[Col], coords: &[Vec3]) -> Vec<usi
     let n = coords.len();
     assert_eq!(ptr.len(), n + 1, "pattern and coordinates disagree");
     let mut order: Vec<usize> = (0..n).collect();
-    let mut dissection = Dissection {
+    let dissection = Dissection {
         ptr,
         idx,
         coords,
-        label: vec![0; n],
-        next_label: 1,
+        label: (0..n).map(|_| AtomicU32::new(0)).collect(),
+        next_label: AtomicU32::new(1),
     };
     dissection.order(&mut order);
     order
@@ -41,14 +44,16 @@ struct Dissection<'a> {
     idx: &'a [Col],
     coords: &'a [Vec3],
     /// The half an unknown was last put in (labels are never reused, so a
-    /// neighbour outside the current subset never matches).
-    label: Vec<u32>,
-    next_label: u32,
+    /// neighbour outside the current subset never matches). Halves ordered in
+    /// parallel touch disjoint unknowns; the atomics only make that safe, and
+    /// the order does not depend on which thread drew which label.
+    label: Vec<AtomicU32>,
+    next_label: AtomicU32,
 }
 
 impl Dissection<'_> {
     /// Orders `set` in place: first half, second half, separator.
-    fn order(&mut self, set: &mut [usize]) {
+    fn order(&self, set: &mut [usize]) {
         let m = set.len();
         if m <= LEAF {
             set.sort_unstable();
@@ -66,33 +71,30 @@ impl Dissection<'_> {
         }
         let (low, high) = (self.fresh_label(), self.fresh_label());
         for (k, &v) in set.iter().enumerate() {
-            self.label[v] = if k < n_low { low } else { high };
+            self.label[v].store(if k < n_low { low } else { high }, Relaxed);
         }
         let touches = |v: usize, other: u32| {
             self.idx[self.ptr[v]..self.ptr[v + 1]]
                 .iter()
-                .any(|&u| self.label[u as usize] == other)
+                .any(|&u| self.label[u as usize].load(Relaxed) == other)
         };
-        let low_boundary = set[..n_low].iter().filter(|&&v| touches(v, high)).count();
-        let high_boundary = set[n_low..].iter().filter(|&&v| touches(v, low)).count();
+        // Per unknown: does it touch the other half? (its one-sided boundary)
+        let boundary: Vec<bool> = set
+            .iter()
+            .enumerate()
+            .map(|(k, &v)| touches(v, if k < n_low { high } else { low }))
+            .collect();
+        let low_boundary = boundary[..n_low].iter().filter(|&&b| b).count();
+        let high_boundary = boundary[n_low..].iter().filter(|&&b| b).count();
         // Separator from the low side (its unknowns touching the high side)
         // or from the high side, whichever is smaller.
-        let in_separator: Vec<bool> = if low_boundary <= high_boundary {
-            set.iter()
-                .enumerate()
-                .map(|(k, &v)| k < n_low && touches(v, high))
-                .collect()
-        } else {
-            set.iter()
-                .enumerate()
-                .map(|(k, &v)| k >= n_low && touches(v, low))
-                .collect()
-        };
+        let from_low = low_boundary <= high_boundary;
+        let in_separator = |k: usize| boundary[k] && (k < n_low) == from_low;
         let mut arranged = Vec::with_capacity(m);
         let mut separator = Vec::with_capacity(low_boundary.min(high_boundary));
         let mut first_len = 0;
-        for (k, (&v, &s)) in set.iter().zip(&in_separator).enumerate() {
-            if s {
+        for (k, &v) in set.iter().enumerate() {
+            if in_separator(k) {
                 separator.push(v);
             } else {
                 arranged.push(v);
@@ -107,13 +109,16 @@ impl Dissection<'_> {
         set.copy_from_slice(&arranged);
         let (halves, _) = set.split_at_mut(rest);
         let (first, second) = halves.split_at_mut(first_len);
-        self.order(first);
-        self.order(second);
+        if first.len().min(second.len()) >= PARALLEL_MIN {
+            rayon::join(|| self.order(first), || self.order(second));
+        } else {
+            self.order(first);
+            self.order(second);
+        }
     }
 
-    fn fresh_label(&mut self) -> u32 {
-        self.next_label += 1;
-        self.next_label
+    fn fresh_label(&self) -> u32 {
+        self.next_label.fetch_add(1, Relaxed) + 1
     }
 
     fn longest_axis(&self, set: &[usize]) -> usize {
