@@ -206,4 +206,23 @@ mod tests {
             }
         }
     }
+
+    /// The halves are ordered in parallel; the order is the same on one thread.
+    #[test]
+    fn order_does_not_depend_on_the_thread_count() {
+        let (ptr, idx, coords) = grid(300, 300);
+        let one = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .unwrap();
+        let serial = one.install(|| nested_dissection(&ptr, &idx, &coords));
+        let four = rayon::ThreadPoolBuilder::new()
+            .num_threads(4)
+            .build()
+            .unwrap();
+        assert_eq!(
+            serial,
+            four.install(|| nested_dissection(&ptr, &idx, &coords))
+        );
+    }
 }
