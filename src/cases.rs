@@ -73,24 +73,33 @@ impl Case {
     }
     /// Permeability at a point (the cell centroid is used for each cell).
     pub fn permeability(self, x: &Vec3) -> Permeability {
-        let k = match self {
-            Case::Fvca5Test1 => Permeability::from_row_major(2, &[1.5, 0.5, 0.5, 1.5]),
-            Case::Fvca6Test1 => {
-                Permeability::from_row_major(3, &[1.0, 0.5, 0.0, 0.5, 1.0, 0.5, 0.0, 0.5, 1.0])
+        Permeability::new(self.dim(), self.k_matrix(x)).expect("catalogue tensors are SPD")
+    }
+    /// The permeability matrix itself (3x3 storage, zero third row and column
+    /// in 2D), for the exact velocity and source at quadrature points, where
+    /// checking it again at every point would cost more than the evaluation.
+    fn k_matrix(self, x: &Vec3) -> Matrix3<f64> {
+        let sym2 = |xx, xy, yy| Matrix3::new(xx, xy, 0.0, xy, yy, 0.0, 0.0, 0.0, 0.0);
+        let rotated = |r: Matrix3<f64>, d: [f64; 3]| {
+            r * Matrix3::from_diagonal(&Vec3::from(d)) * r.transpose()
+        };
+        match self {
+            Case::Fvca5Test1 => sym2(1.5, 0.5, 1.5),
+            Case::Fvca6Test1 => Matrix3::new(1.0, 0.5, 0.0, 0.5, 1.0, 0.5, 0.0, 0.5, 1.0),
+            Case::AnisoRot { ratio } => {
+                let (s, c) = (PI / 6.0).sin_cos();
+                let r = Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 0.0);
+                rotated(r, [1.0, 1.0 / ratio, 0.0])
             }
-            Case::AnisoRot { ratio } => Permeability::principal_2d(1.0, 1.0 / ratio, PI / 6.0),
-            Case::AnisoRot3d { ratio } => {
-                Permeability::principal_3d([1.0, 1.0 / ratio, 1.0 / ratio], rotation_3d())
-            }
+            Case::AnisoRot3d { ratio } => rotated(rotation_3d(), [1.0, 1.0 / ratio, 1.0 / ratio]),
             Case::Layered { jump } => {
                 if x.x < 0.5 {
-                    Permeability::from_row_major(2, &[1.0, 0.5, 0.5, 1.0])
+                    sym2(1.0, 0.5, 1.0)
                 } else {
-                    Permeability::from_row_major(2, &[jump, 0.5, 0.5, 10.0])
+                    sym2(jump, 0.5, 10.0)
                 }
             }
-        };
-        k.expect("catalogue tensors are SPD")
+        }
     }
     fn layered_kxx(jump: f64, x: &Vec3) -> f64 {
         if x.x < 0.5 {
@@ -212,11 +221,11 @@ impl Case {
     }
     /// Exact Darcy velocity u = -K grad p (mu = 1).
     pub fn velocity(self, x: &Vec3) -> Vec3 {
-        -self.permeability(x).apply(&self.gradient(x))
+        -(self.k_matrix(x) * self.gradient(x))
     }
     /// Source f = -div(K grad p) = -tr(K H).
     pub fn source(self, x: &Vec3) -> f64 {
-        -(self.permeability(x).matrix() * self.hessian(x)).trace()
+        -(self.k_matrix(x) * self.hessian(x)).trace()
     }
 
     /// The discrete problem on `mesh`: K from the cell centroids, exact Dirichlet
@@ -232,6 +241,8 @@ impl Case {
             )));
         }
         let perm: Vec<Permeability> = (0..mesh.n_cells())
+            .into_par_iter()
+            .with_min_len(4096)
             .map(|c| self.permeability(&mesh.cell_centroid(c)))
             .collect();
         let mut pb = Problem::new(mesh, perm, Fluid::default())?;
