@@ -37,31 +37,21 @@ fn faer_indices(a: &Csr) -> Vec<usize> {
 pub fn analyse(a: &Csr, coords: Option<&[Vec3]>) -> Result<Symbolic> {
     let idx = faer_indices(a);
     let pattern = SymbolicSparseColMatRef::new_checked(a.n_rows, a.n_cols, &a.ptr, None, &idx);
-    let fail = |e| Error::Solver(format!("symbolic Cholesky failed: {e:?}"));
-    let symbolic = match coords {
-        Some(coords) => {
-            let fwd = nested_dissection(&a.ptr, &a.idx, coords);
-            let mut inv = vec![0; fwd.len()];
-            for (k, &v) in fwd.iter().enumerate() {
-                inv[v] = k;
-            }
-            let perm = PermRef::new_checked(&fwd, &inv, fwd.len());
-            factorize_symbolic_cholesky(
-                pattern,
-                Side::Lower,
-                SymmetricOrdering::Custom(perm),
-                Default::default(),
-            )
-            .map_err(fail)?
+    // Elimination order (position -> unknown) and its inverse.
+    let order = coords.map(|coords| {
+        let fwd = nested_dissection(&a.ptr, &a.idx, coords);
+        let mut inv = vec![0; fwd.len()];
+        for (k, &v) in fwd.iter().enumerate() {
+            inv[v] = k;
         }
-        None => factorize_symbolic_cholesky(
-            pattern,
-            Side::Lower,
-            SymmetricOrdering::Amd,
-            Default::default(),
-        )
-        .map_err(fail)?,
+        (fwd, inv)
+    });
+    let ordering = match &order {
+        Some((fwd, inv)) => SymmetricOrdering::Custom(PermRef::new_checked(fwd, inv, fwd.len())),
+        None => SymmetricOrdering::Amd,
     };
+    let symbolic = factorize_symbolic_cholesky(pattern, Side::Lower, ordering, Default::default())
+        .map_err(|e| Error::Solver(format!("symbolic Cholesky failed: {e:?}")))?;
     Ok(Arc::new(symbolic))
 }
 
