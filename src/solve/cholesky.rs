@@ -14,8 +14,14 @@ use faer::sparse::linalg::cholesky::{
     factorize_symbolic_cholesky, LltRef, SymbolicCholesky, SymmetricOrdering,
 };
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
-use faer::{Conj, MatMut, Side};
+use faer::{Conj, MatMut, Par, Side};
 use std::sync::Arc;
+
+/// Factors with fewer entries are computed on one thread: faer's parallel
+/// supernodal factorization was slower on them (2 cores: 512^2 quads 0.50-0.64
+/// -> 0.35-0.36 s, 32^3 hexes 0.46-0.48 -> 0.36 s, 24^3 tets 0.67-0.92 ->
+/// 0.56-0.59 s, 27-44M entries) and only even at 48^3 hexes.
+const SEQUENTIAL_MAX_ENTRIES: usize = 64 << 20;
 
 /// Symbolic factorization, shared by the factorizations of one pattern.
 pub type Symbolic = Arc<SymbolicCholesky<usize>>;
@@ -62,7 +68,11 @@ impl Cholesky {
         let pattern = SymbolicSparseColMatRef::new_checked(a.n_rows, a.n_cols, &a.ptr, None, &idx);
         let matrix = SparseColMatRef::new(pattern, &a.val);
         let mut values = vec![0.0; symbolic.len_val()];
-        let par = faer::get_global_parallelism();
+        let par = if symbolic.len_val() < SEQUENTIAL_MAX_ENTRIES {
+            Par::Seq
+        } else {
+            faer::get_global_parallelism()
+        };
         let mut mem = MemBuffer::try_new(
             symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default()),
         )
