@@ -271,44 +271,58 @@ impl Mesh {
             order[*b] = k;
             *b += 1;
         }
-        split_rows(&mut order, &bucket)
-            .into_par_iter()
-            .with_min_len(1024)
-            .for_each(|b| b.sort_unstable_by(|&x, &y| key(x).cmp(key(y)).then(x.cmp(&y))));
-        // Equal keys are the sides of one face; the lower slot comes first.
+        // Equal keys are the sides of one face (found bucket by bucket, in
+        // parallel; the lower slot comes first); `mate` is aligned with
+        // `order`: the other side's slot.
         const NONE: usize = usize::MAX;
-        let mut partner = vec![NONE; n_slots];
-        let mut i = 0;
-        while i < n_slots {
-            let mut j = i + 1;
-            while j < n_slots && key(order[j]) == key(order[i]) {
-                j += 1;
-            }
-            let (first, lf) = (order[i], oriented(order[i]));
-            match j - i {
-                1 => {}
-                2 => {
-                    let second = order[i + 1];
-                    if slot_cell[first] == slot_cell[second] {
-                        return Err(Error::mesh(format!(
-                            "cell {} has the face with nodes {lf:?} twice",
-                            slot_cell[first]
-                        )));
+        let mut mate = vec![NONE; n_slots];
+        let bad = split_rows(&mut order, &bucket)
+            .into_par_iter()
+            .zip(split_rows(&mut mate, &bucket))
+            .with_min_len(1024)
+            .map(|(b, m)| {
+                b.sort_unstable_by(|&x, &y| key(x).cmp(key(y)).then(x.cmp(&y)));
+                let mut i = 0;
+                while i < b.len() {
+                    let mut j = i + 1;
+                    while j < b.len() && key(b[j]) == key(b[i]) {
+                        j += 1;
                     }
-                    partner[first] = second;
-                    partner[second] = first;
+                    let lf = oriented(b[i]);
+                    match j - i {
+                        1 => {}
+                        2 if slot_cell[b[i]] == slot_cell[b[i + 1]] => {
+                            return Err(Error::mesh(format!(
+                                "cell {} has the face with nodes {lf:?} twice",
+                                slot_cell[b[i]]
+                            )));
+                        }
+                        2 => {
+                            m[i] = b[i + 1];
+                            m[i + 1] = b[i];
+                        }
+                        _ => {
+                            return Err(Error::mesh(format!(
+                                "the face with nodes {lf:?} is shared by cells {}, {} and {}: non-manifold",
+                                slot_cell[b[i]],
+                                slot_cell[b[i + 1]],
+                                slot_cell[b[i + 2]]
+                            )));
+                        }
+                    }
+                    i = j;
                 }
-                _ => {
-                    return Err(Error::mesh(format!(
-                        "the face with nodes {lf:?} is shared by cells {}, {} and {}: non-manifold",
-                        slot_cell[order[i]],
-                        slot_cell[order[i + 1]],
-                        slot_cell[order[i + 2]]
-                    )));
-                }
-            }
-            i = j;
+                Ok(())
+            })
+            .find_first(|r| r.is_err());
+        if let Some(Err(e)) = bad {
+            return Err(e);
         }
+        let mut partner = vec![NONE; n_slots];
+        for (&k, &m) in order.iter().zip(&mate) {
+            partner[k] = m;
+        }
+        drop((order, mate));
         // Faces are numbered in order of first appearance (cell by cell); the
         // first side sees the face with sign +1. A face's number is the count
         // of first sides before it (a prefix sum), so the tables fill in parallel.
