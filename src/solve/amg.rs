@@ -6,7 +6,9 @@
 //! tentative prolongator = normalised constants per aggregate; smoothed
 //! prolongator P = (I - omega/rho D^-1 A) P_tent with omega = 4/3 and rho the
 //! spectral radius of D^-1 A (power iteration); Galerkin coarse operators
-//! A_c = P^T A P; coarsest level by dense Cholesky. One V-cycle with
+//! A_c = P^T A P; coarsest level by dense Cholesky. Optionally the first
+//! coarse level is given instead of aggregated (`Amg::with_first_prolongator`:
+//! the vertex level of the hybridized face systems in 3D). One V-cycle with
 //! symmetric Gauss-Seidel (forward before, backward after the coarse
 //! correction) is a symmetric preconditioner. The V-cycle's matrices are
 //! stored in single precision (vectors and sums in double; see `Level`), CG
@@ -586,7 +588,43 @@ fn spectral_radius_dinv_a(a: &Csr, val: &[f64], dinv: &[f64]) -> f64 {
 impl Amg {
     /// Builds the hierarchy for the SPD matrix `a`.
     pub fn new(fine: Csr, params: &AmgParams) -> Result<Amg> {
+        Self::with_first_prolongator(fine, None, params)
+    }
+
+    /// Builds the hierarchy with `first`, if given, as the prolongator from
+    /// the second level to the finest instead of a smoothed aggregation: an
+    /// auxiliary coarse space (Xu, Computing 56, 1996), here the vertex values
+    /// of conforming P1/Q1 functions under the face system
+    /// (`vertex_level::prolongator`). Its Galerkin operator is then coarsened
+    /// by smoothed aggregation as if it were the finest matrix. `first` must
+    /// have full column rank; where it does not (the coarse levels are then
+    /// singular and their set-up fails), the hierarchy is aggregated from the
+    /// finest level as by `new`.
+    pub fn with_first_prolongator(
+        fine: Csr,
+        first: Option<Csr>,
+        params: &AmgParams,
+    ) -> Result<Amg> {
+        match Self::build(fine, first, params) {
+            Ok(amg) => Ok(amg),
+            Err((_, Some(fine))) => Self::build(*fine, None, params).map_err(|(e, _)| e),
+            Err((e, None)) => Err(e),
+        }
+    }
+
+    /// `with_first_prolongator` without the fallback; on failure returns the
+    /// error and, if `first` was given, the fine matrix for another try.
+    fn build(
+        fine: Csr,
+        mut first: Option<Csr>,
+        params: &AmgParams,
+    ) -> std::result::Result<Amg, (Error, Option<Box<Csr>>)> {
+        let retry = first.is_some();
+        let fail = |e: Error, fine: Csr| Err((e, retry.then(|| Box::new(fine))));
         let mut levels = Vec::new();
+        // Whether a level was aggregated yet: the first aggregation gets the
+        // finest level's strength threshold.
+        let mut aggregated = false;
         // The double-precision matrix of the current level below the finest.
         let mut coarser: Option<Csr> = None;
         loop {
@@ -596,11 +634,28 @@ impl Amg {
             }
             let diag = a.diagonal();
             if let Some(i) = diag.iter().position(|&d| !(d > 0.0)) {
-                return Err(Error::Solver(format!(
+                let e = Error::Solver(format!(
                     "AMG: diagonal entry {i} of level {} is {} (matrix not SPD)",
                     levels.len(),
                     diag[i]
-                )));
+                ));
+                return fail(e, fine);
+            }
+            if let Some(p) = first.take() {
+                let r = p.transpose();
+                let ac = r.matmul(&a.matmul(&p));
+                let shift = a.magnitude_shift();
+                let single = fine.to_single(shift);
+                let smoother = Self::smoother(&single);
+                levels.push(Level {
+                    a: single,
+                    shift,
+                    smoother,
+                    p: p.into_single(0),
+                    r: r.into_single(0),
+                });
+                coarser = Some(ac);
+                continue;
             }
             // The finest level's threshold makes aggregates follow strong
             // (anisotropic) couplings; on the coarser, denser levels a small one
@@ -608,11 +663,12 @@ impl Amg {
             // swallowing whole neighbourhoods (theta = 0 coarsened 90k -> 858
             // unknowns at 64^3 hexes and needed 48 CG iterations, 0.01 gives
             // 90k -> 2.6k and 36) without raising the operator complexity much.
-            let theta = if levels.is_empty() {
-                params.strength
-            } else {
+            let theta = if aggregated {
                 params.coarse_strength
+            } else {
+                params.strength
             };
+            aggregated = true;
             let stalled = |nagg: usize| 5 * nagg >= 4 * a.n_rows;
             let (mut agg, mut nagg) = aggregate(a, &diag, theta);
             if stalled(nagg) && theta > 0.0 {
@@ -665,9 +721,10 @@ impl Amg {
                 dense[(i, j as usize)] = x;
             }
         }
-        let coarse = dense
-            .cholesky()
-            .ok_or_else(|| Error::Solver("AMG: coarsest matrix is not positive definite".into()))?;
+        let Some(coarse) = dense.cholesky() else {
+            let e = Error::Solver("AMG: coarsest matrix is not positive definite".into());
+            return fail(e, fine);
+        };
         Ok(Amg {
             fine,
             levels,
@@ -787,6 +844,29 @@ impl Amg {
         });
     }
 
+    /// The forward sweep of `gauss_seidel` from x = 0: every column outside
+    /// the row's block and at or after the diagonal inside it is still zero,
+    /// so only the block's strictly lower part is read (half the row).
+    fn forward_sweep_from_zero<T: Value>(
+        a: &Csr<T>,
+        sm: &Smoother,
+        b: &[f64],
+        b_scale: f64,
+        x: &mut [f64],
+    ) {
+        let block = Self::smoother_block(a.n_rows);
+        x.par_chunks_mut(block).enumerate().for_each(|(bi, xb)| {
+            let start = bi * block;
+            for i in start..start + xb.len() {
+                let (c, v) = a.row(i);
+                let lo = sm.split[i][0] as usize;
+                let below = lo + c[lo..].partition_point(|&j| (j as usize) < i);
+                let inside = gather_dot(&c[lo..below], &v[lo..below], xb, start);
+                xb[i - start] = (b[i] * b_scale - inside) * sm.scale[i];
+            }
+        });
+    }
+
     fn vcycle(&self, level: usize, b: &[f64], x: &mut [f64]) {
         if level == self.levels.len() {
             let sol = self.coarse.solve(&DVector::from_column_slice(b));
@@ -796,8 +876,12 @@ impl Amg {
         let l = &self.levels[level];
         // This level's matrix is 2^-shift A: smooth on 2^-shift A x = 2^-shift b.
         let down = 2f64.powi(-l.shift);
-        x.iter_mut().for_each(|v| *v = 0.0);
-        for _ in 0..self.sweeps {
+        if self.sweeps == 0 {
+            x.iter_mut().for_each(|v| *v = 0.0);
+        } else {
+            Self::forward_sweep_from_zero(&l.a, &l.smoother, b, down, x);
+        }
+        for _ in 1..self.sweeps {
             Self::gauss_seidel(&l.a, &l.smoother, b, down, x, true);
         }
         let mut r = vec![0.0; l.a.n_rows];
@@ -1011,6 +1095,52 @@ mod tests {
             / dot(&b, &b).sqrt();
         assert!(res <= 1e-10, "{res}");
         assert!(info.iterations <= 25, "{} iterations", info.iterations);
+    }
+
+    /// A given first prolongator replaces the first aggregation; one with a
+    /// zero column (a singular coarse level) falls back to aggregation.
+    #[test]
+    fn first_prolongator_is_used_or_falls_back_when_singular() {
+        let a = laplacian(64);
+        // Piecewise-constant interpolation from 2x2 blocks of grid points.
+        let block_prolongator = |skip_first_block: bool| {
+            let (m, mc) = (64, 32);
+            let mut ptr = vec![0];
+            let mut idx = Vec::new();
+            let mut val = Vec::new();
+            for k in 0..m * m {
+                let c = (k / m / 2) * mc + (k % m) / 2;
+                // Rows of block 0 interpolate from block 1: column 0 is empty.
+                idx.push(if skip_first_block && c == 0 {
+                    1
+                } else {
+                    c as Col
+                });
+                val.push(1.0);
+                ptr.push(idx.len());
+            }
+            Csr {
+                n_rows: m * m,
+                n_cols: mc * mc,
+                ptr,
+                idx,
+                val,
+            }
+        };
+        let b: Vec<f64> = (0..a.n_rows).map(|i| ((i % 13) as f64) - 6.0).collect();
+        let params = AmgParams::default();
+        let given = Amg::with_first_prolongator(a.clone(), Some(block_prolongator(false)), &params)
+            .unwrap();
+        assert_eq!(given.levels[0].p.n_cols, 1024);
+        assert!(given.levels[0].p.val.iter().all(|&v| v == 1.0));
+        let (_, info) = pcg(&a, &b, &given, 1e-10, 200).unwrap();
+        assert!(info.relative_residual <= 1e-10);
+        let singular =
+            Amg::with_first_prolongator(a.clone(), Some(block_prolongator(true)), &params).unwrap();
+        let plain = Amg::new(a.clone(), &params).unwrap();
+        assert_eq!(singular.level_sizes(), plain.level_sizes());
+        let (_, info) = pcg(&a, &b, &singular, 1e-10, 200).unwrap();
+        assert!(info.relative_residual <= 1e-10);
     }
 
     #[test]

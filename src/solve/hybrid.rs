@@ -18,6 +18,7 @@
 
 use super::amg::{pcg_from, Amg, AmgParams, Col, Csr, Preconditioner};
 use super::cholesky::{self, Cholesky};
+use super::vertex_level;
 use crate::discretization::{
     local_mass_into, with_scratch, LocalWarnings, Method, CONDITION_REFUSE, CONDITION_WARN,
 };
@@ -393,13 +394,15 @@ enum FaceSolver {
 
 impl FaceSolver {
     /// The face solver of `kind` for `matrix`; `symbolic` is the symbolic
-    /// Cholesky factorization of a previous matrix with the same pattern, and
-    /// `coords` the unknowns' positions (for the nested-dissection ordering).
+    /// Cholesky factorization of a previous matrix with the same pattern,
+    /// `coords` the unknowns' positions (for the nested-dissection ordering)
+    /// and `vertices` the vertex-level prolongator of the AMG hierarchy.
     fn build(
         kind: FaceSolverKind,
         matrix: Csr,
         symbolic: Option<cholesky::Symbolic>,
         coords: Option<&[Vec3]>,
+        vertices: Option<Csr>,
     ) -> Result<FaceSolver> {
         match kind {
             FaceSolverKind::Cholesky => {
@@ -415,7 +418,8 @@ impl FaceSolver {
                 })
             }
             FaceSolverKind::AmgCg { rtol, max_iter } => {
-                let amg = Box::new(Amg::new(matrix, &AmgParams::default())?);
+                let params = AmgParams::default();
+                let amg = Box::new(Amg::with_first_prolongator(matrix, vertices, &params)?);
                 Ok(FaceSolver::AmgCg {
                     operator: None,
                     amg,
@@ -607,8 +611,28 @@ impl HybridSolver {
                 .map(|&f| mesh.face_centroid(f))
                 .collect()
         });
-        solver.face = Some(FaceSolver::build(kind, matrix, None, coords.as_deref())?);
+        let vertices = solver.vertex_level(mesh, kind);
+        solver.face = Some(FaceSolver::build(
+            kind,
+            matrix,
+            None,
+            coords.as_deref(),
+            vertices,
+        )?);
         Ok(solver)
+    }
+
+    /// The vertex-level prolongator of the AMG hierarchy (`vertex_level`):
+    /// on 3D meshes only; in 2D aggregating the face system itself was as
+    /// fast or faster (512^2 quads 28 against 30 CG iterations).
+    fn vertex_level(&self, mesh: &Mesh, kind: FaceSolverKind) -> Option<Csr> {
+        if !matches!(kind, FaceSolverKind::AmgCg { .. }) || mesh.dim() != 3 {
+            return None;
+        }
+        let (p, _) = vertex_level::prolongator(mesh, &self.face_of);
+        // A level less than half as large is no coarsening worth its set-up
+        // (a thin layer of cells has more vertices than free faces).
+        (2 * p.n_cols <= p.n_rows).then_some(p)
     }
 
     /// The face solver; missing only after an update whose factorization or
@@ -685,7 +709,8 @@ impl HybridSolver {
         let face = self.face.take().expect("checked above");
         let (mut matrix, symbolic) = face.into_parts();
         self.refill_rows(problem.mesh, &mut matrix, rows.as_deref());
-        self.face = Some(FaceSolver::build(kind, matrix, symbolic, None)?);
+        let vertices = self.vertex_level(problem.mesh, kind);
+        self.face = Some(FaceSolver::build(kind, matrix, symbolic, None, vertices)?);
         Ok(())
     }
 
@@ -1135,6 +1160,45 @@ mod tests {
     use super::*;
     use crate::mesh::generate;
     use crate::problem::Fluid;
+
+    /// The vertex level is what the AMG hierarchy of a 3D face system starts
+    /// from, and it needs fewer CG iterations than aggregating the face
+    /// system directly (FVCA6 test 1, 16^3 hexes, rtol 1e-10: 12 against 15; the same face
+    /// pressures to the CG tolerance).
+    #[test]
+    fn vertex_level_saves_cg_iterations_on_hexahedra() {
+        let mesh = generate::named("hex", 3, 16).unwrap();
+        let pb = crate::cases::Case::Fvca6Test1.problem(&mesh).unwrap();
+        let kind = FaceSolverKind::AmgCg {
+            rtol: 1e-10,
+            max_iter: 200,
+        };
+        let h = HybridSolver::new(&pb, Method::Mvem, kind).unwrap();
+        let Some(FaceSolver::AmgCg { amg, .. }) = &h.face else {
+            panic!("not an AMG solver");
+        };
+        let vertices = h.vertex_level(&mesh, kind).expect("a 3D AMG solver");
+        assert_eq!(amg.level_sizes()[1].0, vertices.n_cols);
+        let matrix = h.face().unwrap().matrix().clone();
+        let b: Vec<f64> = (0..matrix.n_rows)
+            .map(|i| ((i * 7919) % 23) as f64 - 11.0)
+            .collect();
+        let with = FaceSolver::build(kind, matrix.clone(), None, None, Some(vertices)).unwrap();
+        let without = FaceSolver::build(kind, matrix, None, None, None).unwrap();
+        let (x1, it_with) = with.solve(&b, None, None).unwrap();
+        let (x2, it_without) = without.solve(&b, None, None).unwrap();
+        println!("CG iterations: {it_with} with the vertex level, {it_without} without");
+        assert!(it_with < it_without, "{it_with} vs {it_without} iterations");
+        let xmax = x2.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let dx = x1
+            .iter()
+            .zip(&x2)
+            .fold(0.0f64, |m, (p, q)| m.max((p - q).abs()));
+        assert!(
+            dx <= 1e-7 * xmax,
+            "face pressures differ by {dx:e} (max {xmax:e})"
+        );
+    }
 
     /// The 3D face systems are ordered by nested dissection because it leaves
     /// far less fill than AMD there (on the 7-point Laplacian the two are

@@ -10,6 +10,7 @@ pub mod amg;
 pub mod cholesky;
 pub mod hybrid;
 pub mod ordering;
+pub mod vertex_level;
 
 use crate::assembly::{assemble, matvec, residual_norms};
 use crate::discretization::{LocalWarnings, Method};
