@@ -1,7 +1,7 @@
 //! The vertex level of the 3D face systems ([S2a] in docs/theory.md): an
-//! auxiliary coarse space for the
-//! AMG preconditioner (Xu, "The auxiliary space method and optimal multigrid
-//! preconditioning techniques for unstructured grids", Computing 56, 1996).
+//! auxiliary coarse space for the AMG preconditioner (Xu, "The auxiliary
+//! space method and optimal multigrid preconditioning techniques for
+//! unstructured grids", Computing 56, 1996).
 //!
 //! The hybridized RT0 system for the face pressures is the Crouzeix-Raviart
 //! (nonconforming P1) system in disguise (Arnold & Brezzi, M2AN 19, 1985), and
