@@ -507,3 +507,60 @@ fn auto_uses_amg_on_larger_3d_systems_and_falls_back_to_cholesky() {
     assert!(why.contains("did not reach"), "{why}");
     assert!(s.info.relative_residual <= 1e-9);
 }
+
+/// A single layer of hexahedra between two pressure boundaries has more
+/// vertices than free faces (882 against 840 at 20 x 20 x 1): the AMG
+/// hierarchy then aggregates the face system itself, without a vertex level.
+/// Six layers (3087 vertices, 7040 free faces) get the vertex level. Either
+/// way AMG-CG gives the Cholesky solution, conservative to round-off.
+#[test]
+fn amg_cg_on_thin_layers_with_and_without_vertex_level() {
+    use seepage::mesh::generate::{structured, Distortion, Filling};
+    use seepage::solve::hybrid::{FaceSolverKind, HybridSolver};
+    for (layers, vertex_level) in [(1, false), (6, true)] {
+        let mesh = structured(
+            &[20, 20, layers],
+            &[0.0, 0.0, 0.0],
+            &[1.0, 1.0, 0.1],
+            Filling::Boxes,
+            Distortion::None,
+        )
+        .unwrap();
+        let k = Permeability::from_row_major(3, &[1.0, 0.2, 0.0, 0.2, 1.0, 0.1, 0.0, 0.1, 0.5])
+            .unwrap();
+        let mut pb = Problem::new(&mesh, vec![k; mesh.n_cells()], Fluid::default()).unwrap();
+        pb.set_pressure("zmin", |x| 1.0 + x.x).unwrap();
+        pb.set_pressure("zmax", |x| x.y).unwrap();
+        let kind = FaceSolverKind::AmgCg {
+            rtol: 1e-12,
+            max_iter: 500,
+        };
+        let h = HybridSolver::new(&pb, Method::Mvem, kind).unwrap();
+        let levels = h.amg_level_sizes().unwrap().expect("an AMG solver");
+        let vertices = 21 * 21 * (layers + 1);
+        assert_eq!(
+            levels[1].0 == vertices,
+            vertex_level,
+            "{layers} layer(s): {levels:?}"
+        );
+        let amg = h.solve_problem(&pb, 3).unwrap();
+        let chol = HybridSolver::new(&pb, Method::Mvem, FaceSolverKind::Cholesky)
+            .unwrap()
+            .solve_problem(&pb, 3)
+            .unwrap();
+        assert!(amg.cg_iterations > 0);
+        let dp = amg
+            .pressure
+            .iter()
+            .zip(&chol.pressure)
+            .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+        assert!(dp < 1e-10, "{layers} layer(s): pressures differ by {dp:e}");
+        let imbalance = seepage::solve::mass_balance(&pb, &amg.flux)
+            .into_iter()
+            .fold(0.0f64, f64::max);
+        assert!(
+            imbalance < 1e-13,
+            "{layers} layer(s): imbalance {imbalance:e}"
+        );
+    }
+}

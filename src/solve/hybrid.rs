@@ -805,6 +805,15 @@ impl HybridSolver {
         Ok(rows)
     }
 
+    /// (rows, nonzeros) of each level of the AMG hierarchy, finest first
+    /// (`None` for the Cholesky solver).
+    pub fn amg_level_sizes(&self) -> Result<Option<Vec<(usize, usize)>>> {
+        Ok(match self.face()? {
+            FaceSolver::AmgCg { amg, .. } => Some(amg.level_sizes()),
+            FaceSolver::Cholesky { .. } => None,
+        })
+    }
+
     /// Unknowns and stored nonzeros of the face system.
     pub fn size(&self) -> Result<(usize, usize)> {
         let a = self.face()?.matrix();
