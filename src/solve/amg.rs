@@ -641,61 +641,52 @@ impl Amg {
                 ));
                 return fail(e, fine);
             }
-            if let Some(p) = first.take() {
+            let (p, r, ac) = if let Some(p) = first.take() {
                 let r = p.transpose();
                 let ac = r.matmul(&a.matmul(&p));
-                let shift = a.magnitude_shift();
-                let single = fine.to_single(shift);
-                let smoother = Self::smoother(&single);
-                levels.push(Level {
-                    a: single,
-                    shift,
-                    smoother,
-                    p: p.into_single(0),
-                    r: r.into_single(0),
-                });
-                coarser = Some(ac);
-                continue;
-            }
-            // The finest level's threshold makes aggregates follow strong
-            // (anisotropic) couplings; on the coarser, denser levels a small one
-            // drops only the weakest couplings, which keeps aggregates from
-            // swallowing whole neighbourhoods (theta = 0 coarsened 90k -> 858
-            // unknowns at 64^3 hexes and needed 48 CG iterations, 0.01 gives
-            // 90k -> 2.6k and 36) without raising the operator complexity much.
-            let theta = if aggregated {
-                params.coarse_strength
+                (p, r, ac)
             } else {
-                params.strength
+                // The finest level's threshold makes aggregates follow strong
+                // (anisotropic) couplings; on the coarser, denser levels a small
+                // one drops only the weakest couplings, which keeps aggregates
+                // from swallowing whole neighbourhoods (theta = 0 coarsened 90k
+                // -> 858 unknowns at 64^3 hexes and needed 48 CG iterations,
+                // 0.01 gives 90k -> 2.6k and 36) without raising the operator
+                // complexity much.
+                let theta = if aggregated {
+                    params.coarse_strength
+                } else {
+                    params.strength
+                };
+                aggregated = true;
+                let stalled = |nagg: usize| 5 * nagg >= 4 * a.n_rows;
+                let (mut agg, mut nagg) = aggregate(a, &diag, theta);
+                if stalled(nagg) && theta > 0.0 {
+                    // Too few strong couplings: aggregate on the whole graph.
+                    (agg, nagg) = aggregate(a, &diag, 0.0);
+                }
+                if stalled(nagg) {
+                    break; // no useful coarsening: the direct solve takes over
+                }
+                let mut size = vec![0usize; nagg];
+                for &g in &agg {
+                    size[g] += 1;
+                }
+                // Tentative prolongator: normalised constants per aggregate.
+                let tent: Vec<f64> = agg.iter().map(|&g| 1.0 / (size[g] as f64).sqrt()).collect();
+                // Smooth with the filtered matrix A_F: weak couplings dropped and
+                // lumped onto the diagonal (Vanek et al. 1996), so that the
+                // prolongator does not smear across weak (anisotropic) directions.
+                let af = filtered_values(a, &diag, theta);
+                let dinv: Vec<f64> = a.diagonal_of(&af).iter().map(|d| 1.0 / d).collect();
+                let rho = spectral_radius_dinv_a(a, &af, &dinv);
+                let p = smoothed_prolongator(a, &af, &dinv, &agg, &tent, nagg, params.omega / rho);
+                drop(af);
+                let r = p.transpose();
+                let ap = a.matmul(&p);
+                let ac = sparsified(r.matmul(&ap), params.coarse_drop);
+                (p, r, ac)
             };
-            aggregated = true;
-            let stalled = |nagg: usize| 5 * nagg >= 4 * a.n_rows;
-            let (mut agg, mut nagg) = aggregate(a, &diag, theta);
-            if stalled(nagg) && theta > 0.0 {
-                // Too few strong couplings: aggregate on the whole graph.
-                (agg, nagg) = aggregate(a, &diag, 0.0);
-            }
-            if stalled(nagg) {
-                break; // no useful coarsening: the direct solve takes over
-            }
-            let mut size = vec![0usize; nagg];
-            for &g in &agg {
-                size[g] += 1;
-            }
-            // Tentative prolongator: normalised constants per aggregate.
-            let tent: Vec<f64> = agg.iter().map(|&g| 1.0 / (size[g] as f64).sqrt()).collect();
-            // Smooth with the filtered matrix A_F: weak couplings dropped and
-            // lumped onto the diagonal (Vanek et al. 1996), so that the
-            // prolongator does not smear across weak (anisotropic) directions.
-            let af = filtered_values(a, &diag, theta);
-            let dinv: Vec<f64> = a.diagonal_of(&af).iter().map(|d| 1.0 / d).collect();
-            let rho = spectral_radius_dinv_a(a, &af, &dinv);
-            let p = smoothed_prolongator(a, &af, &dinv, &agg, &tent, nagg, params.omega / rho);
-            drop(af);
-            let r = p.transpose();
-            let ap = a.matmul(&p);
-            let ac = sparsified(r.matmul(&ap), params.coarse_drop);
-            drop(ap);
             let shift = a.magnitude_shift();
             // Below the finest level the double-precision matrix is not kept.
             let single = match coarser.take() {
