@@ -1172,8 +1172,8 @@ mod tests {
 
     /// The vertex level is what the AMG hierarchy of a 3D face system starts
     /// from, and it needs fewer CG iterations than aggregating the face
-    /// system directly (FVCA6 test 1, 16^3 hexes, rtol 1e-10: 12 against 15; the same face
-    /// pressures to the CG tolerance).
+    /// system directly (FVCA6 test 1, 16^3 hexes, rtol 1e-10: 12 against 15),
+    /// for the same face pressures to the CG tolerance.
     #[test]
     fn vertex_level_saves_cg_iterations_on_hexahedra() {
         let mesh = generate::named("hex", 3, 16).unwrap();
