@@ -1088,6 +1088,28 @@ mod tests {
         assert!(info.iterations <= 25, "{} iterations", info.iterations);
     }
 
+    /// The forward sweep from zero (which skips the columns still zero) is the
+    /// general forward sweep started from x = 0, to round-off, on a matrix
+    /// with several smoother blocks.
+    #[test]
+    fn sweep_from_zero_equals_the_general_sweep() {
+        let a = laplacian(300);
+        let single = a.to_single(a.magnitude_shift());
+        let sm = Amg::smoother(&single);
+        assert!(Amg::smoother_block(a.n_rows) < a.n_rows, "one block only");
+        let b: Vec<f64> = (0..a.n_rows)
+            .map(|i| ((i * 31) % 17) as f64 - 8.0)
+            .collect();
+        let mut general = vec![0.0; a.n_rows];
+        Amg::gauss_seidel(&single, &sm, &b, 0.25, &mut general, true);
+        let mut from_zero = vec![1.0; a.n_rows]; // overwritten, not read
+        Amg::forward_sweep_from_zero(&single, &sm, &b, 0.25, &mut from_zero);
+        let scale = general.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        for (i, (x, y)) in general.iter().zip(&from_zero).enumerate() {
+            assert!((x - y).abs() <= 1e-14 * scale, "row {i}: {x} vs {y}");
+        }
+    }
+
     /// A given first prolongator replaces the first aggregation; one with a
     /// zero column (a singular coarse level) falls back to aggregation.
     #[test]
