@@ -11,8 +11,10 @@ use crate::tensor::Vec3;
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::perm::PermRef;
 use faer::sparse::linalg::cholesky::{
-    factorize_symbolic_cholesky, LltRef, SymbolicCholesky, SymmetricOrdering,
+    factorize_symbolic_cholesky, CholeskySymbolicParams, LltRef, SymbolicCholesky,
+    SymmetricOrdering,
 };
+use faer::sparse::linalg::SupernodalThreshold;
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
 use faer::{Conj, MatMut, Par, Side};
 use std::sync::Arc;
@@ -22,6 +24,14 @@ use std::sync::Arc;
 /// -> 0.35-0.36 s, 32^3 hexes 0.46-0.48 -> 0.36 s, 24^3 tets 0.67-0.92 ->
 /// 0.56-0.59 s, 27-44M entries) and only even at 48^3 hexes.
 const SEQUENTIAL_MAX_ENTRIES: usize = 64 << 20;
+
+/// From this many unknowns on, the supernodal factorization is used whatever
+/// faer's flop-ratio heuristic says: on 2D face systems ordered by nested
+/// dissection the heuristic picks the simplicial one, which was 2x slower
+/// (FVCA5 on 131k triangles: numeric 0.19-0.20 s against 0.10 s, symbolic
+/// 0.072 against 0.034 s; 32k triangles 0.028 against 0.022 s). Below ~12k
+/// unknowns the simplicial one was as fast or faster (docs/solvers.md).
+const SUPERNODAL_MIN_UNKNOWNS: usize = 16_384;
 
 /// Symbolic factorization, shared by the factorizations of one pattern.
 pub type Symbolic = Arc<SymbolicCholesky<usize>>;
@@ -56,7 +66,15 @@ pub fn analyse(a: &Csr, coords: Option<&[Vec3]>) -> Result<Symbolic> {
         Some((fwd, inv)) => SymmetricOrdering::Custom(PermRef::new_checked(fwd, inv, fwd.len())),
         None => SymmetricOrdering::Amd,
     };
-    let symbolic = factorize_symbolic_cholesky(pattern, Side::Lower, ordering, Default::default())
+    let params = CholeskySymbolicParams {
+        supernodal_flop_ratio_threshold: if a.n_rows >= SUPERNODAL_MIN_UNKNOWNS {
+            SupernodalThreshold::FORCE_SUPERNODAL
+        } else {
+            SupernodalThreshold::AUTO
+        },
+        ..Default::default()
+    };
+    let symbolic = factorize_symbolic_cholesky(pattern, Side::Lower, ordering, params)
         .map_err(|e| Error::Solver(format!("symbolic Cholesky failed: {e:?}")))?;
     Ok(Arc::new(symbolic))
 }
@@ -140,6 +158,33 @@ mod tests {
                 / b.iter().map(|v| v * v).sum::<f64>().sqrt();
             assert!(rel < 1e-14, "relative residual {rel:e}");
         }
+    }
+
+    /// From `SUPERNODAL_MIN_UNKNOWNS` on the supernodal factorization is
+    /// used even where faer's heuristic would pick the simplicial one (a 2D
+    /// grid ordered by nested dissection), and it solves to round-off.
+    #[test]
+    fn large_2d_systems_are_factorized_supernodally() {
+        let m = 130;
+        let a = Csr::laplacian(&[m, m]);
+        assert!(a.n_rows >= SUPERNODAL_MIN_UNKNOWNS);
+        let coords: Vec<Vec3> = (0..a.n_rows)
+            .map(|k| Vec3::new((k % m) as f64, (k / m) as f64, 0.0))
+            .collect();
+        let symbolic = analyse(&a, Some(&coords)).unwrap();
+        assert!(matches!(
+            symbolic.raw(),
+            faer::sparse::linalg::cholesky::SymbolicCholeskyRaw::Supernodal(_)
+        ));
+        let b: Vec<f64> = (0..a.n_rows)
+            .map(|i| ((i * 31) % 17) as f64 - 8.0)
+            .collect();
+        let x = Cholesky::factorize(symbolic, &a).unwrap().solve(&b);
+        let mut r = vec![0.0; a.n_rows];
+        a.residual(&b, &x, &mut r);
+        let rel = r.iter().map(|v| v * v).sum::<f64>().sqrt()
+            / b.iter().map(|v| v * v).sum::<f64>().sqrt();
+        assert!(rel < 1e-14, "relative residual {rel:e}");
     }
 
     #[test]
