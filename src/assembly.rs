@@ -127,13 +127,33 @@ pub fn matvec(a: &SparseColMat<usize, f64>, x: &[f64]) -> Vec<f64> {
 /// ||b - A x|| and ||b|| of the saddle-point system [E2] for x = [q, p],
 /// computed cell by cell without assembling A (same definition as
 /// `assemble`: known-flux columns moved to b, their rows q_f = g_f).
-/// Cells are processed in parallel chunks and scattered in a fixed order.
 pub fn residual_norms(
     problem: &Problem,
     method: Method,
     flux: &[f64],
     pressure: &[f64],
 ) -> Result<(f64, f64)> {
+    let r = residual_parts(problem, method, flux, pressure)?;
+    Ok((r.flux_rows.hypot(r.balance_rows), r.rhs))
+}
+
+/// The residual of [E2] split by rows: the face rows (Darcy's law, in
+/// pressure units) and the cell rows (balance, in flux units), and ||b||.
+#[derive(Debug, Clone, Copy)]
+pub struct ResidualParts {
+    pub flux_rows: f64,
+    pub balance_rows: f64,
+    pub rhs: f64,
+}
+
+/// `residual_norms` by rows. Cells are processed in parallel chunks and
+/// scattered in a fixed order.
+pub fn residual_parts(
+    problem: &Problem,
+    method: Method,
+    flux: &[f64],
+    pressure: &[f64],
+) -> Result<ResidualParts> {
     use rayon::prelude::*;
     let mesh = problem.mesh;
     let (nf, nc) = (mesh.n_faces(), mesh.n_cells());
@@ -198,12 +218,11 @@ pub fn residual_norms(
             _ => {}
         }
     }
-    let r = ax
-        .iter()
-        .zip(&b)
-        .map(|(a, b)| (b - a).powi(2))
-        .sum::<f64>()
-        .sqrt();
-    let bn = b.iter().map(|x| x * x).sum::<f64>().sqrt();
-    Ok((r, bn))
+    let norm =
+        |rows: std::ops::Range<usize>| rows.map(|i| (b[i] - ax[i]).powi(2)).sum::<f64>().sqrt();
+    Ok(ResidualParts {
+        flux_rows: norm(0..nf),
+        balance_rows: norm(nf..nf + nc),
+        rhs: b.iter().map(|x| x * x).sum::<f64>().sqrt(),
+    })
 }

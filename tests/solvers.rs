@@ -385,7 +385,8 @@ fn amg_cg_matches_cholesky_and_converges_fast_under_anisotropy() {
             );
         }
     }
-    // Through the public interface the balance is at round-off after refinement.
+    // Through the public interface the balance is at round-off (the balance
+    // forest's correction) and Darcy's law holds to the AMG path's target.
     let mesh = generate::named("hex-distorted", 3, 10).unwrap();
     let pb = seepage::cases::Case::Fvca6Test1.problem(&mesh).unwrap();
     let s = solve(
@@ -398,7 +399,7 @@ fn amg_cg_matches_cholesky_and_converges_fast_under_anisotropy() {
     )
     .unwrap();
     assert!(
-        s.info.mass_balance_max < 1e-12 && s.info.relative_residual < 1e-12,
+        s.info.mass_balance_max < 1e-14 && s.info.relative_residual < 1e-11,
         "{:?}",
         s.info
     );

@@ -17,8 +17,10 @@
 //! equations, balance and continuity) restores the balance to round-off.
 
 use super::amg::{pcg_from, Amg, AmgParams, Col, Csr, Preconditioner};
+use super::balance::BalanceForest;
 use super::cholesky::{self, Cholesky};
 use super::vertex_level;
+use crate::assembly::residual_parts;
 use crate::discretization::{
     local_mass_into, with_scratch, LocalWarnings, Method, CONDITION_REFUSE, CONDITION_WARN,
 };
@@ -372,6 +374,11 @@ impl Preconditioner for LltPreconditioner<'_> {
 const BALANCE_TARGET: f64 = 1e-14;
 /// ... and the local equations hold to this componentwise backward error.
 const LOCAL_BACKWARD_ERROR_TARGET: f64 = 1e-14;
+/// AMG-CG's fluxes, made conservative by the balance forest, are refined
+/// until Darcy's law (the face rows of [E2]) holds at them to this relative
+/// residual (10x below the 1e-10 for AMG-CG, 100x below the
+/// refusal threshold of `SolverParams::max_relative_residual`).
+const CORRECTED_RESIDUAL_TARGET: f64 = 1e-11;
 
 enum FaceSolver {
     Cholesky {
@@ -513,6 +520,9 @@ pub struct HybridSolver {
     tensors: Vec<Permeability>,
     viscosity: f64,
     face: Option<FaceSolver>,
+    /// Spanning forest from the pressure faces that makes the averaged fluxes
+    /// balance every cell (`balance`); `None` if a cell cannot reach one.
+    forest: Option<BalanceForest>,
 }
 
 /// Above this fraction of changed cells an update recomputes every cell and
@@ -578,6 +588,7 @@ impl HybridSolver {
         let layout = Layout::new(mesh);
         let (ptr, idx) = face_pattern(mesh, &index, &face_of);
         let (locals, stats) = local_matrices(problem, method, &layout)?;
+        let forest = BalanceForest::new(mesh, |f| index[f] == NONE);
         let mut solver = HybridSolver {
             method,
             index,
@@ -588,6 +599,7 @@ impl HybridSolver {
             tensors: problem.permeability.clone(),
             viscosity: problem.fluid.viscosity,
             face: None,
+            forest,
         };
         let n = solver.face_of.len();
         let val = solver.fill_values(mesh, &ptr, &idx);
@@ -1002,6 +1014,83 @@ impl HybridSolver {
     }
 }
 
+impl HybridSolver {
+    /// Iterative refinement on the full hybrid system until averaging the
+    /// fluxes balances every cell to `BALANCE_TARGET` and the local equations
+    /// hold to `LOCAL_BACKWARD_ERROR_TARGET` (or a step stops helping);
+    /// returns the steps taken.
+    fn refine_to_round_off(
+        &self,
+        problem: &Problem,
+        rhs: &Rhs,
+        state: &mut State,
+        iterations: &mut usize,
+        refinement_steps: usize,
+    ) -> Result<usize> {
+        let mesh = problem.mesh;
+        let mut steps = 0;
+        if refinement_steps == 0 {
+            return Ok(0);
+        }
+        let (mut r, mut berr) = self.residual(mesh, rhs, state);
+        let mut imbalance = self.imbalance(problem, &r, state);
+        // How far from round-off: averaged fluxes balancing every cell, local
+        // equations satisfied to their componentwise round-off level.
+        let merit = |imbalance: f64, berr: f64| {
+            (imbalance / BALANCE_TARGET).max(berr / LOCAL_BACKWARD_ERROR_TARGET)
+        };
+        while steps < refinement_steps && merit(imbalance, berr) > 1.0 {
+            // The imbalance falls with the face residual: CG needs only the
+            // digits it lacks, with one to spare.
+            let rtol = (0.1 * BALANCE_TARGET / imbalance).clamp(1e-8, 1e-2);
+            let (d, it) = self.solve(mesh, &r, None, Some(rtol))?;
+            *iterations += it;
+            let trial = State {
+                flux: add(&state.flux, &d.flux),
+                p: add(&state.p, &d.p),
+                lambda: add(&state.lambda, &d.lambda),
+            };
+            let (rt, bt) = self.residual(mesh, rhs, &trial);
+            let it_imbalance = self.imbalance(problem, &rt, &trial);
+            steps += 1;
+            let (before, after) = (merit(imbalance, berr), merit(it_imbalance, bt));
+            if !(after < before) {
+                break;
+            }
+            *state = trial;
+            r = rt;
+            berr = bt;
+            imbalance = it_imbalance;
+            if after > 0.5 * before {
+                break; // at round-off
+            }
+        }
+        Ok(steps)
+    }
+
+    /// One flux per face: the mean of its cells' broken fluxes (they agree
+    /// to the face residual); prescribed boundary fluxes (no-flow included)
+    /// are known exactly.
+    fn averaged_flux(&self, mesh: &Mesh, rhs: &Rhs, state: &State) -> Vec<f64> {
+        (0..mesh.n_faces())
+            .into_par_iter()
+            .with_min_len(4096)
+            .map(|f| {
+                if mesh.is_boundary_face(f) && self.index[f] != NONE {
+                    return rhs.g_face[f];
+                }
+                let (sum, count) = self
+                    .layout
+                    .face_sides(mesh, f)
+                    .fold((0.0, 0.0), |(q, k), (slot, _, _, s)| {
+                        (q + s * state.flux[slot], k + 1.0)
+                    });
+                sum / count
+            })
+            .collect()
+    }
+}
+
 fn add(a: &[f64], b: &[f64]) -> Vec<f64> {
     a.par_iter()
         .zip(b)
@@ -1018,6 +1107,10 @@ pub struct HybridOutput {
     pub refinement_steps: usize,
     /// Total CG iterations over the solve and its refinement steps (0 for Cholesky).
     pub cg_iterations: usize,
+    /// ||b - A x|| / ||b|| of the saddle-point system [E2] at the returned
+    /// fluxes and pressures, where the solve computed it (AMG-CG, whose
+    /// refinement it decides); `None` after a factorization.
+    pub relative_residual: Option<f64>,
     pub unknowns: usize,
     pub nonzeros: usize,
     pub warnings: LocalWarnings,
@@ -1097,58 +1190,62 @@ impl HybridSolver {
             lambda_d,
         };
         let (mut state, mut iterations) = h.solve(mesh, &rhs, guess, None)?;
-        let (mut r, mut berr) = h.residual(mesh, &rhs, &state);
-        let mut imbalance = h.imbalance(problem, &r, &state);
-        // How far from round-off: averaged fluxes balancing every cell, local
-        // equations satisfied to their componentwise round-off level.
-        let merit = |imbalance: f64, berr: f64| {
-            (imbalance / BALANCE_TARGET).max(berr / LOCAL_BACKWARD_ERROR_TARGET)
-        };
         let mut steps = 0;
-        while steps < refinement_steps && merit(imbalance, berr) > 1.0 {
-            // The imbalance falls with the face residual: CG needs only the
-            // digits it lacks, with one to spare.
-            let rtol = (0.1 * BALANCE_TARGET / imbalance).clamp(1e-8, 1e-2);
-            let (d, it) = h.solve(mesh, &r, None, Some(rtol))?;
-            iterations += it;
-            let trial = State {
-                flux: add(&state.flux, &d.flux),
-                p: add(&state.p, &d.p),
-                lambda: add(&state.lambda, &d.lambda),
+        let forest = match h.face()? {
+            FaceSolver::AmgCg { .. } => h.forest.as_ref(),
+            FaceSolver::Cholesky { .. } => None,
+        };
+        let (flux, relative_residual) = if let Some(forest) = forest {
+            // AMG-CG: the fluxes are as accurate as the tolerance and the
+            // forest makes them balance every cell; refined only while the
+            // saddle-point residual at the corrected fluxes exceeds
+            // `CORRECTED_RESIDUAL_TARGET` (strong anisotropy magnifies the
+            // correction). Refining to round-off instead took a second solve
+            // of about half the first's iterations (38 against 24 at 197k
+            // tetrahedra, 28 against 18 at 64^3 hexahedra).
+            // The balance rows hold by construction (their residual is the
+            // fluxes' round-off, in flux units): judged by Darcy's law, the
+            // face rows; `total` is what is reported.
+            let corrected = |state: &State| -> Result<(Vec<f64>, f64, f64)> {
+                let mut flux = h.averaged_flux(mesh, &rhs, state);
+                forest.correct(mesh, &problem.cell_source, &mut flux);
+                let r = residual_parts(problem, h.method, &flux, &state.p)?;
+                let b = r.rhs.max(f64::MIN_POSITIVE);
+                Ok((flux, r.flux_rows / b, r.flux_rows.hypot(r.balance_rows) / b))
             };
-            let (rt, bt) = h.residual(mesh, &rhs, &trial);
-            let it_imbalance = h.imbalance(problem, &rt, &trial);
-            steps += 1;
-            let (before, after) = (merit(imbalance, berr), merit(it_imbalance, bt));
-            if !(after < before) {
-                break;
-            }
-            state = trial;
-            r = rt;
-            berr = bt;
-            imbalance = it_imbalance;
-            if after > 0.5 * before {
-                break; // at round-off
-            }
-        }
-        // Both cells' fluxes agree to the refined residual; average them.
-        // Prescribed boundary fluxes (no-flow included) are known exactly.
-        let flux: Vec<f64> = (0..mesh.n_faces())
-            .into_par_iter()
-            .with_min_len(4096)
-            .map(|f| {
-                if mesh.is_boundary_face(f) && h.index[f] != NONE {
-                    return rhs.g_face[f];
+            let (mut flux, mut law, mut total) = corrected(&state)?;
+            while law > CORRECTED_RESIDUAL_TARGET && steps < refinement_steps {
+                let (hr, _) = h.residual(mesh, &rhs, &state);
+                let rtol = (0.1 * CORRECTED_RESIDUAL_TARGET / law).clamp(1e-8, 1e-2);
+                let (d, it) = h.solve(mesh, &hr, None, Some(rtol))?;
+                iterations += it;
+                steps += 1;
+                let trial = State {
+                    flux: add(&state.flux, &d.flux),
+                    p: add(&state.p, &d.p),
+                    lambda: add(&state.lambda, &d.lambda),
+                };
+                let (t_flux, t_law, t_total) = corrected(&trial)?;
+                if !(t_law < law) {
+                    break;
                 }
-                let (sum, count) = h
-                    .layout
-                    .face_sides(mesh, f)
-                    .fold((0.0, 0.0), |(q, k), (slot, _, _, s)| {
-                        (q + s * state.flux[slot], k + 1.0)
-                    });
-                sum / count
-            })
-            .collect();
+                let stalled = t_law > 0.5 * law; // at its round-off floor
+                (state, flux, law, total) = (trial, t_flux, t_law, t_total);
+                if stalled {
+                    break;
+                }
+            }
+            (flux, Some(total))
+        } else {
+            steps = h.refine_to_round_off(
+                problem,
+                &rhs,
+                &mut state,
+                &mut iterations,
+                refinement_steps,
+            )?;
+            (h.averaged_flux(mesh, &rhs, &state), None)
+        };
         let (unknowns, nonzeros) = h.size()?;
         Ok(HybridOutput {
             flux,
@@ -1156,6 +1253,7 @@ impl HybridSolver {
             face_pressure: state.lambda,
             refinement_steps: steps,
             cg_iterations: iterations,
+            relative_residual,
             unknowns,
             nonzeros,
             warnings: warnings_of(&h.stats),

@@ -7,6 +7,7 @@
 //! judged on the same scale.
 
 pub mod amg;
+pub mod balance;
 pub mod cholesky;
 pub mod hybrid;
 pub mod ordering;
@@ -266,10 +267,15 @@ fn solve_with(
             let h = solve_hybrid(problem, method, kind, params.refinement_steps)?;
             cg_iterations = h.cg_iterations;
             // Judged on the saddle-point system [E2], assembled cell by cell.
-            let (r, b) = residual_norms(problem, method, &h.flux, &h.pressure)?;
+            let rel = match h.relative_residual {
+                Some(rel) => rel,
+                None => {
+                    let (r, b) = residual_norms(problem, method, &h.flux, &h.pressure)?;
+                    r / b.max(f64::MIN_POSITIVE)
+                }
+            };
             let mut x = h.flux;
             x.extend_from_slice(&h.pressure);
-            let rel = r / b.max(f64::MIN_POSITIVE);
             (
                 x,
                 rel,
