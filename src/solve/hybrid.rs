@@ -374,10 +374,11 @@ impl Preconditioner for LltPreconditioner<'_> {
 const BALANCE_TARGET: f64 = 1e-14;
 /// ... and the local equations hold to this componentwise backward error.
 const LOCAL_BACKWARD_ERROR_TARGET: f64 = 1e-14;
-/// AMG-CG's fluxes, made conservative by the balance forest, are refined
-/// until Darcy's law (the face rows of [E2]) holds at them to this relative
+/// AMG-CG's fluxes, made conservative by the balance forest, are accepted
+/// if Darcy's law (the face rows of [E2]) holds at them to this relative
 /// residual (10x below the 1e-10 for AMG-CG, 100x below the
-/// refusal threshold of `SolverParams::max_relative_residual`).
+/// refusal threshold of `SolverParams::max_relative_residual`); otherwise
+/// they are refined to round-off first.
 const CORRECTED_RESIDUAL_TARGET: f64 = 1e-11;
 
 enum FaceSolver {
@@ -1197,11 +1198,11 @@ impl HybridSolver {
         };
         let (flux, relative_residual) = if let Some(forest) = forest {
             // AMG-CG: the fluxes are as accurate as the tolerance and the
-            // forest makes them balance every cell; refined only while the
-            // saddle-point residual at the corrected fluxes exceeds
+            // forest makes them balance every cell; refined to round-off only
+            // if Darcy's law at the corrected fluxes misses
             // `CORRECTED_RESIDUAL_TARGET` (strong anisotropy magnifies the
-            // correction). Refining to round-off instead took a second solve
-            // of about half the first's iterations (38 against 24 at 197k
+            // correction). Refining to round-off always took a second solve of
+            // about half the first's iterations (38 against 24 at 197k
             // tetrahedra, 28 against 18 at 64^3 hexahedra).
             // The balance rows hold by construction (their residual is the
             // fluxes' round-off, in flux units): judged by Darcy's law, the
@@ -1213,29 +1214,26 @@ impl HybridSolver {
                 let b = r.rhs.max(f64::MIN_POSITIVE);
                 Ok((flux, r.flux_rows / b, r.flux_rows.hypot(r.balance_rows) / b))
             };
-            let (mut flux, mut law, mut total) = corrected(&state)?;
-            while law > CORRECTED_RESIDUAL_TARGET && steps < refinement_steps {
-                let (hr, _) = h.residual(mesh, &rhs, &state);
-                let rtol = (0.1 * CORRECTED_RESIDUAL_TARGET / law).clamp(1e-8, 1e-2);
-                let (d, it) = h.solve(mesh, &hr, None, Some(rtol))?;
-                iterations += it;
-                steps += 1;
-                let trial = State {
-                    flux: add(&state.flux, &d.flux),
-                    p: add(&state.p, &d.p),
-                    lambda: add(&state.lambda, &d.lambda),
-                };
-                let (t_flux, t_law, t_total) = corrected(&trial)?;
-                if !(t_law < law) {
-                    break;
-                }
-                let stalled = t_law > 0.5 * law; // at its round-off floor
-                (state, flux, law, total) = (trial, t_flux, t_law, t_total);
-                if stalled {
-                    break;
-                }
+            let (flux, law, total) = corrected(&state)?;
+            if law <= CORRECTED_RESIDUAL_TARGET || refinement_steps == 0 {
+                (flux, Some(total))
+            } else {
+                // Refining until Darcy's law alone met the target took more
+                // iterations than refining the balance to round-off (rotated
+                // anisotropy 1e3 on 16^3 hexahedra: 155 + 53 against 155 +
+                // 43), and correcting the refined fluxes still raised the
+                // residual (3.3e-12 -> 9.3e-12; at 1e5 past the refusal
+                // threshold): the refined fluxes are averaged as after a
+                // factorization.
+                steps = h.refine_to_round_off(
+                    problem,
+                    &rhs,
+                    &mut state,
+                    &mut iterations,
+                    refinement_steps,
+                )?;
+                (h.averaged_flux(mesh, &rhs, &state), None)
             }
-            (flux, Some(total))
         } else {
             steps = h.refine_to_round_off(
                 problem,
