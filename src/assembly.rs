@@ -146,19 +146,35 @@ pub struct ResidualParts {
     pub rhs: f64,
 }
 
-/// `residual_norms` by rows. Cells are processed in parallel chunks and
-/// scattered in a fixed order.
+/// `residual_norms` by rows.
 pub fn residual_parts(
     problem: &Problem,
     method: Method,
     flux: &[f64],
     pressure: &[f64],
 ) -> Result<ResidualParts> {
+    let mesh = problem.mesh;
+    let mu = problem.fluid.viscosity;
+    residual_parts_with(problem, flux, pressure, |c, m| {
+        let mut w = LocalWarnings::default();
+        local_mass_into(mesh, c, &problem.permeability[c], mu, method, &mut w, m)
+    })
+}
+
+/// `residual_parts` with cell c's local mass matrix (n_c x n_c, row-major,
+/// `Mesh::cell_faces` order) written into its second argument by `local`
+/// (a solver that keeps them need not recompute them). Cells are processed
+/// in parallel chunks and scattered in a fixed order.
+pub fn residual_parts_with(
+    problem: &Problem,
+    flux: &[f64],
+    pressure: &[f64],
+    local: impl Fn(usize, &mut [f64]) -> Result<()> + Sync,
+) -> Result<ResidualParts> {
     use rayon::prelude::*;
     let mesh = problem.mesh;
     let (nf, nc) = (mesh.n_faces(), mesh.n_cells());
     let known = known_fluxes(problem)?;
-    let mu = problem.fluid.viscosity;
     let mut ax = vec![0.0; nf + nc];
     let mut b = vec![0.0; nf + nc];
     const CHUNK: usize = 1 << 15;
@@ -168,11 +184,10 @@ pub fn residual_parts(
         let parts: Vec<Result<Vec<(usize, f64, f64)>>> = (start..end)
             .into_par_iter()
             .map(|c| {
-                let mut w = LocalWarnings::default();
                 let faces = mesh.cell_faces(c);
                 let n = faces.len();
                 with_scratch(n * n, |m| {
-                    local_mass_into(mesh, c, &problem.permeability[c], mu, method, &mut w, m)?;
+                    local(c, m)?;
                     let mut out = Vec::with_capacity(n);
                     for (i, &(f, sf)) in faces.iter().enumerate() {
                         if known[f].is_some() {

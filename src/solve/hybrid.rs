@@ -20,7 +20,7 @@ use super::amg::{pcg_from, Amg, AmgParams, Col, Csr, Preconditioner};
 use super::balance::BalanceForest;
 use super::cholesky::{self, Cholesky};
 use super::vertex_level;
-use crate::assembly::residual_parts;
+use crate::assembly::residual_parts_with;
 use crate::discretization::{
     local_mass_into, with_scratch, LocalWarnings, Method, CONDITION_REFUSE, CONDITION_WARN,
 };
@@ -533,35 +533,47 @@ const PARTIAL_UPDATE_MAX_FRACTION: f64 = 0.25;
 /// Sparsity pattern of the face system: row r couples with every free face of
 /// the cells around face `face_of[r]` (sorted, full symmetric storage).
 fn face_pattern(mesh: &Mesh, index: &[usize], face_of: &[usize]) -> (Vec<usize>, Vec<Col>) {
-    let rows: Vec<Vec<Col>> = face_of
-        .par_iter()
-        .with_min_len(1024)
-        .map(|&f| {
-            let mut cols = Vec::with_capacity(16);
-            for c in mesh.face_cells(f) {
-                if c < mesh.n_cells() {
-                    cols.extend(
-                        mesh.cell_faces(c)
-                            .iter()
-                            .map(|&(g, _)| index[g])
-                            .filter(|&r| r != NONE)
-                            .map(|r| r as Col),
-                    );
+    // Chunks of rows, each into one flat buffer (no allocation per row).
+    let chunks: Vec<(Vec<usize>, Vec<Col>)> = face_of
+        .par_chunks(2048)
+        .map(|faces| {
+            let mut lens = Vec::with_capacity(faces.len());
+            let mut cols: Vec<Col> = Vec::with_capacity(faces.len() * 12);
+            for &f in faces {
+                let start = cols.len();
+                for c in mesh.face_cells(f) {
+                    if c < mesh.n_cells() {
+                        cols.extend(
+                            mesh.cell_faces(c)
+                                .iter()
+                                .map(|&(g, _)| index[g])
+                                .filter(|&r| r != NONE)
+                                .map(|r| r as Col),
+                        );
+                    }
                 }
+                cols[start..].sort_unstable();
+                let mut end = start;
+                for k in start..cols.len() {
+                    if end == start || cols[k] != cols[end - 1] {
+                        cols[end] = cols[k];
+                        end += 1;
+                    }
+                }
+                cols.truncate(end);
+                lens.push(end - start);
             }
-            cols.sort_unstable();
-            cols.dedup();
-            cols
+            (lens, cols)
         })
         .collect();
-    let mut ptr = Vec::with_capacity(rows.len() + 1);
+    let mut ptr = Vec::with_capacity(face_of.len() + 1);
     ptr.push(0);
-    for r in &rows {
-        ptr.push(ptr.last().unwrap() + r.len());
+    for len in chunks.iter().flat_map(|(lens, _)| lens) {
+        ptr.push(ptr.last().unwrap() + len);
     }
     let mut idx = Vec::with_capacity(*ptr.last().unwrap());
-    for r in rows {
-        idx.extend(r);
+    for (_, cols) in chunks {
+        idx.extend(cols);
     }
     (ptr, idx)
 }
@@ -1210,7 +1222,11 @@ impl HybridSolver {
             let corrected = |state: &State| -> Result<(Vec<f64>, f64, f64)> {
                 let mut flux = h.averaged_flux(mesh, &rhs, state);
                 forest.correct(mesh, &problem.cell_source, &mut flux);
-                let r = residual_parts(problem, h.method, &flux, &state.p)?;
+                // The stored local matrices are those [E2] is made of.
+                let r = residual_parts_with(problem, &flux, &state.p, |c, m| {
+                    m.copy_from_slice(h.locals.cell(&h.layout, c).m);
+                    Ok(())
+                })?;
                 let b = r.rhs.max(f64::MIN_POSITIVE);
                 Ok((flux, r.flux_rows / b, r.flux_rows.hypot(r.balance_rows) / b))
             };
@@ -1265,6 +1281,36 @@ mod tests {
     use super::*;
     use crate::mesh::generate;
     use crate::problem::Fluid;
+
+    /// The residual the AMG path judges, from the stored local matrices,
+    /// is the one recomputed from the tensors, and the reported one.
+    #[test]
+    fn residual_from_stored_local_matrices_equals_the_recomputed_one() {
+        use crate::assembly::residual_parts;
+        let mesh = generate::named("hex-perturbed", 3, 6).unwrap();
+        let pb = crate::cases::Case::Fvca6Test1.problem(&mesh).unwrap();
+        let kind = FaceSolverKind::AmgCg {
+            rtol: 1e-6,
+            max_iter: 200,
+        };
+        let h = HybridSolver::new(&pb, Method::Mvem, kind).unwrap();
+        let out = h.solve_problem(&pb, 0).unwrap();
+        let stored = residual_parts_with(&pb, &out.flux, &out.pressure, |c, m| {
+            m.copy_from_slice(h.locals.cell(&h.layout, c).m);
+            Ok(())
+        })
+        .unwrap();
+        let fresh = residual_parts(&pb, Method::Mvem, &out.flux, &out.pressure).unwrap();
+        assert!(stored.flux_rows > 1e-12 * stored.rhs, "{stored:?}");
+        assert_eq!(stored.flux_rows, fresh.flux_rows);
+        assert_eq!(stored.balance_rows, fresh.balance_rows);
+        assert_eq!(stored.rhs, fresh.rhs);
+        let reported = out.relative_residual.expect("computed on the AMG path");
+        assert_eq!(
+            reported,
+            stored.flux_rows.hypot(stored.balance_rows) / stored.rhs
+        );
+    }
 
     /// The vertex level is what the AMG hierarchy of a 3D face system starts
     /// from, and it needs fewer CG iterations than aggregating the face
