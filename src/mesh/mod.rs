@@ -141,49 +141,47 @@ pub struct Mesh {
     tag_names: Vec<String>,
 }
 
-/// Geometry of one face from its ordered nodes: (area, unit normal, centroid, fan centre).
-fn face_geometry(dim: usize, pts: &[Vec3]) -> (f64, Vec3, Vec3, Vec3) {
+/// Geometry of one face from its m ordered nodes `pt(0..m)`: (area, unit
+/// normal, centroid, fan centre). No allocation: it runs once per face.
+fn face_geometry(dim: usize, m: usize, pt: impl Fn(usize) -> Vec3) -> (f64, Vec3, Vec3, Vec3) {
     if dim == 2 {
-        let d = pts[1] - pts[0];
+        let (p0, p1) = (pt(0), pt(1));
+        let d = p1 - p0;
         let len = d.norm();
         let n = if len > 0.0 {
             Vec3::new(d.y, -d.x, 0.0) / len
         } else {
             Vec3::zeros()
         };
-        let mid = (pts[0] + pts[1]) * 0.5;
+        let mid = (p0 + p1) * 0.5;
         return (len, n, mid, mid);
     }
-    let m = pts.len();
-    let c: Vec3 = pts.iter().sum::<Vec3>() / m as f64;
-    let mut area_vec = Vec3::zeros();
-    let mut tris: Vec<(Vec3, Vec3)> = Vec::with_capacity(m);
-    if m == 3 {
-        let a = (pts[1] - pts[0]).cross(&(pts[2] - pts[0])) * 0.5;
-        area_vec = a;
-        tris.push((a, c));
+    let c: Vec3 = (0..m).map(&pt).sum::<Vec3>() / m as f64;
+    // Fan triangles (p_i, p_i+1, c) of a polygon; a triangle is its own.
+    let fan = |i: usize| {
+        let (p, q) = (pt(i), pt((i + 1) % m));
+        ((p - c).cross(&(q - c)) * 0.5, (p + q + c) / 3.0)
+    };
+    let area_vec: Vec3 = if m == 3 {
+        (pt(1) - pt(0)).cross(&(pt(2) - pt(0))) * 0.5
     } else {
-        for i in 0..m {
-            let p = pts[i];
-            let q = pts[(i + 1) % m];
-            let a = (p - c).cross(&(q - c)) * 0.5;
-            area_vec += a;
-            tris.push((a, (p + q + c) / 3.0));
-        }
-    }
+        (0..m).map(|i| fan(i).0).sum()
+    };
     let area = area_vec.norm();
     let n = if area > 0.0 {
         area_vec / area
     } else {
         Vec3::zeros()
     };
-    let mut wsum = 0.0;
-    let mut cen = Vec3::zeros();
-    for (a, x) in &tris {
-        let w = a.dot(&n);
-        wsum += w;
-        cen += x * w;
-    }
+    let (wsum, cen) = if m == 3 {
+        (area_vec.dot(&n), c * area_vec.dot(&n))
+    } else {
+        (0..m).fold((0.0, Vec3::zeros()), |(ws, ce), i| {
+            let (a, x) = fan(i);
+            let w = a.dot(&n);
+            (ws + w, ce + x * w)
+        })
+    };
     let centroid = if wsum.abs() > 0.0 { cen / wsum } else { c };
     (area, n, centroid, c)
 }
@@ -233,25 +231,58 @@ impl Mesh {
         }
 
         // Local faces ("slots") of all cells in order, with their nodes as the
-        // cell orients them and sorted (the key that matches the two sides).
-        let mut slot_ptr = vec![0usize];
-        let mut slot_nodes: Vec<usize> = Vec::with_capacity(cells.len() * 24);
-        let mut slot_cell: Vec<usize> = Vec::with_capacity(cells.len() * 6);
+        // cell orients them and sorted (the key that matches the two sides):
+        // counted per cell, then filled per cell in parallel.
+        let counts: Vec<(usize, usize)> = cells
+            .par_iter()
+            .with_min_len(1024)
+            .map(|spec| {
+                let (mut slots, mut entries) = (0, 0);
+                for_each_local_face(spec, |lf| {
+                    slots += 1;
+                    entries += lf.len();
+                });
+                (slots, entries)
+            })
+            .collect();
         let mut cell_slots = Vec::with_capacity(cells.len() + 1);
+        let mut cell_entries = Vec::with_capacity(cells.len() + 1);
         cell_slots.push(0);
-        for (c, spec) in cells.iter().enumerate() {
-            for_each_local_face(spec, |lf| {
-                slot_nodes.extend_from_slice(lf);
-                slot_ptr.push(slot_nodes.len());
-                slot_cell.push(c);
-            });
-            cell_slots.push(slot_cell.len());
+        cell_entries.push(0);
+        for &(k, m) in &counts {
+            cell_slots.push(cell_slots.last().unwrap() + k);
+            cell_entries.push(cell_entries.last().unwrap() + m);
         }
-        let n_slots = slot_cell.len();
-        let mut sorted = slot_nodes.clone();
-        split_rows(&mut sorted, &slot_ptr)
+        drop(counts);
+        let n_slots = *cell_slots.last().unwrap();
+        let n_entries = *cell_entries.last().unwrap();
+        let mut slot_nodes = vec![0usize; n_entries];
+        let mut sorted = vec![0usize; n_entries];
+        let mut slot_end = vec![0usize; n_slots];
+        let mut slot_cell = vec![0usize; n_slots];
+        split_rows(&mut slot_nodes, &cell_entries)
             .into_par_iter()
-            .for_each(|r| r.sort_unstable());
+            .zip(split_rows(&mut sorted, &cell_entries))
+            .zip(split_rows(&mut slot_end, &cell_slots))
+            .zip(split_rows(&mut slot_cell, &cell_slots))
+            .enumerate()
+            .with_min_len(1024)
+            .for_each(|(c, (((oriented, sorted), end), owner))| {
+                let (mut at, mut k) = (0, 0);
+                for_each_local_face(&cells[c], |lf| {
+                    let range = at..at + lf.len();
+                    oriented[range.clone()].copy_from_slice(lf);
+                    sorted[range.clone()].copy_from_slice(lf);
+                    sorted[range].sort_unstable();
+                    at += lf.len();
+                    end[k] = cell_entries[c] + at;
+                    owner[k] = c;
+                    k += 1;
+                });
+            });
+        let mut slot_ptr = Vec::with_capacity(n_slots + 1);
+        slot_ptr.push(0);
+        slot_ptr.extend(slot_end);
         let key = |k: usize| &sorted[slot_ptr[k]..slot_ptr[k + 1]];
         let oriented = |k: usize| &slot_nodes[slot_ptr[k]..slot_ptr[k + 1]];
         // Slots ordered by (key, slot): a counting sort on the key's smallest
@@ -364,31 +395,30 @@ impl Mesh {
         let cell_kind: Vec<CellKind> = cells.iter().map(|spec| spec.kind).collect();
 
         let nf = face_cells.len();
-        let mut face_area = Vec::with_capacity(nf);
-        let mut face_normal = Vec::with_capacity(nf);
-        let mut face_centroid = Vec::with_capacity(nf);
-        let mut face_center = Vec::with_capacity(nf);
         let geometry: Vec<(f64, Vec3, Vec3, Vec3)> = (0..nf)
             .into_par_iter()
             .with_min_len(4096)
             .map(|f| {
-                let pts: Vec<Vec3> = face_nodes.row(f).iter().map(|&n| nodes[n]).collect();
-                face_geometry(dim, &pts)
+                let fnodes = face_nodes.row(f);
+                face_geometry(dim, fnodes.len(), |i| nodes[fnodes[i]])
             })
             .collect();
-        for (f, &(a, n, x, c)) in geometry.iter().enumerate() {
-            if a <= 0.0 || !a.is_finite() {
-                return Err(Error::mesh(format!(
-                    "face {f} (nodes {:?}, cell {}) has zero measure",
-                    face_nodes.row(f),
-                    face_cells[f][0]
-                )));
-            }
-            face_area.push(a);
-            face_normal.push(n);
-            face_centroid.push(x);
-            face_center.push(c);
+        let flat = (0..nf)
+            .into_par_iter()
+            .with_min_len(4096)
+            .find_first(|&f| !(geometry[f].0 > 0.0 && geometry[f].0.is_finite()));
+        if let Some(f) = flat {
+            return Err(Error::mesh(format!(
+                "face {f} (nodes {:?}, cell {}) has zero measure",
+                face_nodes.row(f),
+                face_cells[f][0]
+            )));
         }
+        let face_area = geometry.par_iter().map(|g| g.0).collect();
+        let face_normal = geometry.par_iter().map(|g| g.1).collect();
+        let face_centroid = geometry.par_iter().map(|g| g.2).collect();
+        let face_center = geometry.par_iter().map(|g| g.3).collect();
+        drop(geometry);
 
         let mut mesh = Mesh {
             dim,
@@ -415,8 +445,6 @@ impl Mesh {
 
     fn compute_cell_geometry(&mut self) -> Result<()> {
         let nc = self.n_cells();
-        let mut vols = Vec::with_capacity(nc);
-        let mut cens = Vec::with_capacity(nc);
         let geometry: Vec<(f64, Vec3, f64)> = (0..nc)
             .into_par_iter()
             .with_min_len(1024)
@@ -425,24 +453,26 @@ impl Mesh {
                 (v, x, self.cell_diameter(c))
             })
             .collect();
-        for (c, &(v, x, h)) in geometry.iter().enumerate() {
-            if !(v > 1e-12 * h.powi(self.dim as i32)) {
-                let what = if v < 0.0 {
-                    "negative volume (inverted cell or wrong node order)"
-                } else {
-                    "zero volume (degenerate cell)"
-                };
-                return Err(Error::mesh(format!(
-                    "cell {c} ({:?}, nodes {:?}) has {what}: {v:e}",
-                    self.cell_kind[c],
-                    self.cell_nodes.row(c)
-                )));
-            }
-            vols.push(v);
-            cens.push(x);
+        let dim = self.dim as i32;
+        let bad = (0..nc)
+            .into_par_iter()
+            .with_min_len(4096)
+            .find_first(|&c| !(geometry[c].0 > 1e-12 * geometry[c].2.powi(dim)));
+        if let Some(c) = bad {
+            let v = geometry[c].0;
+            let what = if v < 0.0 {
+                "negative volume (inverted cell or wrong node order)"
+            } else {
+                "zero volume (degenerate cell)"
+            };
+            return Err(Error::mesh(format!(
+                "cell {c} ({:?}, nodes {:?}) has {what}: {v:e}",
+                self.cell_kind[c],
+                self.cell_nodes.row(c)
+            )));
         }
-        self.cell_volume = vols;
-        self.cell_centroid = cens;
+        self.cell_volume = geometry.par_iter().map(|g| g.0).collect();
+        self.cell_centroid = geometry.par_iter().map(|g| g.1).collect();
         Ok(())
     }
 
@@ -712,8 +742,8 @@ impl Mesh {
             *p = map(p);
         }
         for f in 0..m.n_faces() {
-            let pts: Vec<Vec3> = m.face_nodes.row(f).iter().map(|&n| m.nodes[n]).collect();
-            let (a, n, x, c) = face_geometry(m.dim, &pts);
+            let fnodes = m.face_nodes.row(f);
+            let (a, n, x, c) = face_geometry(m.dim, fnodes.len(), |i| m.nodes[fnodes[i]]);
             if a <= 0.0 {
                 return Err(Error::mesh(format!(
                     "face {f} collapses under the node map"
