@@ -11,6 +11,7 @@
 
 use crate::discretization::{local_mass, local_mass_into, with_scratch, LocalWarnings, Method};
 use crate::error::{Error, Result};
+use crate::parallel::split_rows;
 use crate::problem::{FaceCondition, Problem};
 use faer::sparse::{SparseColMat, Triplet};
 
@@ -175,54 +176,73 @@ pub fn residual_parts_with(
     let mesh = problem.mesh;
     let (nf, nc) = (mesh.n_faces(), mesh.n_cells());
     let known = known_fluxes(problem)?;
-    let mut ax = vec![0.0; nf + nc];
-    let mut b = vec![0.0; nf + nc];
-    const CHUNK: usize = 1 << 15;
-    for start in (0..nc).step_by(CHUNK) {
-        let end = (start + CHUNK).min(nc);
-        // Per cell: (face, ax contribution, b contribution) for its free faces.
-        let parts: Vec<Result<Vec<(usize, f64, f64)>>> = (start..end)
-            .into_par_iter()
-            .map(|c| {
-                let faces = mesh.cell_faces(c);
-                let n = faces.len();
-                with_scratch(n * n, |m| {
-                    local(c, m)?;
-                    let mut out = Vec::with_capacity(n);
-                    for (i, &(f, sf)) in faces.iter().enumerate() {
-                        if known[f].is_some() {
-                            continue;
-                        }
-                        let mut a = -sf * pressure[c];
-                        let mut bb = sf * problem.gravity_load(c, f);
-                        for (j, &(g, sg)) in faces.iter().enumerate() {
-                            let v = sf * sg * m[i * n + j];
-                            match known[g] {
-                                Some(q) => bb -= v * q,
-                                None => a += v * flux[g],
-                            }
-                        }
-                        out.push((f, a, bb));
+    // Per slot (cell, local face): the cell's contribution to the face row,
+    // (A x, b), in parallel; then each face sums its sides in
+    // `Mesh::face_cells` order, which is ascending cell order.
+    let mut slot = Vec::with_capacity(nc + 1);
+    slot.push(0);
+    for c in 0..nc {
+        slot.push(slot[c] + mesh.cell_faces(c).len());
+    }
+    let mut part = vec![(0.0, 0.0); slot[nc]];
+    split_rows(&mut part, &slot)
+        .into_par_iter()
+        .enumerate()
+        .with_min_len(1024)
+        .try_for_each(|(c, out)| {
+            let faces = mesh.cell_faces(c);
+            let n = faces.len();
+            with_scratch(n * n, |m| {
+                local(c, m)?;
+                for (i, &(f, sf)) in faces.iter().enumerate() {
+                    if known[f].is_some() {
+                        continue;
                     }
-                    Ok(out)
-                })
+                    let mut a = -sf * pressure[c];
+                    let mut bb = sf * problem.gravity_load(c, f);
+                    for (j, &(g, sg)) in faces.iter().enumerate() {
+                        let v = sf * sg * m[i * n + j];
+                        match known[g] {
+                            Some(q) => bb -= v * q,
+                            None => a += v * flux[g],
+                        }
+                    }
+                    out[i] = (a, bb);
+                }
+                Ok(())
             })
-            .collect();
-        for (k, part) in parts.into_iter().enumerate() {
-            let c = start + k;
-            for (f, a, bb) in part? {
-                ax[f] += a;
-                b[f] += bb;
-            }
-            b[nf + c] -= problem.cell_source[c];
-            for &(g, sg) in mesh.cell_faces(c) {
-                match known[g] {
-                    Some(q) => b[nf + c] += sg * q,
-                    None => ax[nf + c] -= sg * flux[g],
+        })?;
+    let face_rows: Vec<(f64, f64)> = (0..nf)
+        .into_par_iter()
+        .with_min_len(4096)
+        .map(|f| {
+            let mut sum = (0.0, 0.0);
+            for c in mesh.face_cells(f) {
+                if c < nc {
+                    let i = mesh.cell_faces(c).iter().position(|&(g, _)| g == f);
+                    let (a, bb) = part[slot[c] + i.expect("face of its cell")];
+                    sum = (sum.0 + a, sum.1 + bb);
                 }
             }
-        }
-    }
+            sum
+        })
+        .collect();
+    drop(part);
+    let cell_rows: Vec<(f64, f64)> = (0..nc)
+        .into_par_iter()
+        .with_min_len(4096)
+        .map(|c| {
+            let (mut a, mut bb) = (0.0, -problem.cell_source[c]);
+            for &(g, sg) in mesh.cell_faces(c) {
+                match known[g] {
+                    Some(q) => bb += sg * q,
+                    None => a -= sg * flux[g],
+                }
+            }
+            (a, bb)
+        })
+        .collect();
+    let (mut ax, mut b): (Vec<f64>, Vec<f64>) = face_rows.into_iter().chain(cell_rows).unzip();
     for f in 0..nf {
         match (problem.face_condition[f], known[f]) {
             (_, Some(q)) => {

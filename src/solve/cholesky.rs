@@ -137,6 +137,13 @@ impl Cholesky {
 mod tests {
     use super::*;
 
+    /// ||b - A x|| / ||b||.
+    fn relative_residual(a: &Csr, b: &[f64], x: &[f64]) -> f64 {
+        let mut r = vec![0.0; a.n_rows];
+        a.residual(b, x, &mut r);
+        r.iter().map(|v| v * v).sum::<f64>().sqrt() / b.iter().map(|v| v * v).sum::<f64>().sqrt()
+    }
+
     /// On the 7-point Laplacian of a 20^3 grid, the factors ordered by nested
     /// dissection and by AMD both solve the system to round-off.
     #[test]
@@ -152,10 +159,7 @@ mod tests {
         for coords in [Some(&coords[..]), None] {
             let symbolic = analyse(&a, coords).unwrap();
             let x = Cholesky::factorize(symbolic, &a).unwrap().solve(&b);
-            let mut r = vec![0.0; a.n_rows];
-            a.residual(&b, &x, &mut r);
-            let rel = r.iter().map(|v| v * v).sum::<f64>().sqrt()
-                / b.iter().map(|v| v * v).sum::<f64>().sqrt();
+            let rel = relative_residual(&a, &b, &x);
             assert!(rel < 1e-14, "relative residual {rel:e}");
         }
     }
@@ -180,10 +184,7 @@ mod tests {
             .map(|i| ((i * 31) % 17) as f64 - 8.0)
             .collect();
         let x = Cholesky::factorize(symbolic, &a).unwrap().solve(&b);
-        let mut r = vec![0.0; a.n_rows];
-        a.residual(&b, &x, &mut r);
-        let rel = r.iter().map(|v| v * v).sum::<f64>().sqrt()
-            / b.iter().map(|v| v * v).sum::<f64>().sqrt();
+        let rel = relative_residual(&a, &b, &x);
         assert!(rel < 1e-14, "relative residual {rel:e}");
     }
 

@@ -1208,39 +1208,38 @@ impl HybridSolver {
             FaceSolver::AmgCg { .. } => h.forest.as_ref(),
             FaceSolver::Cholesky { .. } => None,
         };
-        let (flux, relative_residual) = if let Some(forest) = forest {
-            // AMG-CG: the fluxes are as accurate as the tolerance and the
-            // forest makes them balance every cell; refined to round-off only
-            // if Darcy's law at the corrected fluxes misses
-            // `CORRECTED_RESIDUAL_TARGET` (strong anisotropy magnifies the
-            // correction). Refining to round-off always took a second solve of
-            // about half the first's iterations (38 against 24 at 197k
-            // tetrahedra, 28 against 18 at 64^3 hexahedra).
-            // The balance rows hold by construction (their residual is the
-            // fluxes' round-off, in flux units): judged by Darcy's law, the
-            // face rows; `total` is what is reported.
-            let corrected = |state: &State| -> Result<(Vec<f64>, f64, f64)> {
-                let mut flux = h.averaged_flux(mesh, &rhs, state);
-                forest.correct(mesh, &problem.cell_source, &mut flux);
-                // The stored local matrices are those [E2] is made of.
-                let r = residual_parts_with(problem, &flux, &state.p, |c, m| {
-                    m.copy_from_slice(h.locals.cell(&h.layout, c).m);
-                    Ok(())
-                })?;
-                let b = r.rhs.max(f64::MIN_POSITIVE);
-                Ok((flux, r.flux_rows / b, r.flux_rows.hypot(r.balance_rows) / b))
-            };
-            let (flux, law, total) = corrected(&state)?;
-            if law <= CORRECTED_RESIDUAL_TARGET || refinement_steps == 0 {
-                (flux, Some(total))
-            } else {
-                // Refining until Darcy's law alone met the target took more
-                // iterations than refining the balance to round-off (rotated
-                // anisotropy 1e3 on 16^3 hexahedra: 155 + 53 against 155 +
-                // 43), and correcting the refined fluxes still raised the
-                // residual (3.3e-12 -> 9.3e-12; at 1e5 past the refusal
-                // threshold): the refined fluxes are averaged as after a
-                // factorization.
+        // AMG-CG: the fluxes are as accurate as the tolerance and the forest
+        // makes them balance every cell; accepted if Darcy's law at the
+        // corrected fluxes meets `CORRECTED_RESIDUAL_TARGET`. Refining to
+        // round-off always took a second solve of about half the first's
+        // iterations (38 against 24 at 197k tetrahedra, 28 against 18 at
+        // 64^3 hexahedra). The balance rows hold by construction (their
+        // residual is the fluxes' round-off, in flux units): judged by
+        // Darcy's law, the face rows; the whole residual is reported.
+        let mut accepted = None;
+        if let Some(forest) = forest {
+            let mut flux = h.averaged_flux(mesh, &rhs, &state);
+            forest.correct(mesh, &problem.cell_source, &mut flux);
+            // The stored local matrices are those [E2] is made of.
+            let r = residual_parts_with(problem, &flux, &state.p, |c, m| {
+                m.copy_from_slice(h.locals.cell(&h.layout, c).m);
+                Ok(())
+            })?;
+            let b = r.rhs.max(f64::MIN_POSITIVE);
+            if r.flux_rows / b <= CORRECTED_RESIDUAL_TARGET || refinement_steps == 0 {
+                accepted = Some((flux, Some(r.flux_rows.hypot(r.balance_rows) / b)));
+            }
+        }
+        // Otherwise refined to round-off and averaged, as after a
+        // factorization. Where the correction missed the target (strong
+        // anisotropy magnifies it), refining until the corrected fluxes met
+        // it took more iterations than this (rotated anisotropy 1e3 on 16^3
+        // hexahedra: 155 + 53 against 155 + 43), and correcting the refined
+        // fluxes still raised the residual (3.3e-12 -> 9.3e-12; at 1e5 past
+        // the refusal threshold).
+        let (flux, relative_residual) = match accepted {
+            Some(accepted) => accepted,
+            None => {
                 steps = h.refine_to_round_off(
                     problem,
                     &rhs,
@@ -1250,15 +1249,6 @@ impl HybridSolver {
                 )?;
                 (h.averaged_flux(mesh, &rhs, &state), None)
             }
-        } else {
-            steps = h.refine_to_round_off(
-                problem,
-                &rhs,
-                &mut state,
-                &mut iterations,
-                refinement_steps,
-            )?;
-            (h.averaged_flux(mesh, &rhs, &state), None)
         };
         let (unknowns, nonzeros) = h.size()?;
         Ok(HybridOutput {
