@@ -16,8 +16,22 @@ pub fn split_rows<'a, T>(data: &'a mut [T], off: &[usize]) -> Vec<&'a mut [T]> {
     rows
 }
 
-/// Chunk length of `sum_fixed`.
-const CHUNK: usize = 8192;
+/// Chunk length of `sum_fixed` (and of loops that fuse a sum into an update
+/// with the same rounding, `chunked_sum`).
+pub const CHUNK: usize = 8192;
+
+/// sum over the fixed chunks of `CHUNK` elements of `f(chunk index, the
+/// chunk of data)`, chunks in parallel and their sums added in order: for an
+/// `f` that sums its chunk in index order, the same rounding as `sum_fixed`,
+/// while `f` also updates the chunk (one pass instead of two).
+pub fn chunked_sum<T: Send>(data: &mut [T], f: impl Fn(usize, &mut [T]) -> f64 + Sync) -> f64 {
+    let parts: Vec<f64> = data
+        .par_chunks_mut(CHUNK)
+        .enumerate()
+        .map(|(b, chunk)| f(b, chunk))
+        .collect();
+    parts.iter().sum()
+}
 
 /// sum_i f(i) for i < n: chunks of fixed length summed in parallel, then the
 /// chunk sums in order, so the rounding is the same for any thread count.

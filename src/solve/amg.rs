@@ -18,7 +18,7 @@
 //! hierarchy and iterates whatever the thread count.
 
 use crate::error::{Error, Result};
-use crate::parallel::{dot, split_rows};
+use crate::parallel::{chunked_sum, dot, split_rows, CHUNK};
 use nalgebra::{DMatrix, DVector};
 use rayon::prelude::*;
 
@@ -969,9 +969,19 @@ pub fn pcg_from(
     let mut p = z.clone();
     let mut rz = dot(&r, &z);
     let mut q = vec![0.0; n];
+    // Fused passes over the vectors (the solve is memory-bound): q = A p with
+    // p^T q, and x, r updated with r^T r; each sum has `dot`'s rounding, so
+    // the iterates are those of the unfused loop, bit for bit.
     for it in 1..=max_iter {
-        a.matvec(&p, &mut q);
-        let pq = dot(&p, &q);
+        let pq = chunked_sum(&mut q, |b, qc| {
+            let start = b * CHUNK;
+            let mut s = 0.0;
+            for (k, qi) in qc.iter_mut().enumerate() {
+                *qi = a.row_times(&a.val, start + k, &p);
+                s += p[start + k] * *qi;
+            }
+            s
+        });
         if !(pq > 0.0) {
             return Err(Error::Solver(format!(
                 "CG breakdown at iteration {it} (p^T A p = {pq:e}): matrix not SPD"
@@ -982,11 +992,16 @@ pub fn pcg_from(
             .zip(&p)
             .with_min_len(MIN)
             .for_each(|(x, p)| *x += alpha * p);
-        r.par_iter_mut()
-            .zip(&q)
-            .with_min_len(MIN)
-            .for_each(|(r, q)| *r -= alpha * q);
-        let rel = dot(&r, &r).sqrt() / bnorm;
+        let rr = chunked_sum(&mut r, |b, rc| {
+            let q = &q[b * CHUNK..];
+            let mut s = 0.0;
+            for (ri, qi) in rc.iter_mut().zip(q) {
+                *ri -= alpha * qi;
+                s += *ri * *ri;
+            }
+            s
+        });
+        let rel = rr.sqrt() / bnorm;
         if rel <= rtol {
             return Ok((
                 x,
