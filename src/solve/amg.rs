@@ -239,21 +239,57 @@ impl Csr {
     /// C = A B (Gustavson), rows of C in parallel. Each row is summed in the
     /// order of A's row and B's rows, so C does not depend on the thread count;
     /// the dense accumulator is allocated once per chunk of rows (a few per
-    /// thread), not per row.
+    /// thread), not per row. A symbolic pass counts each row first, so C is
+    /// written once into its final arrays: growing per-chunk buffers and
+    /// concatenating them had made the vertex level's R (A P) at 100^3 hexes
+    /// (27M entries) take 1.09 s on one thread or two (page faults and
+    /// copies), now 0.29-0.38 s; A P 0.52 -> 0.29 s.
     pub fn matmul(&self, b: &Csr) -> Csr {
         let chunks = (4 * rayon::current_num_threads()).max(1);
         let chunk = self.n_rows.div_ceil(chunks).max(1);
-        let parts: Vec<(Vec<usize>, Vec<Col>, Vec<f64>)> = (0..self.n_rows.div_ceil(chunk))
+        // Symbolic pass: the length of every row of C.
+        let mut len = vec![0usize; self.n_rows];
+        len.par_chunks_mut(chunk)
+            .enumerate()
+            .for_each(|(ci, lens)| {
+                let mut mark = vec![usize::MAX; b.n_cols];
+                for (k, l) in lens.iter_mut().enumerate() {
+                    let i = ci * chunk + k;
+                    for &j in self.row(i).0 {
+                        for &c in b.row(j as usize).0 {
+                            if mark[c as usize] != i {
+                                mark[c as usize] = i;
+                                *l += 1;
+                            }
+                        }
+                    }
+                }
+            });
+        let mut ptr = Vec::with_capacity(self.n_rows + 1);
+        ptr.push(0);
+        for l in &len {
+            ptr.push(ptr.last().unwrap() + l);
+        }
+        drop(len);
+        let nnz = *ptr.last().unwrap();
+        let mut idx: Vec<Col> = vec![0; nnz];
+        let mut val = vec![0.0; nnz];
+        // Numeric pass into the rows' places, chunk by chunk.
+        let bounds: Vec<usize> = (0..=self.n_rows.div_ceil(chunk))
+            .map(|ci| ptr[(ci * chunk).min(self.n_rows)])
+            .collect();
+        split_rows(&mut idx, &bounds)
             .into_par_iter()
-            .map(|ci| {
-                let rows = ci * chunk..((ci + 1) * chunk).min(self.n_rows);
+            .zip(split_rows(&mut val, &bounds))
+            .enumerate()
+            .for_each(|(ci, (idx, val))| {
                 let mut mark = vec![usize::MAX; b.n_cols];
                 let mut acc = vec![0.0; b.n_cols];
-                let mut len = Vec::with_capacity(rows.len());
-                let mut idx: Vec<Col> = Vec::new();
-                let mut val = Vec::new();
+                let rows = ci * chunk..((ci + 1) * chunk).min(self.n_rows);
+                let base = ptr[rows.start];
                 for i in rows {
-                    let start = idx.len();
+                    let (s, e) = (ptr[i] - base, ptr[i + 1] - base);
+                    let mut at = s;
                     let (ca, va) = self.row(i);
                     for (&k, &a) in ca.iter().zip(va) {
                         let (cb, vb) = b.row(k as usize);
@@ -262,30 +298,18 @@ impl Csr {
                             if mark[ju] != i {
                                 mark[ju] = i;
                                 acc[ju] = 0.0;
-                                idx.push(j);
+                                idx[at] = j;
+                                at += 1;
                             }
                             acc[ju] += a * bv;
                         }
                     }
-                    idx[start..].sort_unstable();
-                    val.extend(idx[start..].iter().map(|&j| acc[j as usize]));
-                    len.push(idx.len() - start);
+                    idx[s..e].sort_unstable();
+                    for (v, &j) in val[s..e].iter_mut().zip(&idx[s..e]) {
+                        *v = acc[j as usize];
+                    }
                 }
-                (len, idx, val)
-            })
-            .collect();
-        let mut ptr = Vec::with_capacity(self.n_rows + 1);
-        ptr.push(0);
-        let nnz: usize = parts.iter().map(|p| p.1.len()).sum();
-        let mut idx = Vec::with_capacity(nnz);
-        let mut val = Vec::with_capacity(nnz);
-        for (len, i, v) in parts {
-            for l in len {
-                ptr.push(ptr.last().unwrap() + l);
-            }
-            idx.extend(i);
-            val.extend(v);
-        }
+            });
         Csr {
             n_rows: self.n_rows,
             n_cols: b.n_cols,
