@@ -19,9 +19,10 @@ pub struct BalanceForest {
     /// Cells in breadth-first order: the roots (cells with a pressure face)
     /// first, every cell after its parent.
     order: Vec<usize>,
-    /// Per cell: the face to its parent (or its root pressure face) and the
-    /// face's orientation seen from the cell (`Mesh::cell_faces`).
-    parent: Vec<(usize, f64)>,
+    /// Per cell: the face to its parent (or its root pressure face); the
+    /// cell sees it with sign +1 if it is the face's `face_cells(f)[0]`
+    /// (the mesh's convention), -1 otherwise.
+    parent: Vec<usize>,
 }
 
 impl BalanceForest {
@@ -30,15 +31,15 @@ impl BalanceForest {
     /// to any of them (its imbalance would have nowhere to go).
     pub fn new(mesh: &Mesh, is_pressure_face: impl Fn(usize) -> bool) -> Option<BalanceForest> {
         let nc = mesh.n_cells();
-        let mut parent = vec![(NONE, 0.0); nc];
+        let mut parent = vec![NONE; nc];
         let mut order = Vec::with_capacity(nc);
         for (c, slot) in parent.iter_mut().enumerate() {
             let root = mesh
                 .cell_faces(c)
                 .iter()
                 .find(|&&(f, _)| mesh.is_boundary_face(f) && is_pressure_face(f));
-            if let Some(&root) = root {
-                *slot = root;
+            if let Some(&(f, _)) = root {
+                *slot = f;
                 order.push(c);
             }
         }
@@ -52,13 +53,8 @@ impl BalanceForest {
                     continue;
                 }
                 let d = if a == c { b } else { a };
-                if parent[d].0 == NONE {
-                    let sign = mesh
-                        .cell_faces(d)
-                        .iter()
-                        .find(|&&(g, _)| g == f)
-                        .map_or(0.0, |&(_, s)| s);
-                    parent[d] = (f, sign);
+                if parent[d] == NONE {
+                    parent[d] = f;
                     order.push(d);
                 }
             }
@@ -85,12 +81,17 @@ impl BalanceForest {
         // Leaves first: a cell's excess holds its own and its subtree's
         // when it is passed on.
         for &c in self.order.iter().rev() {
-            let (f, s) = self.parent[c];
+            let f = self.parent[c];
             let e = excess[c];
-            flux[f] -= s * e;
             let [a, b] = mesh.face_cells(f);
-            if b != NO_CELL {
-                excess[if a == c { b } else { a }] += e;
+            if a == c {
+                flux[f] -= e;
+                if b != NO_CELL {
+                    excess[b] += e;
+                }
+            } else {
+                flux[f] += e;
+                excess[a] += e;
             }
         }
     }

@@ -15,12 +15,15 @@
 //! With large pressure offsets and tensor contrasts, fluxes computed from
 //! lambda lose digits; iterative refinement on the full hybrid system (local
 //! equations, balance and continuity) restores the balance to round-off.
+//! After AMG-CG the balance is instead restored exactly by a correction along
+//! a spanning forest (`balance`, [S1b]), refined only if Darcy's law then
+//! misses `CORRECTED_RESIDUAL_TARGET`.
 
 use super::amg::{pcg_from, Amg, AmgParams, Col, Csr, Preconditioner};
 use super::balance::BalanceForest;
 use super::cholesky::{self, Cholesky};
 use super::vertex_level;
-use crate::assembly::residual_parts_with;
+use crate::assembly::{residual_parts_with, ResidualParts};
 use crate::discretization::{
     local_mass_into, with_scratch, LocalWarnings, Method, CONDITION_REFUSE, CONDITION_WARN,
 };
@@ -521,8 +524,9 @@ pub struct HybridSolver {
     tensors: Vec<Permeability>,
     viscosity: f64,
     face: Option<FaceSolver>,
-    /// Spanning forest from the pressure faces that makes the averaged fluxes
-    /// balance every cell (`balance`); `None` if a cell cannot reach one.
+    /// Spanning forest from the pressure faces that makes AMG-CG's averaged
+    /// fluxes balance every cell (`balance`); `None` for a factorization
+    /// (refined to round-off instead) or if a cell cannot reach one.
     forest: Option<BalanceForest>,
 }
 
@@ -601,7 +605,9 @@ impl HybridSolver {
         let layout = Layout::new(mesh);
         let (ptr, idx) = face_pattern(mesh, &index, &face_of);
         let (locals, stats) = local_matrices(problem, method, &layout)?;
-        let forest = BalanceForest::new(mesh, |f| index[f] == NONE);
+        let forest = matches!(kind, FaceSolverKind::AmgCg { .. })
+            .then(|| BalanceForest::new(mesh, |f| index[f] == NONE))
+            .flatten();
         let mut solver = HybridSolver {
             method,
             index,
@@ -1040,11 +1046,11 @@ impl HybridSolver {
         iterations: &mut usize,
         refinement_steps: usize,
     ) -> Result<usize> {
-        let mesh = problem.mesh;
-        let mut steps = 0;
         if refinement_steps == 0 {
             return Ok(0);
         }
+        let mesh = problem.mesh;
+        let mut steps = 0;
         let (mut r, mut berr) = self.residual(mesh, rhs, state);
         let mut imbalance = self.imbalance(problem, &r, state);
         // How far from round-off: averaged fluxes balancing every cell, local
@@ -1079,6 +1085,21 @@ impl HybridSolver {
             }
         }
         Ok(steps)
+    }
+
+    /// The residual of [E2] by rows at single-valued fluxes and cell
+    /// pressures, from the stored local matrices (those [E2] is made of; the
+    /// tensors of `problem` must be those of the last `new` / `update`).
+    fn residual_parts(
+        &self,
+        problem: &Problem,
+        flux: &[f64],
+        pressure: &[f64],
+    ) -> Result<ResidualParts> {
+        residual_parts_with(problem, flux, pressure, |c, m| {
+            m.copy_from_slice(self.locals.cell(&self.layout, c).m);
+            Ok(())
+        })
     }
 
     /// One flux per face: the mean of its cells' broken fluxes (they agree
@@ -1204,6 +1225,7 @@ impl HybridSolver {
         };
         let (mut state, mut iterations) = h.solve(mesh, &rhs, guess, None)?;
         let mut steps = 0;
+        // A stale factorization preconditioning CG is refined like a fresh one.
         let forest = match h.face()? {
             FaceSolver::AmgCg { .. } => h.forest.as_ref(),
             FaceSolver::Cholesky { .. } => None,
@@ -1220,11 +1242,7 @@ impl HybridSolver {
         if let Some(forest) = forest {
             let mut flux = h.averaged_flux(mesh, &rhs, &state);
             forest.correct(mesh, &problem.cell_source, &mut flux);
-            // The stored local matrices are those [E2] is made of.
-            let r = residual_parts_with(problem, &flux, &state.p, |c, m| {
-                m.copy_from_slice(h.locals.cell(&h.layout, c).m);
-                Ok(())
-            })?;
+            let r = h.residual_parts(problem, &flux, &state.p)?;
             let b = r.rhs.max(f64::MIN_POSITIVE);
             if r.flux_rows / b <= CORRECTED_RESIDUAL_TARGET || refinement_steps == 0 {
                 accepted = Some((flux, Some(r.flux_rows.hypot(r.balance_rows) / b)));
@@ -1285,11 +1303,7 @@ mod tests {
         };
         let h = HybridSolver::new(&pb, Method::Mvem, kind).unwrap();
         let out = h.solve_problem(&pb, 0).unwrap();
-        let stored = residual_parts_with(&pb, &out.flux, &out.pressure, |c, m| {
-            m.copy_from_slice(h.locals.cell(&h.layout, c).m);
-            Ok(())
-        })
-        .unwrap();
+        let stored = h.residual_parts(&pb, &out.flux, &out.pressure).unwrap();
         let fresh = residual_parts(&pb, Method::Mvem, &out.flux, &out.pressure).unwrap();
         assert!(stored.flux_rows > 1e-12 * stored.rhs, "{stored:?}");
         assert_eq!(stored.flux_rows, fresh.flux_rows);
