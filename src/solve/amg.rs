@@ -372,8 +372,21 @@ struct Level {
 struct Smoother {
     /// Per row: 1 / (a_ii + sum of |a_ij| outside the row's block).
     scale: Vec<f64>,
-    /// Per row: the offsets in the row where its columns enter and leave its block.
-    split: Vec<[u32; 2]>,
+    /// Per row: the offsets in the row where its columns enter its block,
+    /// reach the diagonal's column and leave the block.
+    split: Vec<[u32; 3]>,
+}
+
+/// The V-cycle's vectors on one level, kept between applications (fresh
+/// vectors of this size cost page faults at every application).
+struct LevelWork {
+    /// Residual on this level.
+    r: Vec<f64>,
+    /// The iterate before a sweep (the hybrid sweep reads other blocks' old values).
+    old: Vec<f64>,
+    /// Right-hand side and correction on the next coarser level.
+    bc: Vec<f64>,
+    xc: Vec<f64>,
 }
 
 /// A smoothed-aggregation hierarchy.
@@ -384,6 +397,9 @@ pub struct Amg {
     sweeps: usize,
     coarse_a: Csr,
     coarse: nalgebra::Cholesky<f64, nalgebra::Dyn>,
+    /// The V-cycle's vectors; an application that finds them in use (two
+    /// threads sharing the hierarchy) allocates its own.
+    work: std::sync::Mutex<Vec<LevelWork>>,
 }
 
 /// Greedy three-pass aggregation on the strength graph; returns aggregate ids.
@@ -740,12 +756,14 @@ impl Amg {
             let e = Error::Solver("AMG: coarsest matrix is not positive definite".into());
             return fail(e, fine);
         };
+        let work = std::sync::Mutex::new(Self::new_work(&levels));
         Ok(Amg {
             fine,
             levels,
             sweeps: params.sweeps,
             coarse_a: a,
             coarse,
+            work,
         })
     }
 
@@ -797,14 +815,15 @@ impl Amg {
     /// |a_ij|) and where its sorted columns enter and leave the row's block.
     fn smoother<T: Value>(a: &Csr<T>) -> Smoother {
         let block = Self::smoother_block(a.n_rows);
-        let rows: Vec<(f64, [u32; 2])> = (0..a.n_rows)
+        let rows: Vec<(f64, [u32; 3])> = (0..a.n_rows)
             .into_par_iter()
             .with_min_len(4096)
             .map(|i| {
                 let (start, end) = (i / block * block, (i / block + 1) * block);
                 let (c, v) = a.row(i);
                 let lo = c.partition_point(|&j| (j as usize) < start);
-                let hi = lo + c[lo..].partition_point(|&j| (j as usize) < end);
+                let mid = lo + c[lo..].partition_point(|&j| (j as usize) < i);
+                let hi = mid + c[mid..].partition_point(|&j| (j as usize) < end);
                 let l1: f64 = v[..lo]
                     .iter()
                     .chain(&v[hi..])
@@ -814,7 +833,7 @@ impl Amg {
                     .iter()
                     .position(|&j| j as usize == i)
                     .map_or(0.0, |k| v[lo + k].into());
-                (1.0 / (d + l1), [lo as u32, hi as u32])
+                (1.0 / (d + l1), [lo as u32, mid as u32, hi as u32])
             })
             .collect();
         let (scale, split) = rows.into_iter().unzip();
@@ -830,21 +849,26 @@ impl Amg {
     /// transpose of the forward one, so a forward pre-smoothing and backward
     /// post-smoothing keep the V-cycle symmetric. Each row's (before, inside,
     /// after) split at its block bounds comes from the set-up.
+    #[allow(clippy::too_many_arguments)]
     fn gauss_seidel<T: Value>(
         a: &Csr<T>,
         sm: &Smoother,
         b: &[f64],
         b_scale: f64,
         x: &mut [f64],
+        old: &mut [f64],
         forward: bool,
     ) {
         let block = Self::smoother_block(a.n_rows);
-        let old = x.to_vec();
+        old.par_chunks_mut(block)
+            .zip(x.par_chunks(block))
+            .for_each(|(o, x)| o.copy_from_slice(x));
+        let old = &*old;
         let step = |xb: &mut [f64], start: usize, i: usize| {
             let (c, v) = a.row(i);
-            let [lo, hi] = sm.split[i].map(|k| k as usize);
+            let [lo, _, hi] = sm.split[i].map(|k| k as usize);
             let outside =
-                gather_dot(&c[..lo], &v[..lo], &old, 0) + gather_dot(&c[hi..], &v[hi..], &old, 0);
+                gather_dot(&c[..lo], &v[..lo], old, 0) + gather_dot(&c[hi..], &v[hi..], old, 0);
             let inside = gather_dot(&c[lo..hi], &v[lo..hi], xb, start);
             xb[i - start] += (b[i] * b_scale - outside - inside) * sm.scale[i];
         };
@@ -874,15 +898,52 @@ impl Amg {
             let start = bi * block;
             for i in start..start + xb.len() {
                 let (c, v) = a.row(i);
-                let lo = sm.split[i][0] as usize;
-                let below = lo + c[lo..].partition_point(|&j| (j as usize) < i);
-                let inside = gather_dot(&c[lo..below], &v[lo..below], xb, start);
+                let [lo, mid, _] = sm.split[i].map(|k| k as usize);
+                let inside = gather_dot(&c[lo..mid], &v[lo..mid], xb, start);
                 xb[i - start] = (b[i] * b_scale - inside) * sm.scale[i];
             }
         });
     }
 
-    fn vcycle(&self, level: usize, b: &[f64], x: &mut [f64]) {
+    /// r = b_scale b - A x after `forward_sweep_from_zero`, reading only the
+    /// part of each row that the sweep did not: the sweep made
+    /// (a_ii + l1_i) x_i + sum_{j < i in the block} a_ij x_j = b_scale b_i,
+    /// so r_i = x_i / scale_i - sum of a_ij x_j over the diagonal, the
+    /// block's upper part and the columns outside the block (one pass over
+    /// the matrix for sweep and residual together instead of one and a half).
+    fn residual_after_forward_from_zero<T: Value>(
+        a: &Csr<T>,
+        sm: &Smoother,
+        x: &[f64],
+        r: &mut [f64],
+    ) {
+        r.par_iter_mut()
+            .enumerate()
+            .with_min_len(4096)
+            .for_each(|(i, ri)| {
+                let (c, v) = a.row(i);
+                let lo = sm.split[i][0] as usize;
+                let mid = sm.split[i][1] as usize;
+                let rest =
+                    gather_dot(&c[..lo], &v[..lo], x, 0) + gather_dot(&c[mid..], &v[mid..], x, 0);
+                *ri = x[i] / sm.scale[i] - rest;
+            });
+    }
+
+    /// The V-cycle's vectors for `levels`.
+    fn new_work(levels: &[Level]) -> Vec<LevelWork> {
+        levels
+            .iter()
+            .map(|l| LevelWork {
+                r: vec![0.0; l.a.n_rows],
+                old: vec![0.0; l.a.n_rows],
+                bc: vec![0.0; l.r.n_rows],
+                xc: vec![0.0; l.r.n_rows],
+            })
+            .collect()
+    }
+
+    fn vcycle(&self, level: usize, b: &[f64], x: &mut [f64], work: &mut [LevelWork]) {
         if level == self.levels.len() {
             let sol = self.coarse.solve(&DVector::from_column_slice(b));
             x.copy_from_slice(sol.as_slice());
@@ -891,25 +952,31 @@ impl Amg {
         let l = &self.levels[level];
         // This level's matrix is 2^-shift A: smooth on 2^-shift A x = 2^-shift b.
         let down = 2f64.powi(-l.shift);
-        if self.sweeps == 0 {
-            x.iter_mut().for_each(|v| *v = 0.0);
-        } else {
-            Self::forward_sweep_from_zero(&l.a, &l.smoother, b, down, x);
+        let (w, coarser) = work.split_first_mut().expect("one work entry per level");
+        let sm = &l.smoother;
+        match self.sweeps {
+            0 => {
+                x.iter_mut().for_each(|v| *v = 0.0);
+                w.r.iter_mut().zip(b).for_each(|(r, b)| *r = b * down);
+            }
+            1 => {
+                Self::forward_sweep_from_zero(&l.a, sm, b, down, x);
+                Self::residual_after_forward_from_zero(&l.a, sm, x, &mut w.r);
+            }
+            _ => {
+                Self::forward_sweep_from_zero(&l.a, sm, b, down, x);
+                for _ in 1..self.sweeps {
+                    Self::gauss_seidel(&l.a, sm, b, down, x, &mut w.old, true);
+                }
+                l.a.rows_apply(&l.a.val, x, &mut w.r, |i, ax, ri| *ri = b[i] * down - ax);
+            }
         }
-        for _ in 1..self.sweeps {
-            Self::gauss_seidel(&l.a, &l.smoother, b, down, x, true);
-        }
-        let mut r = vec![0.0; l.a.n_rows];
-        l.a.rows_apply(&l.a.val, x, &mut r, |i, ax, ri| *ri = b[i] * down - ax);
-        let mut bc = vec![0.0; l.r.n_rows];
         let up = 2f64.powi(l.shift);
-        l.r.rows_apply(&l.r.val, &r, &mut bc, |_, rr, y| *y = rr * up);
-        drop(r);
-        let mut xc = vec![0.0; l.r.n_rows];
-        self.vcycle(level + 1, &bc, &mut xc);
-        l.p.matvec_add(&xc, x);
+        l.r.rows_apply(&l.r.val, &w.r, &mut w.bc, |_, rr, y| *y = rr * up);
+        self.vcycle(level + 1, &w.bc, &mut w.xc, coarser);
+        l.p.matvec_add(&w.xc, x);
         for _ in 0..self.sweeps {
-            Self::gauss_seidel(&l.a, &l.smoother, b, down, x, false);
+            Self::gauss_seidel(&l.a, sm, b, down, x, &mut w.old, false);
         }
     }
 }
@@ -929,7 +996,10 @@ pub trait Preconditioner: Sync {
 
 impl Preconditioner for Amg {
     fn apply(&self, r: &[f64], z: &mut [f64]) {
-        self.vcycle(0, r, z);
+        match self.work.try_lock() {
+            Ok(mut work) => self.vcycle(0, r, z, &mut work),
+            Err(_) => self.vcycle(0, r, z, &mut Self::new_work(&self.levels)),
+        }
     }
 }
 
@@ -1129,7 +1199,8 @@ mod tests {
 
     /// The forward sweep from zero (which skips the columns still zero) is the
     /// general forward sweep started from x = 0, to round-off, on a matrix
-    /// with several smoother blocks.
+    /// with several smoother blocks, and the residual read from the rest of
+    /// each row is the directly computed one.
     #[test]
     fn sweep_from_zero_equals_the_general_sweep() {
         let a = laplacian(300);
@@ -1140,12 +1211,26 @@ mod tests {
             .map(|i| ((i * 31) % 17) as f64 - 8.0)
             .collect();
         let mut general = vec![0.0; a.n_rows];
-        Amg::gauss_seidel(&single, &sm, &b, 0.25, &mut general, true);
+        let mut old = vec![0.0; a.n_rows];
+        Amg::gauss_seidel(&single, &sm, &b, 0.25, &mut general, &mut old, true);
         let mut from_zero = vec![1.0; a.n_rows]; // overwritten, not read
         Amg::forward_sweep_from_zero(&single, &sm, &b, 0.25, &mut from_zero);
         let scale = general.iter().fold(0.0f64, |m, v| m.max(v.abs()));
         for (i, (x, y)) in general.iter().zip(&from_zero).enumerate() {
             assert!((x - y).abs() <= 1e-14 * scale, "row {i}: {x} vs {y}");
+        }
+        // The residual from the rows' unread parts is b/4 - A x.
+        let mut fused = vec![0.0; a.n_rows];
+        Amg::residual_after_forward_from_zero(&single, &sm, &from_zero, &mut fused);
+        let mut direct = vec![0.0; a.n_rows];
+        single.rows_apply(&single.val, &from_zero, &mut direct, |i, ax, r| {
+            *r = 0.25 * b[i] - ax
+        });
+        let bscale = b.iter().fold(0.0f64, |m, v| m.max(0.25 * v.abs()));
+        let rscale = direct.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        assert!(rscale > 0.1 * bscale, "a sweep does not solve the system");
+        for (i, (x, y)) in direct.iter().zip(&fused).enumerate() {
+            assert!((x - y).abs() <= 1e-14 * bscale, "row {i}: {x} vs {y}");
         }
     }
 
