@@ -883,6 +883,49 @@ impl Amg {
         });
     }
 
+    /// The backward sweep of `gauss_seidel` from the iterate `old`, written
+    /// into `x` (whose previous contents are not read): a row reads `old`
+    /// for its columns outside the block, below the diagonal and on it (not
+    /// yet updated in a backward sweep) and `x` for the block's upper part
+    /// (already updated), so the iterate needs no copy before the sweep.
+    /// Returns sum_i b_i x_i (blocks in order, each summed in its sweep
+    /// order), which preconditioned CG needs next (r^T z).
+    fn backward_sweep_from<T: Value>(
+        a: &Csr<T>,
+        sm: &Smoother,
+        b: &[f64],
+        b_scale: f64,
+        old: &[f64],
+        x: &mut [f64],
+    ) -> f64 {
+        let block = Self::smoother_block(a.n_rows);
+        let parts: Vec<f64> = x
+            .par_chunks_mut(block)
+            .enumerate()
+            .map(|(bi, xb)| {
+                let start = bi * block;
+                let mut bx = 0.0;
+                for i in (start..start + xb.len()).rev() {
+                    let (c, v) = a.row(i);
+                    let [_, mid, hi] = sm.split[i].map(|k| k as usize);
+                    let up = if mid < hi && c[mid] as usize == i {
+                        mid + 1
+                    } else {
+                        mid
+                    };
+                    let from_old = gather_dot(&c[..up], &v[..up], old, 0)
+                        + gather_dot(&c[hi..], &v[hi..], old, 0);
+                    let from_new = gather_dot(&c[up..hi], &v[up..hi], xb, start);
+                    let xi = old[i] + (b[i] * b_scale - from_old - from_new) * sm.scale[i];
+                    xb[i - start] = xi;
+                    bx += b[i] * xi;
+                }
+                bx
+            })
+            .collect();
+        parts.iter().sum()
+    }
+
     /// The forward sweep of `gauss_seidel` from x = 0: every column outside
     /// the row's block and at or after the diagonal inside it is still zero,
     /// so only the block's strictly lower part is read (half the row).
@@ -943,11 +986,12 @@ impl Amg {
             .collect()
     }
 
-    fn vcycle(&self, level: usize, b: &[f64], x: &mut [f64], work: &mut [LevelWork]) {
+    /// One V-cycle x = M^-1 b; returns b^T x.
+    fn vcycle(&self, level: usize, b: &[f64], x: &mut [f64], work: &mut [LevelWork]) -> f64 {
         if level == self.levels.len() {
             let sol = self.coarse.solve(&DVector::from_column_slice(b));
             x.copy_from_slice(sol.as_slice());
-            return;
+            return dot(b, x);
         }
         let l = &self.levels[level];
         // This level's matrix is 2^-shift A: smooth on 2^-shift A x = 2^-shift b.
@@ -974,10 +1018,16 @@ impl Amg {
         let up = 2f64.powi(l.shift);
         l.r.rows_apply(&l.r.val, &w.r, &mut w.bc, |_, rr, y| *y = rr * up);
         self.vcycle(level + 1, &w.bc, &mut w.xc, coarser);
+        if self.sweeps == 1 {
+            // The corrected iterate goes to `old`, the sweep writes x from it.
+            l.p.rows_apply(&l.p.val, &w.xc, &mut w.old, |i, pxc, o| *o = x[i] + pxc);
+            return Self::backward_sweep_from(&l.a, sm, b, down, &w.old, x);
+        }
         l.p.matvec_add(&w.xc, x);
         for _ in 0..self.sweeps {
             Self::gauss_seidel(&l.a, sm, b, down, x, &mut w.old, false);
         }
+        dot(b, x)
     }
 }
 
@@ -992,10 +1042,19 @@ pub struct CgInfo {
 pub trait Preconditioner: Sync {
     /// z = M^-1 r.
     fn apply(&self, r: &[f64], z: &mut [f64]);
+    /// z = M^-1 r, returning r^T z (a preconditioner that meets r and z
+    /// anyway can sum it without another pass over both).
+    fn apply_dot(&self, r: &[f64], z: &mut [f64]) -> f64 {
+        self.apply(r, z);
+        dot(r, z)
+    }
 }
 
 impl Preconditioner for Amg {
     fn apply(&self, r: &[f64], z: &mut [f64]) {
+        self.apply_dot(r, z);
+    }
+    fn apply_dot(&self, r: &[f64], z: &mut [f64]) -> f64 {
         match self.work.try_lock() {
             Ok(mut work) => self.vcycle(0, r, z, &mut work),
             Err(_) => self.vcycle(0, r, z, &mut Self::new_work(&self.levels)),
@@ -1059,13 +1118,12 @@ pub fn pcg_from(
         }
     }
     let mut z = vec![0.0; n];
-    amg.apply(&r, &mut z);
+    let mut rz = amg.apply_dot(&r, &mut z);
     let mut p = z.clone();
-    let mut rz = dot(&r, &z);
     let mut q = vec![0.0; n];
     // Fused passes over the vectors (the solve is memory-bound): q = A p with
-    // p^T q, and x, r updated with r^T r; each sum has `dot`'s rounding, so
-    // the iterates are those of the unfused loop, bit for bit.
+    // p^T q, r updated with r^T r (both with `dot`'s rounding), r^T z from
+    // the preconditioner, and x updated in the pass that updates p.
     for it in 1..=max_iter {
         let pq = chunked_sum(&mut q, |b, qc| {
             let start = b * CHUNK;
@@ -1082,10 +1140,6 @@ pub fn pcg_from(
             )));
         }
         let alpha = rz / pq;
-        x.par_iter_mut()
-            .zip(&p)
-            .with_min_len(MIN)
-            .for_each(|(x, p)| *x += alpha * p);
         let rr = chunked_sum(&mut r, |b, rc| {
             let q = &q[b * CHUNK..];
             let mut s = 0.0;
@@ -1097,6 +1151,10 @@ pub fn pcg_from(
         });
         let rel = rr.sqrt() / bnorm;
         if rel <= rtol {
+            x.par_iter_mut()
+                .zip(&p)
+                .with_min_len(MIN)
+                .for_each(|(x, p)| *x += alpha * p);
             return Ok((
                 x,
                 CgInfo {
@@ -1105,14 +1163,17 @@ pub fn pcg_from(
                 },
             ));
         }
-        amg.apply(&r, &mut z);
-        let rz_new = dot(&r, &z);
+        let rz_new = amg.apply_dot(&r, &mut z);
         let beta = rz_new / rz;
         rz = rz_new;
-        p.par_iter_mut()
+        x.par_iter_mut()
+            .zip(p.par_iter_mut())
             .zip(&z)
             .with_min_len(MIN)
-            .for_each(|(p, z)| *p = z + beta * *p);
+            .for_each(|((x, p), z)| {
+                *x += alpha * *p;
+                *p = z + beta * *p;
+            });
     }
     let rel = dot(&r, &r).sqrt() / bnorm;
     Err(Error::NotConverged(format!(
