@@ -582,6 +582,20 @@ fn face_pattern(mesh: &Mesh, index: &[usize], face_of: &[usize]) -> (Vec<usize>,
     (ptr, idx)
 }
 
+/// The vertex-level prolongator of the AMG hierarchy (`vertex_level`) for
+/// the free faces `face_of`: on 3D meshes only; in 2D aggregating the face
+/// system itself was as fast or faster (512^2 quads 28 against 30 CG
+/// iterations).
+fn vertex_level(mesh: &Mesh, face_of: &[usize], kind: FaceSolverKind) -> Option<Csr> {
+    if !matches!(kind, FaceSolverKind::AmgCg { .. }) || mesh.dim() != 3 {
+        return None;
+    }
+    let (p, _) = vertex_level::prolongator(mesh, face_of);
+    // A level less than half as large is no coarsening worth its set-up
+    // (a thin layer of cells has more vertices than free faces).
+    (2 * p.n_cols <= p.n_rows).then_some(p)
+}
+
 impl HybridSolver {
     /// Builds the pattern, eliminates all cells and factorizes.
     pub fn new(problem: &Problem, method: Method, kind: FaceSolverKind) -> Result<HybridSolver> {
@@ -604,10 +618,19 @@ impl HybridSolver {
         }
         let layout = Layout::new(mesh);
         let (ptr, idx) = face_pattern(mesh, &index, &face_of);
-        let (locals, stats) = local_matrices(problem, method, &layout)?;
-        let forest = matches!(kind, FaceSolverKind::AmgCg { .. })
-            .then(|| BalanceForest::new(mesh, |f| index[f] == NONE))
-            .flatten();
+        // The balance forest and the vertex level are sequential passes over
+        // the mesh: one thread builds them while the others eliminate cells.
+        let ((forest, vertices), locals) = rayon::join(
+            || {
+                let amg = matches!(kind, FaceSolverKind::AmgCg { .. });
+                let forest = amg
+                    .then(|| BalanceForest::new(mesh, |f| index[f] == NONE))
+                    .flatten();
+                (forest, vertex_level(mesh, &face_of, kind))
+            },
+            || local_matrices(problem, method, &layout),
+        );
+        let (locals, stats) = locals?;
         let mut solver = HybridSolver {
             method,
             index,
@@ -642,7 +665,6 @@ impl HybridSolver {
                 .map(|&f| mesh.face_centroid(f))
                 .collect()
         });
-        let vertices = solver.vertex_level(mesh, kind);
         solver.face = Some(FaceSolver::build(
             kind,
             matrix,
@@ -651,19 +673,6 @@ impl HybridSolver {
             vertices,
         )?);
         Ok(solver)
-    }
-
-    /// The vertex-level prolongator of the AMG hierarchy (`vertex_level`):
-    /// on 3D meshes only; in 2D aggregating the face system itself was as
-    /// fast or faster (512^2 quads 28 against 30 CG iterations).
-    fn vertex_level(&self, mesh: &Mesh, kind: FaceSolverKind) -> Option<Csr> {
-        if !matches!(kind, FaceSolverKind::AmgCg { .. }) || mesh.dim() != 3 {
-            return None;
-        }
-        let (p, _) = vertex_level::prolongator(mesh, &self.face_of);
-        // A level less than half as large is no coarsening worth its set-up
-        // (a thin layer of cells has more vertices than free faces).
-        (2 * p.n_cols <= p.n_rows).then_some(p)
     }
 
     /// The face solver; missing only after an update whose factorization or
@@ -740,7 +749,7 @@ impl HybridSolver {
         let face = self.face.take().expect("checked above");
         let (mut matrix, symbolic) = face.into_parts();
         self.refill_rows(problem.mesh, &mut matrix, rows.as_deref());
-        let vertices = self.vertex_level(problem.mesh, kind);
+        let vertices = vertex_level(problem.mesh, &self.face_of, kind);
         self.face = Some(FaceSolver::build(kind, matrix, symbolic, None, vertices)?);
         Ok(())
     }
@@ -1332,7 +1341,7 @@ mod tests {
         let Some(FaceSolver::AmgCg { amg, .. }) = &h.face else {
             panic!("not an AMG solver");
         };
-        let vertices = h.vertex_level(&mesh, kind).expect("a 3D AMG solver");
+        let vertices = vertex_level(&mesh, &h.face_of, kind).expect("a 3D AMG solver");
         assert_eq!(amg.level_sizes()[1].0, vertices.n_cols);
         let matrix = h.face().unwrap().matrix().clone();
         let b: Vec<f64> = (0..matrix.n_rows)
