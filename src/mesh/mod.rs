@@ -395,18 +395,28 @@ impl Mesh {
         let cell_kind: Vec<CellKind> = cells.iter().map(|spec| spec.kind).collect();
 
         let nf = face_cells.len();
-        let geometry: Vec<(f64, Vec3, Vec3, Vec3)> = (0..nf)
-            .into_par_iter()
+        // Written in place, one pass (an intermediate table of tuples had
+        // cost another 104 bytes per face, written and read once).
+        let mut face_area = vec![0.0; nf];
+        let mut face_normal = vec![Vec3::zeros(); nf];
+        let mut face_centroid = vec![Vec3::zeros(); nf];
+        let mut face_center = vec![Vec3::zeros(); nf];
+        face_area
+            .par_iter_mut()
+            .zip(face_normal.par_iter_mut())
+            .zip(face_centroid.par_iter_mut())
+            .zip(face_center.par_iter_mut())
+            .enumerate()
             .with_min_len(4096)
-            .map(|f| {
+            .for_each(|(f, (((area, normal), centroid), center))| {
                 let fnodes = face_nodes.row(f);
-                face_geometry(dim, fnodes.len(), |i| nodes[fnodes[i]])
-            })
-            .collect();
+                (*area, *normal, *centroid, *center) =
+                    face_geometry(dim, fnodes.len(), |i| nodes[fnodes[i]]);
+            });
         let flat = (0..nf)
             .into_par_iter()
             .with_min_len(4096)
-            .find_first(|&f| !(geometry[f].0 > 0.0 && geometry[f].0.is_finite()));
+            .find_first(|&f| !(face_area[f] > 0.0 && face_area[f].is_finite()));
         if let Some(f) = flat {
             return Err(Error::mesh(format!(
                 "face {f} (nodes {:?}, cell {}) has zero measure",
@@ -414,11 +424,6 @@ impl Mesh {
                 face_cells[f][0]
             )));
         }
-        let face_area = geometry.par_iter().map(|g| g.0).collect();
-        let face_normal = geometry.par_iter().map(|g| g.1).collect();
-        let face_centroid = geometry.par_iter().map(|g| g.2).collect();
-        let face_center = geometry.par_iter().map(|g| g.3).collect();
-        drop(geometry);
 
         let mut mesh = Mesh {
             dim,
@@ -445,21 +450,24 @@ impl Mesh {
 
     fn compute_cell_geometry(&mut self) -> Result<()> {
         let nc = self.n_cells();
-        let geometry: Vec<(f64, Vec3, f64)> = (0..nc)
-            .into_par_iter()
-            .with_min_len(1024)
-            .map(|c| {
-                let (v, x) = self.cell_volume_centroid(c);
-                (v, x, self.cell_diameter(c))
-            })
-            .collect();
         let dim = self.dim as i32;
-        let bad = (0..nc)
-            .into_par_iter()
-            .with_min_len(4096)
-            .find_first(|&c| !(geometry[c].0 > 1e-12 * geometry[c].2.powi(dim)));
+        // One pass: volumes and centroids written in place, the lowest cell
+        // too small for its diameter reported.
+        let mut volume = vec![0.0; nc];
+        let mut centroid = vec![Vec3::zeros(); nc];
+        let bad = volume
+            .par_iter_mut()
+            .zip(centroid.par_iter_mut())
+            .enumerate()
+            .with_min_len(1024)
+            .filter_map(|(c, (v, x))| {
+                (*v, *x) = self.cell_volume_centroid(c);
+                let flat = !(*v > 1e-12 * self.cell_diameter(c).powi(dim));
+                flat.then_some(c)
+            })
+            .min();
         if let Some(c) = bad {
-            let v = geometry[c].0;
+            let v = volume[c];
             let what = if v < 0.0 {
                 "negative volume (inverted cell or wrong node order)"
             } else {
@@ -471,8 +479,8 @@ impl Mesh {
                 self.cell_nodes.row(c)
             )));
         }
-        self.cell_volume = geometry.par_iter().map(|g| g.0).collect();
-        self.cell_centroid = geometry.par_iter().map(|g| g.1).collect();
+        self.cell_volume = volume;
+        self.cell_centroid = centroid;
         Ok(())
     }
 

@@ -402,31 +402,79 @@ pub struct Amg {
     work: std::sync::Mutex<Vec<LevelWork>>,
 }
 
+/// The matrix whose row i `fill(i, cols, vals)` writes into the first k
+/// entries of buffers of `bound[i + 1] - bound[i]` entries, returning k
+/// (rows in parallel, then compacted in parallel): no allocation per row.
+fn csr_from_bounded_rows(
+    n_cols: usize,
+    bound: &[usize],
+    fill: impl Fn(usize, &mut [Col], &mut [f64]) -> usize + Sync,
+) -> Csr {
+    let n_rows = bound.len() - 1;
+    let mut bidx: Vec<Col> = vec![0; bound[n_rows]];
+    let mut bval = vec![0.0; bound[n_rows]];
+    let counts: Vec<usize> = split_rows(&mut bidx, bound)
+        .into_par_iter()
+        .zip(split_rows(&mut bval, bound))
+        .enumerate()
+        .with_min_len(1024)
+        .map(|(i, (c, v))| fill(i, c, v))
+        .collect();
+    let mut ptr = Vec::with_capacity(n_rows + 1);
+    ptr.push(0);
+    for k in &counts {
+        ptr.push(ptr.last().unwrap() + k);
+    }
+    let mut idx: Vec<Col> = vec![0; ptr[n_rows]];
+    let mut val = vec![0.0; ptr[n_rows]];
+    split_rows(&mut idx, &ptr)
+        .into_par_iter()
+        .zip(split_rows(&mut val, &ptr))
+        .enumerate()
+        .with_min_len(1024)
+        .for_each(|(i, (c, v))| {
+            let b = bound[i];
+            c.copy_from_slice(&bidx[b..b + c.len()]);
+            v.copy_from_slice(&bval[b..b + v.len()]);
+        });
+    Csr {
+        n_rows,
+        n_cols,
+        ptr,
+        idx,
+        val,
+    }
+}
+
 /// Greedy three-pass aggregation on the strength graph; returns aggregate ids.
 fn aggregate(a: &Csr, diag: &[f64], theta: f64) -> (Vec<usize>, usize) {
     let n = a.n_rows;
-    let strong = |i: usize| -> Vec<usize> {
+    // The strong neighbours of each row, in A's pattern (values unused).
+    let strong = csr_from_bounded_rows(n, &a.ptr, |i, cols, _| {
         let (c, v) = a.row(i);
-        c.iter()
-            .zip(v)
-            .map(|(&j, &x)| (j as usize, x))
-            .filter(|&(j, x)| j != i && x.abs() >= theta * (diag[i] * diag[j]).abs().sqrt())
-            .map(|(j, _)| j)
-            .collect()
+        let mut k = 0;
+        for (&j, &x) in c.iter().zip(v) {
+            let ju = j as usize;
+            if ju != i && x.abs() >= theta * (diag[i] * diag[ju]).abs().sqrt() {
+                cols[k] = j;
+                k += 1;
+            }
+        }
+        k
+    });
+    let nbrs = |i: usize| {
+        strong.idx[strong.ptr[i]..strong.ptr[i + 1]]
+            .iter()
+            .map(|&j| j as usize)
     };
-    let nbrs: Vec<Vec<usize>> = (0..n)
-        .into_par_iter()
-        .with_min_len(4096)
-        .map(strong)
-        .collect();
     const NONE: usize = usize::MAX;
     let mut agg = vec![NONE; n];
     let mut count = 0;
     // Pass 1: seeds whose whole strong neighbourhood is free.
     for i in 0..n {
-        if agg[i] == NONE && nbrs[i].iter().all(|&j| agg[j] == NONE) {
+        if agg[i] == NONE && nbrs(i).all(|j| agg[j] == NONE) {
             agg[i] = count;
-            for &j in &nbrs[i] {
+            for j in nbrs(i) {
                 agg[j] = count;
             }
             count += 1;
@@ -436,7 +484,7 @@ fn aggregate(a: &Csr, diag: &[f64], theta: f64) -> (Vec<usize>, usize) {
     let pass1 = agg.clone();
     for i in 0..n {
         if agg[i] == NONE {
-            if let Some(&j) = nbrs[i].iter().find(|&&j| pass1[j] != NONE) {
+            if let Some(j) = nbrs(i).find(|&j| pass1[j] != NONE) {
                 agg[i] = pass1[j];
             }
         }
@@ -445,7 +493,7 @@ fn aggregate(a: &Csr, diag: &[f64], theta: f64) -> (Vec<usize>, usize) {
     for i in 0..n {
         if agg[i] == NONE {
             agg[i] = count;
-            for &j in &nbrs[i] {
+            for j in nbrs(i) {
                 if agg[j] == NONE {
                     agg[j] = count;
                 }
@@ -505,50 +553,36 @@ fn sparsified(a: Csr, theta: f64) -> Csr {
         return a;
     }
     let diag = a.diagonal();
-    let rows: Vec<Option<(Vec<Col>, Vec<f64>)>> = (0..a.n_rows)
-        .into_par_iter()
-        .with_min_len(1024)
-        .map(|i| {
-            let (c, v) = a.row(i);
-            let mut cols = Vec::with_capacity(c.len());
-            let mut vals = Vec::with_capacity(c.len());
-            let mut lumped = 0.0;
-            let mut dpos = None;
-            for (&j, &x) in c.iter().zip(v) {
-                let ju = j as usize;
-                if ju == i {
-                    dpos = Some(cols.len());
-                } else if x.abs() < theta * (diag[i] * diag[ju]).abs().sqrt() {
-                    lumped += x;
-                    continue;
-                }
-                cols.push(j);
-                vals.push(x);
+    // A row without a diagonal entry, or whose diagonal lumping would halve,
+    // keeps the whole level as it is.
+    let kept_as_is = std::sync::atomic::AtomicBool::new(false);
+    let sparse = csr_from_bounded_rows(a.n_cols, &a.ptr, |i, cols, vals| {
+        let (c, v) = a.row(i);
+        let mut len = 0;
+        let mut lumped = 0.0;
+        let mut dpos = None;
+        for (&j, &x) in c.iter().zip(v) {
+            let ju = j as usize;
+            if ju == i {
+                dpos = Some(len);
+            } else if x.abs() < theta * (diag[i] * diag[ju]).abs().sqrt() {
+                lumped += x;
+                continue;
             }
-            let k = dpos?;
-            vals[k] += lumped;
-            (vals[k] > 0.5 * diag[i]).then_some((cols, vals))
-        })
-        .collect();
-    if rows.iter().any(|r| r.is_none()) {
+            cols[len] = j;
+            vals[len] = x;
+            len += 1;
+        }
+        match dpos {
+            Some(k) if vals[k] + lumped > 0.5 * diag[i] => vals[k] += lumped,
+            _ => kept_as_is.store(true, std::sync::atomic::Ordering::Relaxed),
+        }
+        len
+    });
+    if kept_as_is.into_inner() {
         return a;
     }
-    let mut ptr = Vec::with_capacity(a.n_rows + 1);
-    ptr.push(0);
-    let mut idx = Vec::new();
-    let mut val = Vec::new();
-    for (c, v) in rows.into_iter().flatten() {
-        idx.extend(c);
-        val.extend(v);
-        ptr.push(idx.len());
-    }
-    Csr {
-        n_rows: a.n_rows,
-        n_cols: a.n_cols,
-        ptr,
-        idx,
-        val,
-    }
+    sparse
 }
 
 /// Smoothed prolongator P = P_t - w D_F^-1 A_F P_t for the tentative
@@ -563,47 +597,31 @@ fn smoothed_prolongator(
     n_agg: usize,
     w: f64,
 ) -> Csr {
-    let rows: Vec<Vec<(usize, f64)>> = (0..a.n_rows)
-        .into_par_iter()
-        .with_min_len(4096)
-        .map(|i| {
-            let mut row: Vec<(usize, f64)> = Vec::with_capacity(8);
-            for k in a.ptr[i]..a.ptr[i + 1] {
-                let j = a.idx[k] as usize;
-                let v = -w * dinv[i] * af[k] * tent[j];
-                match row.iter_mut().find(|e| e.0 == agg[j]) {
-                    Some(e) => e.1 += v,
-                    None => row.push((agg[j], v)),
-                }
+    // Row i has at most one entry per nonzero of A's row i, plus its own
+    // aggregate's; entries are kept sorted by column as they are added.
+    let bound: Vec<usize> = (0..=a.n_rows).map(|i| a.ptr[i] + i).collect();
+    csr_from_bounded_rows(n_agg, &bound, |i, cols, vals| {
+        let mut len = 0;
+        let mut add = |g: usize, v: f64| {
+            let g = g as Col;
+            let k = cols[..len].partition_point(|&c| c < g);
+            if k < len && cols[k] == g {
+                vals[k] += v;
+            } else {
+                cols.copy_within(k..len, k + 1);
+                vals.copy_within(k..len, k + 1);
+                cols[k] = g;
+                vals[k] = v;
+                len += 1;
             }
-            match row.iter_mut().find(|e| e.0 == agg[i]) {
-                Some(e) => e.1 += tent[i],
-                None => row.push((agg[i], tent[i])),
-            }
-            row.sort_unstable_by_key(|e| e.0);
-            row
-        })
-        .collect();
-    let mut ptr = Vec::with_capacity(a.n_rows + 1);
-    ptr.push(0);
-    for r in &rows {
-        ptr.push(ptr.last().unwrap() + r.len());
-    }
-    let mut idx = Vec::with_capacity(*ptr.last().unwrap());
-    let mut val = Vec::with_capacity(idx.capacity());
-    for r in rows {
-        for (j, v) in r {
-            idx.push(j as Col);
-            val.push(v);
+        };
+        for k in a.ptr[i]..a.ptr[i + 1] {
+            let j = a.idx[k] as usize;
+            add(agg[j], -w * dinv[i] * af[k] * tent[j]);
         }
-    }
-    Csr {
-        n_rows: a.n_rows,
-        n_cols: n_agg,
-        ptr,
-        idx,
-        val,
-    }
+        add(agg[i], tent[i]);
+        len
+    })
 }
 
 /// Spectral radius of D^-1 A by power iteration (deterministic start), A with

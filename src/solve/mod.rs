@@ -19,6 +19,7 @@ use crate::error::{Error, Result};
 use crate::problem::Problem;
 use faer::prelude::*;
 use hybrid::{solve_hybrid, FaceSolverKind};
+use rayon::prelude::*;
 use std::time::Instant;
 
 /// Available linear solvers.
@@ -129,6 +130,8 @@ fn norm(v: &[f64]) -> f64 {
 pub fn mass_balance(problem: &Problem, flux: &[f64]) -> Vec<f64> {
     let mesh = problem.mesh;
     (0..mesh.n_cells())
+        .into_par_iter()
+        .with_min_len(4096)
         .map(|c| {
             let mut div = 0.0;
             let mut scale: f64 = problem.cell_source[c].abs();
