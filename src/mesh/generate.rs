@@ -8,6 +8,7 @@
 use super::{simplex_signed_volume, CellKind, CellSpec, Mesh};
 use crate::error::{Error, Result};
 use crate::tensor::Vec3;
+use rayon::prelude::*;
 use std::f64::consts::PI;
 
 /// How the nodes of a structured grid are moved.
@@ -124,92 +125,102 @@ pub fn structured(
     for k in 0..dim {
         h_unit[k] = 1.0 / n[k] as f64;
     }
-    let mut nodes = Vec::with_capacity((nx + 1) * (ny + 1) * (nz + 1));
-    for k in 0..=nz {
-        for j in 0..=ny {
-            for i in 0..=nx {
-                let u = Vec3::new(
-                    i as f64 / nx as f64,
-                    j as f64 / ny as f64,
-                    if dim == 3 { k as f64 / nz as f64 } else { 0.0 },
-                );
-                let on_b =
-                    i == 0 || i == nx || j == 0 || j == ny || (dim == 3 && (k == 0 || k == nz));
-                let v = distort(distortion, dim, u, on_b, node_id(i, j, k) as u64, &h_unit);
-                let mut x = Vec3::zeros();
-                for a in 0..dim {
-                    x[a] = lo[a] + (hi[a] - lo[a]) * v[a];
-                }
-                nodes.push(x);
+    // Nodes and cells layer by layer in parallel, collected in order.
+    let nodes: Vec<Vec3> = (0..(nx + 1) * (ny + 1) * (nz + 1))
+        .into_par_iter()
+        .with_min_len(4096)
+        .map(|id| {
+            let (i, j, k) = (
+                id % (nx + 1),
+                id / (nx + 1) % (ny + 1),
+                id / ((nx + 1) * (ny + 1)),
+            );
+            let u = Vec3::new(
+                i as f64 / nx as f64,
+                j as f64 / ny as f64,
+                if dim == 3 { k as f64 / nz as f64 } else { 0.0 },
+            );
+            let on_b = i == 0 || i == nx || j == 0 || j == ny || (dim == 3 && (k == 0 || k == nz));
+            let v = distort(distortion, dim, u, on_b, id as u64, &h_unit);
+            let mut x = Vec3::zeros();
+            for a in 0..dim {
+                x[a] = lo[a] + (hi[a] - lo[a]) * v[a];
             }
+            x
+        })
+        .collect();
+    // The cells of box (i, j, k) (k = 0 in 2D), appended to `out`.
+    let box_cells = |i: usize, j: usize, k: usize, out: &mut Vec<CellSpec>| {
+        if dim == 2 {
+            let q = [
+                node_id(i, j, 0),
+                node_id(i + 1, j, 0),
+                node_id(i + 1, j + 1, 0),
+                node_id(i, j + 1, 0),
+            ];
+            match filling {
+                Filling::Boxes => out.push(CellSpec::new(CellKind::Quad, q.to_vec())),
+                Filling::Simplices => {
+                    out.push(CellSpec::new(CellKind::Triangle, vec![q[0], q[1], q[2]]));
+                    out.push(CellSpec::new(CellKind::Triangle, vec![q[0], q[2], q[3]]));
+                }
+            }
+            return;
         }
-    }
-    let mut cells = Vec::new();
-    if dim == 2 {
-        for j in 0..ny {
-            for i in 0..nx {
-                let q = [
-                    node_id(i, j, 0),
-                    node_id(i + 1, j, 0),
-                    node_id(i + 1, j + 1, 0),
-                    node_id(i, j + 1, 0),
+        let c = |a: usize, b: usize, d: usize| node_id(i + a, j + b, k + d);
+        match filling {
+            Filling::Boxes => {
+                let hex = [
+                    c(0, 0, 0),
+                    c(1, 0, 0),
+                    c(1, 1, 0),
+                    c(0, 1, 0),
+                    c(0, 0, 1),
+                    c(1, 0, 1),
+                    c(1, 1, 1),
+                    c(0, 1, 1),
                 ];
-                match filling {
-                    Filling::Boxes => cells.push(CellSpec::new(CellKind::Quad, q.to_vec())),
-                    Filling::Simplices => {
-                        cells.push(CellSpec::new(CellKind::Triangle, vec![q[0], q[1], q[2]]));
-                        cells.push(CellSpec::new(CellKind::Triangle, vec![q[0], q[2], q[3]]));
+                out.push(CellSpec::new(CellKind::Hex, hex.to_vec()))
+            }
+            Filling::Simplices => {
+                // Kuhn split along the main diagonal: one tetrahedron per axis permutation.
+                const PERMS: [[usize; 3]; 6] = [
+                    [0, 1, 2],
+                    [0, 2, 1],
+                    [1, 0, 2],
+                    [1, 2, 0],
+                    [2, 0, 1],
+                    [2, 1, 0],
+                ];
+                for p in PERMS {
+                    let mut corner = [0usize; 3];
+                    let mut tet = vec![c(0, 0, 0)];
+                    for axis in p {
+                        corner[axis] = 1;
+                        tet.push(c(corner[0], corner[1], corner[2]));
                     }
+                    let s = [nodes[tet[0]], nodes[tet[1]], nodes[tet[2]], nodes[tet[3]]];
+                    if simplex_signed_volume(3, &s) < 0.0 {
+                        tet.swap(2, 3);
+                    }
+                    out.push(CellSpec::new(CellKind::Tet, tet));
                 }
             }
         }
-    } else {
-        for k in 0..nz {
-            for j in 0..ny {
-                for i in 0..nx {
-                    let c = |a: usize, b: usize, d: usize| node_id(i + a, j + b, k + d);
-                    let hex = [
-                        c(0, 0, 0),
-                        c(1, 0, 0),
-                        c(1, 1, 0),
-                        c(0, 1, 0),
-                        c(0, 0, 1),
-                        c(1, 0, 1),
-                        c(1, 1, 1),
-                        c(0, 1, 1),
-                    ];
-                    match filling {
-                        Filling::Boxes => cells.push(CellSpec::new(CellKind::Hex, hex.to_vec())),
-                        Filling::Simplices => {
-                            // Kuhn split along the main diagonal: one tetrahedron per axis permutation.
-                            const PERMS: [[usize; 3]; 6] = [
-                                [0, 1, 2],
-                                [0, 2, 1],
-                                [1, 0, 2],
-                                [1, 2, 0],
-                                [2, 0, 1],
-                                [2, 1, 0],
-                            ];
-                            for p in PERMS {
-                                let mut corner = [0usize; 3];
-                                let mut tet = vec![c(0, 0, 0)];
-                                for axis in p {
-                                    corner[axis] = 1;
-                                    tet.push(c(corner[0], corner[1], corner[2]));
-                                }
-                                let s =
-                                    [nodes[tet[0]], nodes[tet[1]], nodes[tet[2]], nodes[tet[3]]];
-                                if simplex_signed_volume(3, &s) < 0.0 {
-                                    tet.swap(2, 3);
-                                }
-                                cells.push(CellSpec::new(CellKind::Tet, tet));
-                            }
-                        }
-                    }
-                }
+    };
+    // One row of boxes (fixed j and k) per task, in order.
+    let rows = if dim == 2 { ny } else { ny * nz };
+    let cells: Vec<CellSpec> = (0..rows)
+        .into_par_iter()
+        .flat_map_iter(|row| {
+            let (j, k) = (row % ny, row / ny);
+            let mut out = Vec::new();
+            for i in 0..nx {
+                box_cells(i, j, k, &mut out);
             }
-        }
-    }
+            out
+        })
+        .collect();
     let mut mesh = Mesh::new(dim, nodes, cells)?;
     tag_box_faces(&mut mesh, lo, hi)?;
     Ok(mesh)

@@ -257,7 +257,15 @@ impl Mesh {
         let n_slots = *cell_slots.last().unwrap();
         let n_entries = *cell_entries.last().unwrap();
         let mut slot_nodes = vec![0usize; n_entries];
-        let mut sorted = vec![0usize; n_entries];
+        // Matching keys as 32-bit node ids (half the bytes to sort and compare).
+        if nodes.len() > u32::MAX as usize {
+            return Err(Error::mesh(format!(
+                "{} nodes exceed the {}-node limit of the face matching",
+                nodes.len(),
+                u32::MAX
+            )));
+        }
+        let mut sorted = vec![0u32; n_entries];
         let mut slot_end = vec![0usize; n_slots];
         let mut slot_cell = vec![0usize; n_slots];
         split_rows(&mut slot_nodes, &cell_entries)
@@ -272,7 +280,9 @@ impl Mesh {
                 for_each_local_face(&cells[c], |lf| {
                     let range = at..at + lf.len();
                     oriented[range.clone()].copy_from_slice(lf);
-                    sorted[range.clone()].copy_from_slice(lf);
+                    for (key, &n) in sorted[range.clone()].iter_mut().zip(lf) {
+                        *key = n as u32;
+                    }
                     sorted[range].sort_unstable();
                     at += lf.len();
                     end[k] = cell_entries[c] + at;
@@ -290,7 +300,7 @@ impl Mesh {
         // which gives the order of a full sort in linear time.
         let mut bucket = vec![0usize; nodes.len() + 1];
         for k in 0..n_slots {
-            bucket[key(k)[0] + 1] += 1;
+            bucket[key(k)[0] as usize + 1] += 1;
         }
         for n in 0..nodes.len() {
             bucket[n + 1] += bucket[n];
@@ -298,7 +308,7 @@ impl Mesh {
         let mut order = vec![0usize; n_slots];
         let mut next = bucket.clone();
         for k in 0..n_slots {
-            let b = &mut next[key(k)[0]];
+            let b = &mut next[key(k)[0] as usize];
             order[*b] = k;
             *b += 1;
         }
@@ -689,16 +699,18 @@ impl Mesh {
     pub fn tag_boundary_where(
         &mut self,
         name: &str,
-        pred: impl Fn(&Vec3) -> bool,
+        pred: impl Fn(&Vec3) -> bool + Sync,
     ) -> Result<usize> {
         let id = self.tag_id(name)?;
-        let mut count = 0;
-        for f in 0..self.n_faces() {
-            if self.is_boundary_face(f) && pred(&self.face_centroid[f]) {
-                self.face_tag[f] = Some(id);
-                count += 1;
-            }
-        }
+        let (cells, centroid) = (&self.face_cells, &self.face_centroid);
+        let count = self
+            .face_tag
+            .par_iter_mut()
+            .enumerate()
+            .with_min_len(4096)
+            .filter(|(f, _)| cells[*f][1] == NO_CELL && pred(&centroid[*f]))
+            .map(|(_, tag)| *tag = Some(id))
+            .count();
         Ok(count)
     }
     /// Tags the faces given by node lists (e.g. Gmsh boundary elements). A node
