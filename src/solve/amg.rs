@@ -22,8 +22,12 @@ use crate::parallel::{chunked_sum, dot, split_rows, CHUNK};
 use nalgebra::{DMatrix, DVector};
 use rayon::prelude::*;
 
-/// Number of smoother blocks (fixed, so results do not depend on the thread count).
-const SMOOTHER_BLOCKS: usize = 64;
+/// Number of smoother blocks (fixed, so results do not depend on the thread
+/// count). Fewer, larger blocks leave fewer rows coupled across blocks (where
+/// the hybrid sweep is Jacobi): 64^3 hexahedra 18 -> 16 CG iterations, 197k
+/// tetrahedra 24 -> 23 with 16 instead of 64; the smoother then uses at most
+/// 16 threads.
+const SMOOTHER_BLOCKS: usize = 16;
 /// Power iterations for rho(D^-1 A_F).
 const POWER_ITERATIONS: usize = 8;
 /// Smaller blocks than this are not worth a task.
