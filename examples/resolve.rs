@@ -1,5 +1,9 @@
 //! First solve vs re-solve with new tensors on the same mesh (HybridSolver reuse):
-//! cargo run --release --example resolve -- hex 32 mvem [local|scattered]
+//! cargo run --release --example resolve -- hex 32 mvem [local|scattered] [repetitions]
+//!
+//! Each time is the median of `repetitions` (default 5) runs in this process,
+//! each from a fresh solver, so that one slow run on a shared machine does
+//! not make the ratio.
 //!
 //! `local` (default) imitates one erosion step: K grows by 20 % in a ball of
 //! radius 0.15 (about 1.4 % of the cells); `scattered` multiplies K in every
@@ -18,6 +22,11 @@ fn main() {
     let a: Vec<String> = std::env::args().collect();
     let (kind, n, method) = (&a[1], a[2].parse().unwrap(), a[3].parse().unwrap());
     let change = a.get(4).map_or("local", |s| s.as_str());
+    let reps: usize = a.get(5).map_or(5, |s| s.parse().expect("repetitions"));
+    let median = |mut v: Vec<f64>| {
+        v.sort_by(|x, y| x.total_cmp(y));
+        v[v.len() / 2]
+    };
     let mesh = generate::named(kind, 3, n).unwrap();
     let pb = Case::Fvca6Test1.problem(&mesh).unwrap();
     let mut pb2 = pb.clone();
@@ -40,26 +49,45 @@ fn main() {
             },
         ),
     ] {
-        let t = Instant::now();
-        let mut solver = HybridSolver::new(&pb, method, fk).unwrap();
-        let first = solver.solve_problem(&pb, 3).unwrap();
-        let t_first = t.elapsed().as_secs_f64();
-        let t = Instant::now();
-        solver.update(&pb2).unwrap();
-        let second = solver.solve_problem(&pb2, 3).unwrap();
-        let t_update = t.elapsed().as_secs_f64();
-        let mut solver = HybridSolver::new(&pb, method, fk).unwrap();
-        let t = Instant::now();
-        solver.update_reusing_preconditioner(&pb2).unwrap();
-        let third = solver.solve_problem(&pb2, 3).unwrap();
-        let t_reuse = t.elapsed().as_secs_f64();
-        let mut solver = HybridSolver::new(&pb, method, fk).unwrap();
-        let t = Instant::now();
-        solver.update_reusing_preconditioner(&pb2).unwrap();
-        let fourth = solver
-            .solve_problem_from(&pb2, 3, Some(&first.face_pressure))
-            .unwrap();
-        let t_warm = t.elapsed().as_secs_f64();
+        let (mut t_first, mut t_update, mut t_reuse, mut t_warm) = (vec![], vec![], vec![], vec![]);
+        let (mut first, mut second, mut third, mut fourth) = (None, None, None, None);
+        for _ in 0..reps {
+            let t = Instant::now();
+            let mut solver = HybridSolver::new(&pb, method, fk).unwrap();
+            let out = solver.solve_problem(&pb, 3).unwrap();
+            t_first.push(t.elapsed().as_secs_f64());
+            let t = Instant::now();
+            solver.update(&pb2).unwrap();
+            second = Some(solver.solve_problem(&pb2, 3).unwrap());
+            t_update.push(t.elapsed().as_secs_f64());
+            let mut solver = HybridSolver::new(&pb, method, fk).unwrap();
+            let t = Instant::now();
+            solver.update_reusing_preconditioner(&pb2).unwrap();
+            third = Some(solver.solve_problem(&pb2, 3).unwrap());
+            t_reuse.push(t.elapsed().as_secs_f64());
+            let mut solver = HybridSolver::new(&pb, method, fk).unwrap();
+            let t = Instant::now();
+            solver.update_reusing_preconditioner(&pb2).unwrap();
+            fourth = Some(
+                solver
+                    .solve_problem_from(&pb2, 3, Some(&out.face_pressure))
+                    .unwrap(),
+            );
+            t_warm.push(t.elapsed().as_secs_f64());
+            first = Some(out);
+        }
+        let (first, second, third, fourth) = (
+            first.unwrap(),
+            second.unwrap(),
+            third.unwrap(),
+            fourth.unwrap(),
+        );
+        let (t_first, t_update, t_reuse, t_warm) = (
+            median(t_first),
+            median(t_update),
+            median(t_reuse),
+            median(t_warm),
+        );
         let dp = |x: &[f64]| {
             second
                 .pressure

@@ -618,18 +618,25 @@ impl HybridSolver {
         }
         let layout = Layout::new(mesh);
         let (ptr, idx) = face_pattern(mesh, &index, &face_of);
-        // The balance forest and the vertex level are sequential passes over
-        // the mesh: one thread builds them while the others eliminate cells.
-        let ((forest, vertices), locals) = rayon::join(
-            || {
-                let amg = matches!(kind, FaceSolverKind::AmgCg { .. });
-                let forest = amg
-                    .then(|| BalanceForest::new(mesh, |f| index[f] == NONE))
-                    .flatten();
-                (forest, vertex_level(mesh, &face_of, kind))
-            },
-            || local_matrices(problem, method, &layout),
-        );
+        // The balance forest and the vertex level (AMG-CG only) are
+        // sequential passes over the mesh: a thread of their own builds them
+        // while the calling thread eliminates cells (with the pool). The
+        // elimination stays on the calling thread, whose allocator already
+        // holds the memory the mesh set-up released.
+        let amg = matches!(kind, FaceSolverKind::AmgCg { .. });
+        let forest_and_vertices = || {
+            let forest = BalanceForest::new(mesh, |f| index[f] == NONE);
+            (forest, vertex_level(mesh, &face_of, kind))
+        };
+        let (locals, (forest, vertices)) = if amg {
+            std::thread::scope(|scope| {
+                let other = scope.spawn(forest_and_vertices);
+                let locals = local_matrices(problem, method, &layout);
+                (locals, other.join().expect("forest thread panicked"))
+            })
+        } else {
+            (local_matrices(problem, method, &layout), (None, None))
+        };
         let (locals, stats) = locals?;
         let mut solver = HybridSolver {
             method,
