@@ -372,13 +372,31 @@ struct Level {
     r: Csr<f32>,
 }
 
-/// The hybrid l1 Gauss-Seidel smoother of one level (`Amg::smoother`).
+/// The hybrid l1 Gauss-Seidel smoother of one level (`Amg::smoother`),
+/// 10 bytes per row: every sweep reads it whole, and on the face systems of
+/// tetrahedra (7 nonzeros per row) 20 bytes had been a quarter of a sweep's
+/// traffic. Single precision for the scaling is as safe as for the level's
+/// matrix (the V-cycle stays symmetric, and the l1 term's margin in
+/// M + M^T - A dwarfs a relative rounding of 6e-8; docs/theory.md [S2]).
 struct Smoother {
-    /// Per row: 1 / (a_ii + sum of |a_ij| outside the row's block).
-    scale: Vec<f64>,
-    /// Per row: the offsets in the row where its columns enter its block,
-    /// reach the diagonal's column and leave the block.
-    split: Vec<[u32; 3]>,
+    /// Per row: 1 / (a_ii + sum of |a_ij| outside the row's block), rounded.
+    scale: Vec<f32>,
+    /// Per row: the offsets from the row's start where its columns enter its
+    /// block, reach the diagonal's column and leave the block.
+    split: Vec<[u16; 3]>,
+}
+
+impl Smoother {
+    /// Row i's split offsets (`split`).
+    #[inline]
+    fn split(&self, i: usize) -> [usize; 3] {
+        self.split[i].map(usize::from)
+    }
+    /// Row i's l1 scaling (`scale`).
+    #[inline]
+    fn scale(&self, i: usize) -> f64 {
+        f64::from(self.scale[i])
+    }
 }
 
 /// The V-cycle's vectors on one level, kept between applications (fresh
@@ -755,7 +773,10 @@ impl Amg {
                 Some(c) => c.into_single(shift),
                 None => fine.to_single(shift),
             };
-            let smoother = Self::smoother(&single);
+            let smoother = match Self::smoother(&single) {
+                Ok(smoother) => smoother,
+                Err(e) => return fail(e, fine),
+            };
             levels.push(Level {
                 a: single,
                 shift,
@@ -835,9 +856,17 @@ impl Amg {
     /// The hybrid smoother of `a`, fixed per level (computed once in the
     /// set-up): per row, the l1 scaling 1 / (a_ii + sum_{j outside i's block}
     /// |a_ij|) and where its sorted columns enter and leave the row's block.
-    fn smoother<T: Value>(a: &Csr<T>) -> Smoother {
+    fn smoother<T: Value>(a: &Csr<T>) -> Result<Smoother> {
+        if let Some(i) = (0..a.n_rows).find(|&i| a.ptr[i + 1] - a.ptr[i] > u16::MAX as usize) {
+            return Err(Error::Solver(format!(
+                "AMG: row {i} of a level of {} rows has {} nonzeros, more than the smoother's {}",
+                a.n_rows,
+                a.ptr[i + 1] - a.ptr[i],
+                u16::MAX
+            )));
+        }
         let block = Self::smoother_block(a.n_rows);
-        let rows: Vec<(f64, [u32; 3])> = (0..a.n_rows)
+        let rows: Vec<(f32, [u16; 3])> = (0..a.n_rows)
             .into_par_iter()
             .with_min_len(4096)
             .map(|i| {
@@ -855,11 +884,11 @@ impl Amg {
                     .iter()
                     .position(|&j| j as usize == i)
                     .map_or(0.0, |k| v[lo + k].into());
-                (1.0 / (d + l1), [lo as u32, mid as u32, hi as u32])
+                ((1.0 / (d + l1)) as f32, [lo as u16, mid as u16, hi as u16])
             })
             .collect();
         let (scale, split) = rows.into_iter().unzip();
-        Smoother { scale, split }
+        Ok(Smoother { scale, split })
     }
 
     /// Hybrid l1 Gauss-Seidel on A x = b_scale b: rows are cut into a fixed
@@ -888,11 +917,11 @@ impl Amg {
         let old = &*old;
         let step = |xb: &mut [f64], start: usize, i: usize| {
             let (c, v) = a.row(i);
-            let [lo, _, hi] = sm.split[i].map(|k| k as usize);
+            let [lo, _, hi] = sm.split(i);
             let outside =
                 gather_dot(&c[..lo], &v[..lo], old, 0) + gather_dot(&c[hi..], &v[hi..], old, 0);
             let inside = gather_dot(&c[lo..hi], &v[lo..hi], xb, start);
-            xb[i - start] += (b[i] * b_scale - outside - inside) * sm.scale[i];
+            xb[i - start] += (b[i] * b_scale - outside - inside) * sm.scale(i);
         };
         x.par_chunks_mut(block).enumerate().for_each(|(bi, xb)| {
             let start = bi * block;
@@ -929,7 +958,7 @@ impl Amg {
                 let mut bx = 0.0;
                 for i in (start..start + xb.len()).rev() {
                     let (c, v) = a.row(i);
-                    let [_, mid, hi] = sm.split[i].map(|k| k as usize);
+                    let [_, mid, hi] = sm.split(i);
                     let up = if mid < hi && c[mid] as usize == i {
                         mid + 1
                     } else {
@@ -938,7 +967,7 @@ impl Amg {
                     let from_old = gather_dot(&c[..up], &v[..up], old, 0)
                         + gather_dot(&c[hi..], &v[hi..], old, 0);
                     let from_new = gather_dot(&c[up..hi], &v[up..hi], xb, start);
-                    let xi = old[i] + (b[i] * b_scale - from_old - from_new) * sm.scale[i];
+                    let xi = old[i] + (b[i] * b_scale - from_old - from_new) * sm.scale(i);
                     xb[i - start] = xi;
                     bx += b[i] * xi;
                 }
@@ -963,9 +992,9 @@ impl Amg {
             let start = bi * block;
             for i in start..start + xb.len() {
                 let (c, v) = a.row(i);
-                let [lo, mid, _] = sm.split[i].map(|k| k as usize);
+                let [lo, mid, _] = sm.split(i);
                 let inside = gather_dot(&c[lo..mid], &v[lo..mid], xb, start);
-                xb[i - start] = (b[i] * b_scale - inside) * sm.scale[i];
+                xb[i - start] = (b[i] * b_scale - inside) * sm.scale(i);
             }
         });
     }
@@ -987,11 +1016,10 @@ impl Amg {
             .with_min_len(4096)
             .for_each(|(i, ri)| {
                 let (c, v) = a.row(i);
-                let lo = sm.split[i][0] as usize;
-                let mid = sm.split[i][1] as usize;
+                let [lo, mid, _] = sm.split(i);
                 let rest =
                     gather_dot(&c[..lo], &v[..lo], x, 0) + gather_dot(&c[mid..], &v[mid..], x, 0);
-                *ri = x[i] / sm.scale[i] - rest;
+                *ri = x[i] / sm.scale(i) - rest;
             });
     }
 
@@ -1288,7 +1316,7 @@ mod tests {
     fn sweep_from_zero_equals_the_general_sweep() {
         let a = laplacian(300);
         let single = a.to_single(a.magnitude_shift());
-        let sm = Amg::smoother(&single);
+        let sm = Amg::smoother(&single).unwrap();
         assert!(Amg::smoother_block(a.n_rows) < a.n_rows, "one block only");
         let b: Vec<f64> = (0..a.n_rows)
             .map(|i| ((i * 31) % 17) as f64 - 8.0)
