@@ -427,14 +427,15 @@ pub struct Amg {
 /// The matrix whose row i `fill(i, cols, vals)` writes into the first k
 /// entries of buffers of `bound[i + 1] - bound[i]` entries, returning k
 /// (rows in parallel, then compacted in parallel): no allocation per row.
-fn csr_from_bounded_rows(
+/// Values of type `()` make a pattern only (no value storage at all).
+fn csr_from_bounded_rows<V: Copy + Default + Send + Sync>(
     n_cols: usize,
     bound: &[usize],
-    fill: impl Fn(usize, &mut [Col], &mut [f64]) -> usize + Sync,
-) -> Csr {
+    fill: impl Fn(usize, &mut [Col], &mut [V]) -> usize + Sync,
+) -> Csr<V> {
     let n_rows = bound.len() - 1;
     let mut bidx: Vec<Col> = vec![0; bound[n_rows]];
-    let mut bval = vec![0.0; bound[n_rows]];
+    let mut bval = vec![V::default(); bound[n_rows]];
     let counts: Vec<usize> = split_rows(&mut bidx, bound)
         .into_par_iter()
         .zip(split_rows(&mut bval, bound))
@@ -448,7 +449,7 @@ fn csr_from_bounded_rows(
         ptr.push(ptr.last().unwrap() + k);
     }
     let mut idx: Vec<Col> = vec![0; ptr[n_rows]];
-    let mut val = vec![0.0; ptr[n_rows]];
+    let mut val = vec![V::default(); ptr[n_rows]];
     split_rows(&mut idx, &ptr)
         .into_par_iter()
         .zip(split_rows(&mut val, &ptr))
@@ -471,8 +472,8 @@ fn csr_from_bounded_rows(
 /// Greedy three-pass aggregation on the strength graph; returns aggregate ids.
 fn aggregate(a: &Csr, diag: &[f64], theta: f64) -> (Vec<usize>, usize) {
     let n = a.n_rows;
-    // The strong neighbours of each row, in A's pattern (values unused).
-    let strong = csr_from_bounded_rows(n, &a.ptr, |i, cols, _| {
+    // The strong neighbours of each row: a pattern without values.
+    let strong = csr_from_bounded_rows::<()>(n, &a.ptr, |i, cols, _| {
         let (c, v) = a.row(i);
         let mut k = 0;
         for (&j, &x) in c.iter().zip(v) {
@@ -880,10 +881,12 @@ impl Amg {
                     .chain(&v[hi..])
                     .map(|&x| x.into().abs())
                     .sum();
-                let d = c[lo..hi]
-                    .iter()
-                    .position(|&j| j as usize == i)
-                    .map_or(0.0, |k| v[lo + k].into());
+                // The diagonal, if present, is where the block's columns reach i.
+                let d = if mid < hi && c[mid] as usize == i {
+                    v[mid].into()
+                } else {
+                    0.0
+                };
                 ((1.0 / (d + l1)) as f32, [lo as u16, mid as u16, hi as u16])
             })
             .collect();
