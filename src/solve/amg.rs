@@ -384,6 +384,24 @@ struct Smoother {
     /// Per row: the offsets from the row's start where its columns enter its
     /// block, reach the diagonal's column and leave the block.
     split: Vec<[u16; 3]>,
+    /// The couplings across blocks, for the residual after the pre-smoothing.
+    outside: Outside,
+}
+
+/// The entries of a level's matrix outside their row's smoother block, copied
+/// apart (7 % of the nonzeros of the face level of 64^3 hexahedra, 16 % of
+/// its vertex level): the residual after the pre-smoothing sweep needs only
+/// these from the rows once the sweep is done (`Amg::forward_sweep_and_residual`),
+/// and reading them from the rows would touch most of the rows' cache lines.
+struct Outside {
+    /// Rows with such entries, ascending.
+    rows: Vec<u32>,
+    /// Where each smoother block's rows start in `rows` (one more entry).
+    block_start: Vec<usize>,
+    /// The entries of `rows[k]` are `idx[ptr[k]..ptr[k + 1]]`, `val[..]`.
+    ptr: Vec<usize>,
+    idx: Vec<Col>,
+    val: Vec<f32>,
 }
 
 impl Smoother {
@@ -857,7 +875,7 @@ impl Amg {
     /// The hybrid smoother of `a`, fixed per level (computed once in the
     /// set-up): per row, the l1 scaling 1 / (a_ii + sum_{j outside i's block}
     /// |a_ij|) and where its sorted columns enter and leave the row's block.
-    fn smoother<T: Value>(a: &Csr<T>) -> Result<Smoother> {
+    fn smoother(a: &Csr<f32>) -> Result<Smoother> {
         if let Some(i) = (0..a.n_rows).find(|&i| a.ptr[i + 1] - a.ptr[i] > u16::MAX as usize) {
             return Err(Error::Solver(format!(
                 "AMG: row {i} of a level of {} rows has {} nonzeros, more than the smoother's {}",
@@ -879,7 +897,7 @@ impl Amg {
                 let l1: f64 = v[..lo]
                     .iter()
                     .chain(&v[hi..])
-                    .map(|&x| x.into().abs())
+                    .map(|&x| f64::from(x).abs())
                     .sum();
                 // The diagonal, if present, is where the block's columns reach i.
                 let d = if mid < hi && c[mid] as usize == i {
@@ -890,8 +908,53 @@ impl Amg {
                 ((1.0 / (d + l1)) as f32, [lo as u16, mid as u16, hi as u16])
             })
             .collect();
-        let (scale, split) = rows.into_iter().unzip();
-        Ok(Smoother { scale, split })
+        let (scale, split): (Vec<f32>, Vec<[u16; 3]>) = rows.into_iter().unzip();
+        // The rows with entries outside their block, then their entries.
+        let out_of_block = |i: usize| {
+            let [lo, _, hi] = split[i].map(usize::from);
+            lo + (a.ptr[i + 1] - a.ptr[i] - hi)
+        };
+        let rows: Vec<u32> = (0..a.n_rows as u32)
+            .into_par_iter()
+            .with_min_len(4096)
+            .filter(|&i| out_of_block(i as usize) > 0)
+            .collect();
+        let mut ptr = Vec::with_capacity(rows.len() + 1);
+        ptr.push(0);
+        for &i in &rows {
+            ptr.push(ptr.last().unwrap() + out_of_block(i as usize));
+        }
+        let mut idx: Vec<Col> = vec![0; *ptr.last().unwrap()];
+        let mut val = vec![0.0f32; idx.len()];
+        split_rows(&mut idx, &ptr)
+            .into_par_iter()
+            .zip(split_rows(&mut val, &ptr))
+            .zip(&rows)
+            .with_min_len(1024)
+            .for_each(|((ci, vi), &i)| {
+                let (c, v) = a.row(i as usize);
+                let [lo, _, hi] = split[i as usize].map(usize::from);
+                let after = c.len() - hi;
+                ci[..lo].copy_from_slice(&c[..lo]);
+                ci[lo..].copy_from_slice(&c[hi..]);
+                vi[..lo].copy_from_slice(&v[..lo]);
+                vi[lo..lo + after].copy_from_slice(&v[hi..]);
+            });
+        let block_start = (0..=a.n_rows.div_ceil(block))
+            .map(|bi| rows.partition_point(|&i| (i as usize) < bi * block))
+            .collect();
+        let outside = Outside {
+            rows,
+            block_start,
+            ptr,
+            idx,
+            val,
+        };
+        Ok(Smoother {
+            scale,
+            split,
+            outside,
+        })
     }
 
     /// Hybrid l1 Gauss-Seidel on A x = b_scale b: rows are cut into a fixed
@@ -1002,28 +1065,61 @@ impl Amg {
         });
     }
 
-    /// r = b_scale b - A x after `forward_sweep_from_zero`, reading only the
-    /// part of each row that the sweep did not: the sweep made
-    /// (a_ii + l1_i) x_i + sum_{j < i in the block} a_ij x_j = b_scale b_i,
-    /// so r_i = x_i / scale_i - sum of a_ij x_j over the diagonal, the
-    /// block's upper part and the columns outside the block (one pass over
-    /// the matrix for sweep and residual together instead of one and a half).
-    fn residual_after_forward_from_zero<T: Value>(
-        a: &Csr<T>,
+    /// `forward_sweep_from_zero` and the residual r = b_scale b - A x after
+    /// it, with one pass over the rows: row i leaves s_i = b_scale b_i -
+    /// sum_{j < i in the block} a_ij x_j, so r_i = s_i - a_ii x_i minus the
+    /// block's upper part and the columns outside the block. The upper part
+    /// is the transpose of the lower part (symmetric A), so each row's lower
+    /// entries, read for the sweep anyway, subtract a_ij x_i from the
+    /// earlier rows' r_j; the entries outside the blocks (`Outside`) follow
+    /// once every block's x is final. Where A is symmetric only to rounding
+    /// (Galerkin products, then single precision), this is the residual of
+    /// the symmetric completion of its lower part, which the forward and
+    /// backward sweeps, a transposed pair only for symmetric A, assume as
+    /// well. Deterministic: each block in row order, then each row's outside
+    /// entries in a fixed order.
+    fn forward_sweep_and_residual(
+        a: &Csr<f32>,
         sm: &Smoother,
-        x: &[f64],
+        b: &[f64],
+        b_scale: f64,
+        x: &mut [f64],
         r: &mut [f64],
     ) {
-        r.par_iter_mut()
+        let block = Self::smoother_block(a.n_rows);
+        x.par_chunks_mut(block)
+            .zip(r.par_chunks_mut(block))
             .enumerate()
-            .with_min_len(4096)
-            .for_each(|(i, ri)| {
-                let (c, v) = a.row(i);
-                let [lo, mid, _] = sm.split(i);
-                let rest =
-                    gather_dot(&c[..lo], &v[..lo], x, 0) + gather_dot(&c[mid..], &v[mid..], x, 0);
-                *ri = x[i] / sm.scale(i) - rest;
+            .for_each(|(bi, (xb, rb))| {
+                let start = bi * block;
+                for i in start..start + xb.len() {
+                    let (c, v) = a.row(i);
+                    let [lo, mid, hi] = sm.split(i);
+                    let (lower, lower_val) = (&c[lo..mid], &v[lo..mid]);
+                    let s = b[i] * b_scale - gather_dot(lower, lower_val, xb, start);
+                    let xi = s * sm.scale(i);
+                    xb[i - start] = xi;
+                    let d = if mid < hi && c[mid] as usize == i {
+                        f64::from(v[mid])
+                    } else {
+                        0.0
+                    };
+                    rb[i - start] = s - d * xi;
+                    for (&j, &aij) in lower.iter().zip(lower_val) {
+                        rb[j as usize - start] -= f64::from(aij) * xi;
+                    }
+                }
             });
+        let o = &sm.outside;
+        let x = &*x;
+        r.par_chunks_mut(block).enumerate().for_each(|(bi, rb)| {
+            let start = bi * block;
+            for k in o.block_start[bi]..o.block_start[bi + 1] {
+                let i = o.rows[k] as usize;
+                let (from, to) = (o.ptr[k], o.ptr[k + 1]);
+                rb[i - start] -= gather_dot(&o.idx[from..to], &o.val[from..to], x, 0);
+            }
+        });
     }
 
     /// The V-cycle's vectors for `levels`.
@@ -1056,10 +1152,7 @@ impl Amg {
                 x.iter_mut().for_each(|v| *v = 0.0);
                 w.r.iter_mut().zip(b).for_each(|(r, b)| *r = b * down);
             }
-            1 => {
-                Self::forward_sweep_from_zero(&l.a, sm, b, down, x);
-                Self::residual_after_forward_from_zero(&l.a, sm, x, &mut w.r);
-            }
+            1 => Self::forward_sweep_and_residual(&l.a, sm, b, down, x, &mut w.r),
             _ => {
                 Self::forward_sweep_from_zero(&l.a, sm, b, down, x);
                 for _ in 1..self.sweeps {
@@ -1333,9 +1426,11 @@ mod tests {
         for (i, (x, y)) in general.iter().zip(&from_zero).enumerate() {
             assert!((x - y).abs() <= 1e-14 * scale, "row {i}: {x} vs {y}");
         }
-        // The residual from the rows' unread parts is b/4 - A x.
-        let mut fused = vec![0.0; a.n_rows];
-        Amg::residual_after_forward_from_zero(&single, &sm, &from_zero, &mut fused);
+        // The sweep with its residual gives the same iterate, and b/4 - A x.
+        let mut with_residual = vec![1.0; a.n_rows];
+        let mut fused = vec![1.0; a.n_rows];
+        Amg::forward_sweep_and_residual(&single, &sm, &b, 0.25, &mut with_residual, &mut fused);
+        assert_eq!(with_residual, from_zero);
         let mut direct = vec![0.0; a.n_rows];
         single.rows_apply(&single.val, &from_zero, &mut direct, |i, ax, r| {
             *r = 0.25 * b[i] - ax
