@@ -188,6 +188,7 @@ impl Csr {
         }
     }
     /// `into_single` of a matrix that stays in double precision too.
+    #[cfg(test)]
     fn to_single(&self, shift: i32) -> Csr<f32> {
         Csr {
             n_rows: self.n_rows,
@@ -364,12 +365,71 @@ impl Default for AmgParams {
 /// definite for any matrix with a positive diagonal; CG itself runs on the
 /// double-precision matrix, so the solution's accuracy is unchanged.
 struct Level {
-    /// 2^-shift A, rounded.
-    a: Csr<f32>,
+    /// The pattern of 2^-shift A (`None` on the finest level, which reads the
+    /// double-precision matrix's: 12 of the 20 bytes per nonzero of a second
+    /// copy, 40 MB at 64^3 hexahedra) ...
+    pattern: Option<(Vec<usize>, Vec<Col>)>,
+    /// ... and its values, rounded.
+    val: Vec<f32>,
     shift: i32,
     smoother: Smoother,
     p: Csr<f32>,
     r: Csr<f32>,
+}
+
+impl Level {
+    /// This level's matrix; `fine` is the hierarchy's finest matrix.
+    fn matrix<'a>(&'a self, fine: &'a Csr) -> Rows<'a> {
+        let (ptr, idx) = self
+            .pattern
+            .as_ref()
+            .map_or((&fine.ptr[..], &fine.idx[..]), |(p, i)| (&p[..], &i[..]));
+        Rows {
+            ptr,
+            idx,
+            val: &self.val,
+        }
+    }
+}
+
+/// A single-precision matrix in `Csr`'s layout as the V-cycle reads it, its
+/// pattern borrowed (`Level::matrix`).
+#[derive(Clone, Copy)]
+struct Rows<'a> {
+    ptr: &'a [usize],
+    idx: &'a [Col],
+    val: &'a [f32],
+}
+
+impl<'a> Rows<'a> {
+    fn n_rows(&self) -> usize {
+        self.ptr.len() - 1
+    }
+    fn row(&self, i: usize) -> (&'a [Col], &'a [f32]) {
+        let (a, b) = (self.ptr[i], self.ptr[i + 1]);
+        (&self.idx[a..b], &self.val[a..b])
+    }
+    /// y_i = f(i, (A x)_i), rows in parallel (each summed in a fixed order).
+    fn rows_apply(&self, x: &[f64], y: &mut [f64], f: impl Fn(usize, f64, &mut f64) + Sync) {
+        y.par_iter_mut()
+            .enumerate()
+            .with_min_len(4096)
+            .for_each(|(i, yi)| {
+                let (c, v) = self.row(i);
+                f(i, gather_dot(c, v, x, 0), yi)
+            });
+    }
+}
+
+#[cfg(test)]
+impl Csr<f32> {
+    fn rows(&self) -> Rows<'_> {
+        Rows {
+            ptr: &self.ptr,
+            idx: &self.idx,
+            val: &self.val,
+        }
+    }
 }
 
 /// The hybrid l1 Gauss-Seidel smoother of one level (`Amg::smoother`),
@@ -787,17 +847,26 @@ impl Amg {
                 (p, r, ac)
             };
             let shift = a.magnitude_shift();
-            // Below the finest level the double-precision matrix is not kept.
-            let single = match coarser.take() {
-                Some(c) => c.into_single(shift),
-                None => fine.to_single(shift),
+            // Below the finest level the double-precision matrix is not kept;
+            // the finest level shares its pattern.
+            let (pattern, val) = match coarser.take() {
+                Some(c) => (Some((c.ptr, c.idx)), single_values(&c.val, shift)),
+                None => (None, single_values(&fine.val, shift)),
             };
-            let smoother = match Self::smoother(&single) {
+            let (ptr, idx) = pattern
+                .as_ref()
+                .map_or((&fine.ptr[..], &fine.idx[..]), |(p, i)| (&p[..], &i[..]));
+            let smoother = match Self::smoother(Rows {
+                ptr,
+                idx,
+                val: &val,
+            }) {
                 Ok(smoother) => smoother,
                 Err(e) => return fail(e, fine),
             };
             levels.push(Level {
-                a: single,
+                pattern,
+                val,
                 shift,
                 smoother,
                 p: p.into_single(0),
@@ -834,7 +903,7 @@ impl Amg {
         let mut v: Vec<(usize, usize)> = self
             .levels
             .iter()
-            .map(|l| (l.a.n_rows, l.a.nnz()))
+            .map(|l| (l.smoother.scale.len(), l.val.len()))
             .collect();
         v.push((self.coarse_a.n_rows, self.coarse_a.nnz()));
         v
@@ -859,10 +928,10 @@ impl Amg {
         let fine = self
             .levels
             .first()
-            .map(|l| l.a.nnz())
+            .map(|l| l.val.len())
             .unwrap_or(self.coarse_a.nnz()) as f64;
         let total: usize =
-            self.levels.iter().map(|l| l.a.nnz()).sum::<usize>() + self.coarse_a.nnz();
+            self.levels.iter().map(|l| l.val.len()).sum::<usize>() + self.coarse_a.nnz();
         total as f64 / fine
     }
 
@@ -875,17 +944,18 @@ impl Amg {
     /// The hybrid smoother of `a`, fixed per level (computed once in the
     /// set-up): per row, the l1 scaling 1 / (a_ii + sum_{j outside i's block}
     /// |a_ij|) and where its sorted columns enter and leave the row's block.
-    fn smoother(a: &Csr<f32>) -> Result<Smoother> {
-        if let Some(i) = (0..a.n_rows).find(|&i| a.ptr[i + 1] - a.ptr[i] > u16::MAX as usize) {
+    fn smoother(a: Rows) -> Result<Smoother> {
+        let n = a.n_rows();
+        if let Some(i) = (0..n).find(|&i| a.ptr[i + 1] - a.ptr[i] > u16::MAX as usize) {
             return Err(Error::Solver(format!(
                 "AMG: row {i} of a level of {} rows has {} nonzeros, more than the smoother's {}",
-                a.n_rows,
+                n,
                 a.ptr[i + 1] - a.ptr[i],
                 u16::MAX
             )));
         }
-        let block = Self::smoother_block(a.n_rows);
-        let rows: Vec<(f32, [u16; 3])> = (0..a.n_rows)
+        let block = Self::smoother_block(a.n_rows());
+        let rows: Vec<(f32, [u16; 3])> = (0..n)
             .into_par_iter()
             .with_min_len(4096)
             .map(|i| {
@@ -914,7 +984,7 @@ impl Amg {
             let [lo, _, hi] = split[i].map(usize::from);
             lo + (a.ptr[i + 1] - a.ptr[i] - hi)
         };
-        let rows: Vec<u32> = (0..a.n_rows as u32)
+        let rows: Vec<u32> = (0..n as u32)
             .into_par_iter()
             .with_min_len(4096)
             .filter(|&i| out_of_block(i as usize) > 0)
@@ -940,7 +1010,7 @@ impl Amg {
                 vi[..lo].copy_from_slice(&v[..lo]);
                 vi[lo..lo + after].copy_from_slice(&v[hi..]);
             });
-        let block_start = (0..=a.n_rows.div_ceil(block))
+        let block_start = (0..=n.div_ceil(block))
             .map(|bi| rows.partition_point(|&i| (i as usize) < bi * block))
             .collect();
         let outside = Outside {
@@ -967,8 +1037,8 @@ impl Amg {
     /// post-smoothing keep the V-cycle symmetric. Each row's (before, inside,
     /// after) split at its block bounds comes from the set-up.
     #[allow(clippy::too_many_arguments)]
-    fn gauss_seidel<T: Value>(
-        a: &Csr<T>,
+    fn gauss_seidel(
+        a: Rows,
         sm: &Smoother,
         b: &[f64],
         b_scale: f64,
@@ -976,7 +1046,7 @@ impl Amg {
         old: &mut [f64],
         forward: bool,
     ) {
-        let block = Self::smoother_block(a.n_rows);
+        let block = Self::smoother_block(a.n_rows());
         old.par_chunks_mut(block)
             .zip(x.par_chunks(block))
             .for_each(|(o, x)| o.copy_from_slice(x));
@@ -1007,15 +1077,15 @@ impl Amg {
     /// (already updated), so the iterate needs no copy before the sweep.
     /// Returns sum_i b_i x_i (blocks in order, each summed in its sweep
     /// order), which preconditioned CG needs next (r^T z).
-    fn backward_sweep_from<T: Value>(
-        a: &Csr<T>,
+    fn backward_sweep_from(
+        a: Rows,
         sm: &Smoother,
         b: &[f64],
         b_scale: f64,
         old: &[f64],
         x: &mut [f64],
     ) -> f64 {
-        let block = Self::smoother_block(a.n_rows);
+        let block = Self::smoother_block(a.n_rows());
         let parts: Vec<f64> = x
             .par_chunks_mut(block)
             .enumerate()
@@ -1046,14 +1116,8 @@ impl Amg {
     /// The forward sweep of `gauss_seidel` from x = 0: every column outside
     /// the row's block and at or after the diagonal inside it is still zero,
     /// so only the block's strictly lower part is read (half the row).
-    fn forward_sweep_from_zero<T: Value>(
-        a: &Csr<T>,
-        sm: &Smoother,
-        b: &[f64],
-        b_scale: f64,
-        x: &mut [f64],
-    ) {
-        let block = Self::smoother_block(a.n_rows);
+    fn forward_sweep_from_zero(a: Rows, sm: &Smoother, b: &[f64], b_scale: f64, x: &mut [f64]) {
+        let block = Self::smoother_block(a.n_rows());
         x.par_chunks_mut(block).enumerate().for_each(|(bi, xb)| {
             let start = bi * block;
             for i in start..start + xb.len() {
@@ -1079,14 +1143,14 @@ impl Amg {
     /// well. Deterministic: each block in row order, then each row's outside
     /// entries in a fixed order.
     fn forward_sweep_and_residual(
-        a: &Csr<f32>,
+        a: Rows,
         sm: &Smoother,
         b: &[f64],
         b_scale: f64,
         x: &mut [f64],
         r: &mut [f64],
     ) {
-        let block = Self::smoother_block(a.n_rows);
+        let block = Self::smoother_block(a.n_rows());
         x.par_chunks_mut(block)
             .zip(r.par_chunks_mut(block))
             .enumerate()
@@ -1127,8 +1191,8 @@ impl Amg {
         levels
             .iter()
             .map(|l| LevelWork {
-                r: vec![0.0; l.a.n_rows],
-                old: vec![0.0; l.a.n_rows],
+                r: vec![0.0; l.p.n_rows],
+                old: vec![0.0; l.p.n_rows],
                 bc: vec![0.0; l.r.n_rows],
                 xc: vec![0.0; l.r.n_rows],
             })
@@ -1143,6 +1207,7 @@ impl Amg {
             return dot(b, x);
         }
         let l = &self.levels[level];
+        let a = l.matrix(&self.fine);
         // This level's matrix is 2^-shift A: smooth on 2^-shift A x = 2^-shift b.
         let down = 2f64.powi(-l.shift);
         let (w, coarser) = work.split_first_mut().expect("one work entry per level");
@@ -1152,13 +1217,13 @@ impl Amg {
                 x.iter_mut().for_each(|v| *v = 0.0);
                 w.r.iter_mut().zip(b).for_each(|(r, b)| *r = b * down);
             }
-            1 => Self::forward_sweep_and_residual(&l.a, sm, b, down, x, &mut w.r),
+            1 => Self::forward_sweep_and_residual(a, sm, b, down, x, &mut w.r),
             _ => {
-                Self::forward_sweep_from_zero(&l.a, sm, b, down, x);
+                Self::forward_sweep_from_zero(a, sm, b, down, x);
                 for _ in 1..self.sweeps {
-                    Self::gauss_seidel(&l.a, sm, b, down, x, &mut w.old, true);
+                    Self::gauss_seidel(a, sm, b, down, x, &mut w.old, true);
                 }
-                l.a.rows_apply(&l.a.val, x, &mut w.r, |i, ax, ri| *ri = b[i] * down - ax);
+                a.rows_apply(x, &mut w.r, |i, ax, ri| *ri = b[i] * down - ax);
             }
         }
         let up = 2f64.powi(l.shift);
@@ -1167,11 +1232,11 @@ impl Amg {
         if self.sweeps == 1 {
             // The corrected iterate goes to `old`, the sweep writes x from it.
             l.p.rows_apply(&l.p.val, &w.xc, &mut w.old, |i, pxc, o| *o = x[i] + pxc);
-            return Self::backward_sweep_from(&l.a, sm, b, down, &w.old, x);
+            return Self::backward_sweep_from(a, sm, b, down, &w.old, x);
         }
         l.p.matvec_add(&w.xc, x);
         for _ in 0..self.sweeps {
-            Self::gauss_seidel(&l.a, sm, b, down, x, &mut w.old, false);
+            Self::gauss_seidel(a, sm, b, down, x, &mut w.old, false);
         }
         dot(b, x)
     }
@@ -1412,16 +1477,16 @@ mod tests {
     fn sweep_from_zero_equals_the_general_sweep() {
         let a = laplacian(300);
         let single = a.to_single(a.magnitude_shift());
-        let sm = Amg::smoother(&single).unwrap();
+        let sm = Amg::smoother(single.rows()).unwrap();
         assert!(Amg::smoother_block(a.n_rows) < a.n_rows, "one block only");
         let b: Vec<f64> = (0..a.n_rows)
             .map(|i| ((i * 31) % 17) as f64 - 8.0)
             .collect();
         let mut general = vec![0.0; a.n_rows];
         let mut old = vec![0.0; a.n_rows];
-        Amg::gauss_seidel(&single, &sm, &b, 0.25, &mut general, &mut old, true);
+        Amg::gauss_seidel(single.rows(), &sm, &b, 0.25, &mut general, &mut old, true);
         let mut from_zero = vec![1.0; a.n_rows]; // overwritten, not read
-        Amg::forward_sweep_from_zero(&single, &sm, &b, 0.25, &mut from_zero);
+        Amg::forward_sweep_from_zero(single.rows(), &sm, &b, 0.25, &mut from_zero);
         let scale = general.iter().fold(0.0f64, |m, v| m.max(v.abs()));
         for (i, (x, y)) in general.iter().zip(&from_zero).enumerate() {
             assert!((x - y).abs() <= 1e-14 * scale, "row {i}: {x} vs {y}");
@@ -1429,7 +1494,14 @@ mod tests {
         // The sweep with its residual gives the same iterate, and b/4 - A x.
         let mut with_residual = vec![1.0; a.n_rows];
         let mut fused = vec![1.0; a.n_rows];
-        Amg::forward_sweep_and_residual(&single, &sm, &b, 0.25, &mut with_residual, &mut fused);
+        Amg::forward_sweep_and_residual(
+            single.rows(),
+            &sm,
+            &b,
+            0.25,
+            &mut with_residual,
+            &mut fused,
+        );
         assert_eq!(with_residual, from_zero);
         let mut direct = vec![0.0; a.n_rows];
         single.rows_apply(&single.val, &from_zero, &mut direct, |i, ax, r| {
