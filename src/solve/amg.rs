@@ -250,6 +250,18 @@ impl Csr {
     /// (27M entries) take 1.09 s on one thread or two (page faults and
     /// copies), now 0.29-0.38 s; A P 0.52 -> 0.29 s.
     pub fn matmul(&self, b: &Csr) -> Csr {
+        self.product(b, true)
+    }
+    /// `matmul` with each row's columns left in the order they first appear
+    /// (not a proper `Csr`): for the intermediate A P of a Galerkin product,
+    /// which only the next product reads. R (A P) sums each of its entries
+    /// in the order of R's row whatever the order inside A P's rows, so it
+    /// is the same bit for bit, and 9.3M entries are not sorted for nothing
+    /// at 64^3 hexahedra.
+    fn matmul_unsorted(&self, b: &Csr) -> Csr {
+        self.product(b, false)
+    }
+    fn product(&self, b: &Csr, sorted: bool) -> Csr {
         let chunks = (4 * rayon::current_num_threads()).max(1);
         let chunk = self.n_rows.div_ceil(chunks).max(1);
         // Symbolic pass: the length of every row of C.
@@ -309,7 +321,9 @@ impl Csr {
                             acc[ju] += a * bv;
                         }
                     }
-                    idx[s..e].sort_unstable();
+                    if sorted {
+                        idx[s..e].sort_unstable();
+                    }
                     for (v, &j) in val[s..e].iter_mut().zip(&idx[s..e]) {
                         *v = acc[j as usize];
                     }
@@ -606,27 +620,28 @@ fn aggregate(a: &Csr, diag: &[f64], theta: f64) -> (Vec<usize>, usize) {
 }
 
 /// Values of A_F, the matrix A with couplings weaker than theta removed and
-/// added to the diagonal, on A's pattern (rows in parallel).
+/// added to the diagonal, on A's pattern (rows in parallel, written once:
+/// a copy of A's values to filter in place had cost a sequential pass, 20 ms
+/// at the vertex level of 64^3 hexahedra).
 fn filtered_values(a: &Csr, diag: &[f64], theta: f64) -> Vec<f64> {
-    if theta == 0.0 {
-        return a.val.clone();
-    }
-    let mut val = a.val.clone();
+    let mut val = vec![0.0; a.nnz()];
     split_rows(&mut val, &a.ptr)
         .into_par_iter()
         .enumerate()
         .with_min_len(4096)
         .for_each(|(i, row)| {
-            let cols = &a.idx[a.ptr[i]..a.ptr[i + 1]];
+            let (cols, vals) = a.row(i);
             let mut lumped = 0.0;
             let mut dpos = None;
-            for (k, &j) in cols.iter().enumerate() {
+            for (k, (&j, &v)) in cols.iter().zip(vals).enumerate() {
                 let j = j as usize;
                 if j == i {
                     dpos = Some(k);
-                } else if row[k].abs() < theta * (diag[i] * diag[j]).abs().sqrt() {
-                    lumped += row[k];
-                    row[k] = 0.0;
+                    row[k] = v;
+                } else if theta > 0.0 && v.abs() < theta * (diag[i] * diag[j]).abs().sqrt() {
+                    lumped += v;
+                } else {
+                    row[k] = v;
                 }
             }
             // Lump only where the diagonal stays safely positive (entries of
@@ -802,7 +817,7 @@ impl Amg {
             }
             let (p, r, ac) = if let Some(p) = first.take() {
                 let r = p.transpose();
-                let ac = r.matmul(&a.matmul(&p));
+                let ac = r.matmul(&a.matmul_unsorted(&p));
                 (p, r, ac)
             } else {
                 // The finest level's threshold makes aggregates follow strong
@@ -842,7 +857,7 @@ impl Amg {
                 let p = smoothed_prolongator(a, &af, &dinv, &agg, &tent, nagg, params.omega / rho);
                 drop(af);
                 let r = p.transpose();
-                let ap = a.matmul(&p);
+                let ap = a.matmul_unsorted(&p);
                 let ac = sparsified(r.matmul(&ap), params.coarse_drop);
                 (p, r, ac)
             };
