@@ -129,22 +129,20 @@ impl Case {
     }
     /// Exact pressure.
     pub fn pressure(self, x: &Vec3) -> f64 {
-        let (sx, sy, sz) = ((PI * x.x).sin(), (PI * x.y).sin(), (PI * x.z).sin());
+        // Each case evaluates only the sines it needs (these run at every
+        // quadrature point of the sources, boundary data and errors).
+        let s = |v: f64| (PI * v).sin();
         match self {
             Case::Fvca5Test1 => 16.0 * x.x * (1.0 - x.x) * x.y * (1.0 - x.y),
-            Case::Fvca6Test1 => {
-                1.0 + sx * (PI * (x.y + 0.5)).sin() * (PI * (x.z + 1.0 / 3.0)).sin()
-            }
-            Case::AnisoRot { .. } => sx * sy,
-            Case::AnisoRot3d { .. } => sx * sy * sz,
-            Case::Layered { jump } => sy * (1.0 + (x.x - 0.5) / Self::layered_kxx(jump, x)),
+            Case::Fvca6Test1 => 1.0 + s(x.x) * s(x.y + 0.5) * s(x.z + 1.0 / 3.0),
+            Case::AnisoRot { .. } => s(x.x) * s(x.y),
+            Case::AnisoRot3d { .. } => s(x.x) * s(x.y) * s(x.z),
+            Case::Layered { jump } => s(x.y) * (1.0 + (x.x - 0.5) / Self::layered_kxx(jump, x)),
         }
     }
     /// Exact gradient of the pressure.
     pub fn gradient(self, x: &Vec3) -> Vec3 {
-        let (sx, cx) = (PI * x.x).sin_cos();
-        let (sy, cy) = (PI * x.y).sin_cos();
-        let (sz, cz) = (PI * x.z).sin_cos();
+        let sc = |v: f64| (PI * v).sin_cos();
         match self {
             Case::Fvca5Test1 => Vec3::new(
                 16.0 * (1.0 - 2.0 * x.x) * x.y * (1.0 - x.y),
@@ -152,15 +150,19 @@ impl Case {
                 0.0,
             ),
             Case::Fvca6Test1 => {
-                let (a, ca) = (PI * (x.y + 0.5)).sin_cos();
-                let (b, cb) = (PI * (x.z + 1.0 / 3.0)).sin_cos();
+                let ((sx, cx), (a, ca), (b, cb)) = (sc(x.x), sc(x.y + 0.5), sc(x.z + 1.0 / 3.0));
                 Vec3::new(PI * cx * a * b, PI * sx * ca * b, PI * sx * a * cb)
             }
-            Case::AnisoRot { .. } => Vec3::new(PI * cx * sy, PI * sx * cy, 0.0),
+            Case::AnisoRot { .. } => {
+                let ((sx, cx), (sy, cy)) = (sc(x.x), sc(x.y));
+                Vec3::new(PI * cx * sy, PI * sx * cy, 0.0)
+            }
             Case::AnisoRot3d { .. } => {
+                let ((sx, cx), (sy, cy), (sz, cz)) = (sc(x.x), sc(x.y), sc(x.z));
                 Vec3::new(PI * cx * sy * sz, PI * sx * cy * sz, PI * sx * sy * cz)
             }
             Case::Layered { jump } => {
+                let (sy, cy) = sc(x.y);
                 let k = Self::layered_kxx(jump, x);
                 Vec3::new(sy / k, PI * cy * (1.0 + (x.x - 0.5) / k), 0.0)
             }
@@ -168,9 +170,7 @@ impl Case {
     }
     /// Exact Hessian of the pressure.
     pub fn hessian(self, x: &Vec3) -> Matrix3<f64> {
-        let (sx, cx) = (PI * x.x).sin_cos();
-        let (sy, cy) = (PI * x.y).sin_cos();
-        let (sz, cz) = (PI * x.z).sin_cos();
+        let sc = |v: f64| (PI * v).sin_cos();
         let p2 = PI * PI;
         let sym = |xx, yy, zz, xy, xz, yz| Matrix3::new(xx, xy, xz, xy, yy, yz, xz, yz, zz);
         match self {
@@ -183,8 +183,7 @@ impl Case {
                 0.0,
             ),
             Case::Fvca6Test1 => {
-                let (a, ca) = (PI * (x.y + 0.5)).sin_cos();
-                let (b, cb) = (PI * (x.z + 1.0 / 3.0)).sin_cos();
+                let ((sx, cx), (a, ca), (b, cb)) = (sc(x.x), sc(x.y + 0.5), sc(x.z + 1.0 / 3.0));
                 sym(
                     -p2 * sx * a * b,
                     -p2 * sx * a * b,
@@ -194,8 +193,12 @@ impl Case {
                     p2 * sx * ca * cb,
                 )
             }
-            Case::AnisoRot { .. } => sym(-p2 * sx * sy, -p2 * sx * sy, 0.0, p2 * cx * cy, 0.0, 0.0),
+            Case::AnisoRot { .. } => {
+                let ((sx, cx), (sy, cy)) = (sc(x.x), sc(x.y));
+                sym(-p2 * sx * sy, -p2 * sx * sy, 0.0, p2 * cx * cy, 0.0, 0.0)
+            }
             Case::AnisoRot3d { .. } => {
+                let ((sx, cx), (sy, cy), (sz, cz)) = (sc(x.x), sc(x.y), sc(x.z));
                 let p = sx * sy * sz;
                 sym(
                     -p2 * p,
@@ -207,6 +210,7 @@ impl Case {
                 )
             }
             Case::Layered { jump } => {
+                let (sy, cy) = sc(x.y);
                 let k = Self::layered_kxx(jump, x);
                 sym(
                     0.0,
