@@ -394,15 +394,7 @@ struct Level {
 impl Level {
     /// This level's matrix; `fine` is the hierarchy's finest matrix.
     fn matrix<'a>(&'a self, fine: &'a Csr) -> Rows<'a> {
-        let (ptr, idx) = self
-            .pattern
-            .as_ref()
-            .map_or((&fine.ptr[..], &fine.idx[..]), |(p, i)| (&p[..], &i[..]));
-        Rows {
-            ptr,
-            idx,
-            val: &self.val,
-        }
+        Rows::new(&self.pattern, &self.val, fine)
     }
 }
 
@@ -416,6 +408,13 @@ struct Rows<'a> {
 }
 
 impl<'a> Rows<'a> {
+    /// Values `val` on `pattern`, or on `fine`'s pattern if `None`.
+    fn new(pattern: &'a Option<(Vec<usize>, Vec<Col>)>, val: &'a [f32], fine: &'a Csr) -> Self {
+        let (ptr, idx) = pattern
+            .as_ref()
+            .map_or((&fine.ptr[..], &fine.idx[..]), |(p, i)| (&p[..], &i[..]));
+        Rows { ptr, idx, val }
+    }
     fn n_rows(&self) -> usize {
         self.ptr.len() - 1
     }
@@ -868,14 +867,7 @@ impl Amg {
                 Some(c) => (Some((c.ptr, c.idx)), single_values(&c.val, shift)),
                 None => (None, single_values(&fine.val, shift)),
             };
-            let (ptr, idx) = pattern
-                .as_ref()
-                .map_or((&fine.ptr[..], &fine.idx[..]), |(p, i)| (&p[..], &i[..]));
-            let smoother = match Self::smoother(Rows {
-                ptr,
-                idx,
-                val: &val,
-            }) {
+            let smoother = match Self::smoother(Rows::new(&pattern, &val, &fine)) {
                 Ok(smoother) => smoother,
                 Err(e) => return fail(e, fine),
             };
@@ -969,8 +961,8 @@ impl Amg {
                 u16::MAX
             )));
         }
-        let block = Self::smoother_block(a.n_rows());
-        let rows: Vec<(f32, [u16; 3])> = (0..n)
+        let block = Self::smoother_block(n);
+        let per_row: Vec<(f32, [u16; 3])> = (0..n)
             .into_par_iter()
             .with_min_len(4096)
             .map(|i| {
@@ -993,7 +985,7 @@ impl Amg {
                 ((1.0 / (d + l1)) as f32, [lo as u16, mid as u16, hi as u16])
             })
             .collect();
-        let (scale, split): (Vec<f32>, Vec<[u16; 3]>) = rows.into_iter().unzip();
+        let (scale, split): (Vec<f32>, Vec<[u16; 3]>) = per_row.into_iter().unzip();
         // The rows with entries outside their block, then their entries.
         let out_of_block = |i: usize| {
             let [lo, _, hi] = split[i].map(usize::from);
