@@ -103,10 +103,12 @@ impl<T: Value> Csr<T> {
         y: &mut [f64],
         f: impl Fn(usize, f64, &mut f64) + Sync,
     ) {
-        y.par_iter_mut()
-            .enumerate()
-            .with_min_len(4096)
-            .for_each(|(i, yi)| f(i, self.row_times(val, i, x), yi));
+        let rows = Rows {
+            ptr: &self.ptr,
+            idx: &self.idx,
+            val,
+        };
+        rows.rows_apply(x, y, f);
     }
     /// y = A x, rows in parallel (each row summed in a fixed order).
     pub fn matvec(&self, x: &[f64], y: &mut [f64]) {
@@ -398,13 +400,14 @@ impl Level {
     }
 }
 
-/// A single-precision matrix in `Csr`'s layout as the V-cycle reads it, its
-/// pattern borrowed (`Level::matrix`).
+/// A matrix in `Csr`'s layout with its pattern and values borrowed: a
+/// level's single-precision matrix as the V-cycle reads it (`Level::matrix`),
+/// or a `Csr`'s pattern with other values (`Csr::rows_apply`).
 #[derive(Clone, Copy)]
-struct Rows<'a> {
+struct Rows<'a, V = f32> {
     ptr: &'a [usize],
     idx: &'a [Col],
-    val: &'a [f32],
+    val: &'a [V],
 }
 
 impl<'a> Rows<'a> {
@@ -415,10 +418,13 @@ impl<'a> Rows<'a> {
             .map_or((&fine.ptr[..], &fine.idx[..]), |(p, i)| (&p[..], &i[..]));
         Rows { ptr, idx, val }
     }
+}
+
+impl<'a, V: Value> Rows<'a, V> {
     fn n_rows(&self) -> usize {
         self.ptr.len() - 1
     }
-    fn row(&self, i: usize) -> (&'a [Col], &'a [f32]) {
+    fn row(&self, i: usize) -> (&'a [Col], &'a [V]) {
         let (a, b) = (self.ptr[i], self.ptr[i + 1]);
         (&self.idx[a..b], &self.val[a..b])
     }
