@@ -14,7 +14,7 @@
 
 use super::network::{find, Network};
 use crate::error::{Error, Result};
-use crate::solve::amg::{pcg, Amg, AmgParams, Col, Csr};
+use crate::solve::amg::{pcg_from, Amg, AmgParams, Col, Csr};
 use crate::solve::cholesky::{analyse, Cholesky};
 use crate::tensor::Vec3;
 use nalgebra::{Matrix3, SVector};
@@ -211,8 +211,10 @@ fn box_permeability<const D: usize>(
 
 /// Relative residual of the AMG-CG pore-pressure solves: the tensor is a
 /// linear functional of the pressures, so its relative error is of this
-/// order, far below the sampling noise of any packing.
-const CG_RTOL: f64 = 1e-9;
+/// order, far below the sampling noise of any packing (10^5 spheres: the
+/// tensor differs from the one at 1e-9 by 1.0e-6 of its largest entry, in 20
+/// instead of 44 iterations per axis).
+const CG_RTOL: f64 = 1e-6;
 
 /// Conductances above this multiple of the median join their pores.
 const STRONG: f64 = 1e4;
@@ -521,8 +523,17 @@ fn solve_all<const D: usize>(
     } else {
         let amg = Amg::new(a.clone(), &AmgParams::default())?;
         let mut out = Vec::new();
-        for b in rhs {
-            let (p, _) = pcg(a, b, &amg, CG_RTOL, 500)?;
+        let mut guess = vec![0.0; a.n_rows];
+        for (axis, b) in rhs.iter().enumerate() {
+            // The macroscopic field -x_a is the solution up to the pore-scale
+            // fluctuation: starting there saves the iterations that would
+            // build it from zero.
+            for (i, &u) in ids.iter().enumerate() {
+                if u != u32::MAX {
+                    guess[u as usize] = -x[i][axis];
+                }
+            }
+            let (p, _) = pcg_from(a, b, Some(&guess), &amg, CG_RTOL, 500)?;
             out.push(p);
         }
         Ok((out, "amg-cg"))
