@@ -1,6 +1,7 @@
 //! AMG-CG on the 7-point Poisson matrix of an m^3 grid (benchmarks/amg_vs_pyamg.sh):
 //! cargo run --release --example amg_poisson -- 100
-use seepage::solve::amg::{pcg, Amg, AmgParams, Csr};
+use seepage::sparse::amg::{Amg, AmgParams};
+use seepage::sparse::{pcg, Csr};
 use std::time::Instant;
 
 fn main() {

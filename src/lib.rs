@@ -28,6 +28,7 @@ pub mod problem;
 pub mod quadrature;
 pub mod scene;
 pub mod solve;
+pub mod sparse;
 pub mod tensor;
 pub mod textio;
 pub mod vtu;

@@ -5,7 +5,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 /// Layer rank of each top-level module: a module may use only lower ranks.
-const RANKS: [(&str, u32); 21] = [
+const RANKS: [(&str, u32); 22] = [
     ("error", 0),
     ("tensor", 0),
     ("cputime", 0),
@@ -13,8 +13,9 @@ const RANKS: [(&str, u32); 21] = [
     ("parallel", 0),
     ("mesh", 1),
     ("delaunay", 1),
-    ("pnm", 6),
-    ("particles", 1),
+    ("pnm", 2),
+    ("particles", 2),
+    ("sparse", 1),
     ("quadrature", 2),
     ("discretization", 3),
     ("problem", 3),

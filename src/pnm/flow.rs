@@ -14,8 +14,9 @@
 
 use super::network::{find, Network};
 use crate::error::{Error, Result};
-use crate::solve::amg::{pcg_from, Amg, AmgParams, Col, Csr};
-use crate::solve::cholesky::{analyse, Cholesky};
+use crate::sparse::amg::{Amg, AmgParams};
+use crate::sparse::cholesky::{analyse, Cholesky};
+use crate::sparse::{pcg_from, Col, Csr};
 use crate::tensor::Vec3;
 use nalgebra::{Matrix3, SVector};
 

@@ -19,9 +19,7 @@
 //! a spanning forest (`balance`, [S1b]), refined only if Darcy's law then
 //! misses `CORRECTED_RESIDUAL_TARGET`.
 
-use super::amg::{pcg_from, Amg, AmgParams, Col, Csr, Preconditioner};
 use super::balance::BalanceForest;
-use super::cholesky::{self, Cholesky};
 use super::vertex_level;
 use crate::assembly::{residual_parts_with, ResidualParts};
 use crate::discretization::{
@@ -31,6 +29,9 @@ use crate::error::{Error, Result};
 use crate::mesh::Mesh;
 use crate::parallel::split_rows;
 use crate::problem::{FaceCondition, Problem};
+use crate::sparse::amg::{Amg, AmgParams};
+use crate::sparse::cholesky::{self, Cholesky};
+use crate::sparse::{pcg_from, Col, Csr, Preconditioner};
 use crate::tensor::Permeability;
 use crate::tensor::Vec3;
 use rayon::prelude::*;

@@ -6,11 +6,8 @@
 //! solver, the residual is that of the saddle-point system [E2], so solvers are
 //! judged on the same scale.
 
-pub mod amg;
 pub mod balance;
-pub mod cholesky;
 pub mod hybrid;
-pub mod ordering;
 pub mod vertex_level;
 
 use crate::assembly::{assemble, matvec, residual_norms};

@@ -16,8 +16,8 @@
 //! tets 43 -> 40 with a cheaper set-up, rotated anisotropy 1e3 on 32^3 hexes
 //! 362 -> 227; in 2D it was no better, so 2D meshes aggregate the face system.
 
-use super::amg::{Col, Csr};
 use crate::mesh::Mesh;
+use crate::sparse::{Col, Csr};
 
 /// Prolongator from the vertices of the free faces `face_of` (row r of the
 /// face system is face `face_of[r]`) to the face system: row r averages the

@@ -12,7 +12,7 @@
 //! three times larger (it then holds the faces of the cells next to the cut as
 //! well). Each half is ordered recursively and the separator goes last.
 
-use super::amg::Col;
+use super::csr::Col;
 use crate::tensor::Vec3;
 use std::sync::atomic::{AtomicU32, Ordering::Relaxed};
 

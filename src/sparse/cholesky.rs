@@ -4,7 +4,7 @@
 //! otherwise. The symbolic part (ordering, elimination tree, supernodes) is
 //! shared between factorizations of matrices with the same pattern.
 
-use super::amg::Csr;
+use super::csr::Csr;
 use super::ordering::nested_dissection;
 use crate::error::{Error, Result};
 use crate::tensor::Vec3;
