@@ -1,4 +1,4 @@
-//! First solve vs re-solve with new tensors on the same mesh (HybridSolver reuse):
+//! First solve vs re-solve with new tensors on the same mesh (a solve `Session`):
 //! cargo run --release --example resolve -- hex 32 mvem [local|scattered] [repetitions]
 //!
 //! Each time is the median of `repetitions` (default 5) runs in this process,
@@ -8,13 +8,13 @@
 //! `local` (default) imitates one erosion step: K grows by 20 % in a ball of
 //! radius 0.15 (about 1.4 % of the cells); `scattered` multiplies K in every
 //! cell by 1 + 0.5 (c mod 7) / 7 (up to 43 %, no spatial correlation).
-//! Three ways to re-solve: `update` (new factorization / hierarchy),
-//! `reuse` (`update_reusing_preconditioner`: the old factorization or
+//! Three ways to re-solve: `set_permeability` (new factorization / hierarchy),
+//! `reuse` (`reuse_preconditioner`: the old factorization or
 //! hierarchy preconditions CG on the new matrix), and `reuse + warm start`
 //! (also starting CG from the previous face pressures).
 use seepage::cases::Case;
 use seepage::mesh::generate;
-use seepage::solve::hybrid::{FaceSolverKind, HybridSolver};
+use seepage::solve::{LinearSolver, Session, SessionOptions, SolverParams};
 use seepage::tensor::{Permeability, Vec3};
 use std::time::Instant;
 
@@ -39,41 +39,44 @@ fn main() {
         };
         *k = Permeability::new(3, *k.matrix() * factor).unwrap();
     }
-    for (name, fk) in [
-        ("cholesky", FaceSolverKind::Cholesky),
-        (
-            "amg-cg",
-            FaceSolverKind::AmgCg {
-                rtol: 1e-12,
-                max_iter: 1000,
-            },
-        ),
+    let k2 = pb2.permeability.clone();
+    for (name, solver) in [
+        ("cholesky", LinearSolver::HybridCholesky),
+        ("amg-cg", LinearSolver::HybridAmgCg),
     ] {
+        let options = |reuse_preconditioner: bool, warm_start: bool| SessionOptions {
+            params: SolverParams {
+                solver,
+                cg_rtol: 1e-12,
+                cg_max_iter: 1000,
+                ..Default::default()
+            },
+            reuse_preconditioner,
+            warm_start,
+            inexact: None,
+        };
         let (mut t_first, mut t_update, mut t_reuse, mut t_warm) = (vec![], vec![], vec![], vec![]);
         let (mut first, mut second, mut third, mut fourth) = (None, None, None, None);
         for _ in 0..reps {
             let t = Instant::now();
-            let mut solver = HybridSolver::new(&pb, method, fk).unwrap();
-            let out = solver.solve_problem(&pb, 3).unwrap();
+            let mut session = Session::new(pb.clone(), method, options(false, false)).unwrap();
+            let out = session.solve().unwrap();
             t_first.push(t.elapsed().as_secs_f64());
             let t = Instant::now();
-            solver.update(&pb2).unwrap();
-            second = Some(solver.solve_problem(&pb2, 3).unwrap());
+            session.set_permeability(k2.clone()).unwrap();
+            second = Some(session.solve().unwrap());
             t_update.push(t.elapsed().as_secs_f64());
-            let mut solver = HybridSolver::new(&pb, method, fk).unwrap();
-            let t = Instant::now();
-            solver.update_reusing_preconditioner(&pb2).unwrap();
-            third = Some(solver.solve_problem(&pb2, 3).unwrap());
-            t_reuse.push(t.elapsed().as_secs_f64());
-            let mut solver = HybridSolver::new(&pb, method, fk).unwrap();
-            let t = Instant::now();
-            solver.update_reusing_preconditioner(&pb2).unwrap();
-            fourth = Some(
-                solver
-                    .solve_problem_from(&pb2, 3, Some(&out.face_pressure))
-                    .unwrap(),
-            );
-            t_warm.push(t.elapsed().as_secs_f64());
+            for (warm, times, slot) in [
+                (false, &mut t_reuse, &mut third),
+                (true, &mut t_warm, &mut fourth),
+            ] {
+                let mut session = Session::new(pb.clone(), method, options(true, warm)).unwrap();
+                session.solve().unwrap();
+                let t = Instant::now();
+                session.set_permeability(k2.clone()).unwrap();
+                *slot = Some(session.solve().unwrap());
+                times.push(t.elapsed().as_secs_f64());
+            }
             first = Some(out);
         }
         let (first, second, third, fourth) = (
@@ -97,14 +100,14 @@ fn main() {
         };
         println!(
             "{{\"mesh\": \"{kind}\", \"n\": {n}, \"change\": \"{change}\", \"face_solver\": \"{name}\", \"unknowns\": {}, \"first_s\": {t_first:.3}, \"update_s\": {t_update:.3}, \"reuse_s\": {t_reuse:.3}, \"reuse_warm_s\": {t_warm:.3}, \"speedup_update\": {:.2}, \"speedup_reuse\": {:.2}, \"speedup_reuse_warm\": {:.2}, \"cg_first\": {}, \"cg_update\": {}, \"cg_reuse\": {}, \"cg_reuse_warm\": {}, \"max_dp_reuse\": {:.1e}, \"max_dp_warm\": {:.1e}}}",
-            first.unknowns,
+            first.info.unknowns,
             t_first / t_update,
             t_first / t_reuse,
             t_first / t_warm,
-            first.cg_iterations,
-            second.cg_iterations,
-            third.cg_iterations,
-            fourth.cg_iterations,
+            first.info.cg_iterations,
+            second.info.cg_iterations,
+            third.info.cg_iterations,
+            fourth.info.cg_iterations,
             dp(&third.pressure),
             dp(&fourth.pressure)
         );

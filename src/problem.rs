@@ -55,6 +55,21 @@ pub struct Problem<'m> {
 impl<'m> Problem<'m> {
     /// Checks that the tensor field matches the mesh and the fluid is physical.
     pub fn new(mesh: &'m Mesh, permeability: Vec<Permeability>, fluid: Fluid) -> Result<Self> {
+        let problem = Problem {
+            mesh,
+            permeability,
+            fluid,
+            face_condition: vec![None; mesh.n_faces()],
+            cell_source: vec![0.0; mesh.n_cells()],
+        };
+        problem.validate()?;
+        Ok(problem)
+    }
+
+    /// Checks the sizes against the mesh, the tensors' dimension, the fluid,
+    /// and that every boundary value and source is finite.
+    pub fn validate(&self) -> Result<()> {
+        let (mesh, permeability, fluid) = (self.mesh, &self.permeability, &self.fluid);
         if permeability.len() != mesh.n_cells() {
             return Err(Error::problem(format!(
                 "{} permeability tensors for {} cells",
@@ -86,13 +101,36 @@ impl<'m> Problem<'m> {
                 "a 2D problem cannot have a z component of gravity",
             ));
         }
-        Ok(Problem {
-            mesh,
-            permeability,
-            fluid,
-            face_condition: vec![None; mesh.n_faces()],
-            cell_source: vec![0.0; mesh.n_cells()],
-        })
+        if self.face_condition.len() != mesh.n_faces() || self.cell_source.len() != mesh.n_cells() {
+            return Err(Error::problem(format!(
+                "{} face conditions and {} sources for {} faces and {} cells",
+                self.face_condition.len(),
+                self.cell_source.len(),
+                mesh.n_faces(),
+                mesh.n_cells()
+            )));
+        }
+        for (f, c) in self.face_condition.iter().enumerate() {
+            match c {
+                Some(FaceCondition::Pressure(v)) | Some(FaceCondition::OutwardFlux(v))
+                    if !v.is_finite() =>
+                {
+                    return Err(Error::problem(format!(
+                        "boundary value {v} on face {f} is not finite"
+                    )));
+                }
+                Some(_) if !mesh.is_boundary_face(f) => {
+                    return Err(Error::problem(format!(
+                        "face {f} carries a boundary condition but is interior"
+                    )));
+                }
+                _ => {}
+            }
+        }
+        if let Some(c) = self.cell_source.iter().position(|s| !s.is_finite()) {
+            return Err(Error::problem(format!("source in cell {c} is not finite")));
+        }
+        Ok(())
     }
 
     /// The gravity term of face `f` seen from cell `c` (local outward basis),

@@ -86,9 +86,22 @@ fn hybrid_cholesky_matches_saddle_point_lu() {
     compare(&generate::named("hex", 3, 4).unwrap(), Method::Tpfa);
 }
 
+fn params(solver: LinearSolver) -> SolverParams {
+    SolverParams {
+        solver,
+        cg_rtol: 1e-12,
+        cg_max_iter: 500,
+        ..Default::default()
+    }
+}
+
+fn pmax(p: &[f64]) -> f64 {
+    p.iter().fold(0.0f64, |a, x| a.max(x.abs()))
+}
+
 #[test]
-fn reused_solver_matches_a_fresh_one() {
-    use seepage::solve::hybrid::{solve_hybrid, FaceSolverKind, HybridSolver};
+fn session_resolves_match_one_shot_solves() {
+    use seepage::solve::{Session, SessionOptions};
     let mesh = generate::named("hex-kershaw", 3, 4).unwrap();
     let field = |a: f64| -> Vec<Permeability> {
         (0..mesh.n_cells())
@@ -104,128 +117,199 @@ fn reused_solver_matches_a_fresh_one() {
     let mut pb = Problem::new(&mesh, field(1.0), Fluid::default()).unwrap();
     pb.set_pressure("xmin", |_| 1.0).unwrap();
     pb.set_pressure("xmax", |_| 0.0).unwrap();
-    let mut solver = HybridSolver::new(&pb, Method::Mvem, FaceSolverKind::Cholesky).unwrap();
     // New tensors and new boundary values on the same faces.
     let mut pb2 = Problem::new(&mesh, field(3.0), Fluid::default()).unwrap();
     pb2.set_pressure("xmin", |x| 2.0 + x.y).unwrap();
     pb2.set_pressure("xmax", |_| -1.0).unwrap();
     pb2.set_flux("zmin", 0.1).unwrap();
-    solver.update(&pb2).unwrap();
-    let reused = solver.solve_problem(&pb2, 3).unwrap();
-    let fresh = solve_hybrid(&pb2, Method::Mvem, FaceSolverKind::Cholesky, 3).unwrap();
-    for (a, b) in reused.flux.iter().zip(&fresh.flux) {
-        assert_eq!(a, b);
-    }
-    for (a, b) in reused.pressure.iter().zip(&fresh.pressure) {
-        assert_eq!(a, b);
-    }
-    // Keeping the old factorization as a CG preconditioner gives the same answer.
-    let mut lazy = HybridSolver::new(&pb, Method::Mvem, FaceSolverKind::Cholesky).unwrap();
-    lazy.update_reusing_preconditioner(&pb2).unwrap();
-    let pre = lazy.solve_problem(&pb2, 3).unwrap();
-    assert!(pre.cg_iterations > 0);
-    let pmax = fresh.pressure.iter().fold(0.0f64, |a, p| a.max(p.abs()));
-    for (a, b) in pre.pressure.iter().zip(&fresh.pressure) {
-        assert!((a - b).abs() <= 1e-10 * pmax, "{a} vs {b}");
-    }
-    // Warm start from the previous face pressures: same answer, fewer iterations.
-    let first = HybridSolver::new(&pb, Method::Mvem, FaceSolverKind::Cholesky)
+    let chol = params(LinearSolver::HybridCholesky);
+    let fresh = solve(&pb2, Method::Mvem, &chol).unwrap();
+    fn replace<'a>(s: &mut Session<'a>, next: Problem<'a>) {
+        s.update(|p| {
+            *p = next;
+            Ok(())
+        })
         .unwrap()
-        .solve_problem(&pb, 3)
-        .unwrap();
-    let cold = lazy.solve_problem(&pb2, 0).unwrap();
-    let warm = lazy
-        .solve_problem_from(&pb2, 0, Some(&fresh.face_pressure))
-        .unwrap();
-    assert!(
-        warm.cg_iterations < cold.cg_iterations,
-        "{} vs {}",
-        warm.cg_iterations,
-        cold.cg_iterations
+    }
+    // Refactorized after the update: the one-shot solve's bits.
+    let mut session = Session::new(pb.clone(), Method::Mvem, chol.into()).unwrap();
+    let first = session.solve().unwrap();
+    assert_eq!(
+        first.pressure,
+        solve(&pb, Method::Mvem, &chol).unwrap().pressure
     );
-    for (a, b) in warm.pressure.iter().zip(&fresh.pressure) {
-        assert!((a - b).abs() <= 1e-10 * pmax, "{a} vs {b}");
+    replace(&mut session, pb2.clone());
+    let again = session.solve().unwrap();
+    assert_eq!(again.flux, fresh.flux);
+    assert_eq!(again.pressure, fresh.pressure);
+    assert!(!again.info.reused_preconditioner && !again.info.warm_start);
+    assert_eq!(again.info.cg_rtol, None);
+    // The old factorization preconditioning CG: the same answer to the CG
+    // tolerance, stated in the info; from the previous face pressures in
+    // fewer iterations.
+    let mut iterations = Vec::new();
+    for warm_start in [false, true] {
+        let options = SessionOptions {
+            params: chol,
+            reuse_preconditioner: true,
+            warm_start,
+            ..Default::default()
+        };
+        let mut lazy = Session::new(pb.clone(), Method::Mvem, options).unwrap();
+        lazy.solve().unwrap();
+        replace(&mut lazy, pb2.clone());
+        let pre = lazy.solve().unwrap();
+        assert!(pre.info.reused_preconditioner);
+        assert_eq!(pre.info.warm_start, warm_start);
+        assert!(pre.info.cg_rtol.is_some() && pre.info.cg_iterations > 0);
+        for (a, b) in pre.pressure.iter().zip(&fresh.pressure) {
+            assert!((a - b).abs() <= 1e-10 * pmax(&fresh.pressure), "{a} vs {b}");
+        }
+        iterations.push(pre.info.cg_iterations);
     }
-    let e = lazy
-        .solve_problem_from(&pb2, 0, Some(&first.face_pressure[1..]))
-        .err()
-        .unwrap()
+    assert!(iterations[1] < iterations[0], "{iterations:?}");
+    // Rejected updates change nothing: the next solve gives the same bits.
+    let before = session.solve().unwrap();
+    let e = session
+        .update(|p| p.set_pressure("ymax", |_| 0.0))
+        .unwrap_err()
         .to_string();
-    assert!(e.contains("initial guess has"), "{e}");
-    // Changing which faces carry a pressure needs a new solver: refused clearly.
-    let mut pb3 = Problem::new(&mesh, field(1.0), Fluid::default()).unwrap();
-    pb3.set_pressure("xmin", |_| 1.0).unwrap();
-    pb3.set_pressure("ymax", |_| 0.0).unwrap();
-    let e = solver.update(&pb3).unwrap_err().to_string();
     assert!(e.contains("changed between pressure and flux"), "{e}");
+    let e = session
+        .update(|p| {
+            p.set_flux("zmax", 0.5)?;
+            p.set_pressure("xmin", |_| f64::NAN)
+        })
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("not finite"), "{e}");
+    let e = session
+        .update(|p| {
+            p.cell_source[3] = f64::INFINITY;
+            Ok(())
+        })
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("source in cell 3"), "{e}");
+    let e = session
+        .set_permeability(field(2.0)[1..].to_vec())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("for 64 cells"), "{e}");
+    let after = session.solve().unwrap();
+    assert_eq!(after.flux, before.flux);
+    assert_eq!(after.pressure, before.pressure);
+    // A session keeps its pressure faces: a problem without any is refused.
+    let free = Problem::new(&mesh, field(1.0), Fluid::default()).unwrap();
+    assert!(Session::new(free, Method::Mvem, chol.into()).is_err());
 }
 
 #[test]
-fn partial_update_matches_a_fresh_solver() {
-    use seepage::solve::hybrid::{solve_hybrid, FaceSolverKind, HybridSolver};
+fn partial_session_update_matches_a_fresh_solve() {
+    use seepage::solve::{Session, SessionOptions};
     let mesh = generate::named("tet", 3, 5).unwrap();
     let k = |a: f64| Permeability::from_row_major(3, &[a, 0.3, 0.0, 0.3, 1.0, 0.2, 0.0, 0.2, 0.7]);
-    // K = k everywhere, p = 1 on xmin (and 0 on xmax if `both`).
-    fn uniform(mesh: &Mesh, k: Permeability, both: bool) -> Problem<'_> {
-        let mut pb = Problem::new(mesh, vec![k; mesh.n_cells()], Fluid::default()).unwrap();
-        pb.set_pressure("xmin", |_| 1.0).unwrap();
-        if both {
-            pb.set_pressure("xmax", |_| 0.0).unwrap();
-        }
-        pb
-    }
-    let pb = uniform(&mesh, k(1.0).unwrap(), true);
+    let mut pb = Problem::new(
+        &mesh,
+        vec![k(1.0).unwrap(); mesh.n_cells()],
+        Fluid::default(),
+    )
+    .unwrap();
+    pb.set_pressure("xmin", |_| 1.0).unwrap();
+    pb.set_pressure("xmax", |_| 0.0).unwrap();
     // An erosion-like step: K grows in a few cells only (a partial update).
-    let mut pb2 = pb.clone();
+    let mut k2 = pb.permeability.clone();
     let changed: Vec<usize> = (0..mesh.n_cells()).step_by(17).collect();
     for &c in &changed {
-        pb2.permeability[c] = k(4.0).unwrap();
+        k2[c] = k(4.0).unwrap();
     }
     assert!(changed.len() * 10 < mesh.n_cells());
-    for kind in [
-        FaceSolverKind::Cholesky,
-        FaceSolverKind::AmgCg {
-            rtol: 1e-12,
-            max_iter: 500,
-        },
-    ] {
-        let fresh = solve_hybrid(&pb2, Method::Rt0, kind, 3).unwrap();
-        let mut solver = HybridSolver::new(&pb, Method::Rt0, kind).unwrap();
-        solver.update(&pb2).unwrap();
-        let updated = solver.solve_problem(&pb2, 3).unwrap();
+    let mut pb2 = pb.clone();
+    pb2.permeability = k2.clone();
+    for solver in [LinearSolver::HybridCholesky, LinearSolver::HybridAmgCg] {
+        let p = params(solver);
+        let fresh = solve(&pb2, Method::Rt0, &p).unwrap();
+        let mut session = Session::new(pb.clone(), Method::Rt0, p.into()).unwrap();
+        session.solve().unwrap();
+        session.set_permeability(k2.clone()).unwrap();
+        let updated = session.solve().unwrap();
         // Same local matrices and face matrix as a fresh build: the same bits.
-        assert_eq!(updated.flux, fresh.flux, "{kind:?}");
-        assert_eq!(updated.pressure, fresh.pressure, "{kind:?}");
+        assert_eq!(updated.flux, fresh.flux, "{solver:?}");
+        assert_eq!(updated.pressure, fresh.pressure, "{solver:?}");
         assert_eq!(
-            updated.warnings.max_local_condition,
-            fresh.warnings.max_local_condition
+            updated.info.warnings.max_local_condition,
+            fresh.info.warnings.max_local_condition
         );
         assert_eq!(
-            updated.warnings.worst_condition_cell,
-            fresh.warnings.worst_condition_cell
+            updated.info.warnings.worst_condition_cell,
+            fresh.info.warnings.worst_condition_cell
         );
         // Old preconditioner, warm start: the same answer to the CG tolerance.
-        let first = HybridSolver::new(&pb, Method::Rt0, kind).unwrap();
-        let start = first.solve_problem(&pb, 3).unwrap().face_pressure;
-        let mut lazy = first;
-        lazy.update_reusing_preconditioner(&pb2).unwrap();
-        let warm = lazy.solve_problem_from(&pb2, 3, Some(&start)).unwrap();
-        let pmax = fresh.pressure.iter().fold(0.0f64, |a, p| a.max(p.abs()));
+        let options = SessionOptions {
+            params: p,
+            reuse_preconditioner: true,
+            warm_start: true,
+            ..Default::default()
+        };
+        let mut lazy = Session::new(pb.clone(), Method::Rt0, options).unwrap();
+        lazy.solve().unwrap();
+        lazy.set_permeability(k2.clone()).unwrap();
+        let warm = lazy.solve().unwrap();
+        assert!(warm.info.warm_start && warm.info.reused_preconditioner);
         for (a, b) in warm.pressure.iter().zip(&fresh.pressure) {
-            assert!((a - b).abs() <= 1e-10 * pmax, "{kind:?}: {a} vs {b}");
+            assert!(
+                (a - b).abs() <= 1e-10 * pmax(&fresh.pressure),
+                "{solver:?}: {a} vs {b}"
+            );
         }
-        // A second update back to the first tensors restores the first matrix.
-        lazy.update(&pb).unwrap();
-        let back = lazy.solve_problem(&pb, 3).unwrap();
-        let again = solve_hybrid(&pb, Method::Rt0, kind, 3).unwrap();
-        assert_eq!(back.pressure, again.pressure, "{kind:?}");
+        // Back to the first tensors (refactorized): the first solve's bits.
+        session.set_permeability(pb.permeability.clone()).unwrap();
+        let back = session.solve().unwrap();
+        let again = solve(&pb, Method::Rt0, &p).unwrap();
+        assert_eq!(back.pressure, again.pressure, "{solver:?}");
     }
-    // A problem on another mesh is refused with both sizes named.
-    let other = generate::named("tet", 3, 4).unwrap();
-    let pb3 = uniform(&other, k(1.0).unwrap(), false);
-    let mut solver = HybridSolver::new(&pb, Method::Rt0, FaceSolverKind::Cholesky).unwrap();
-    let e = solver.update(&pb3).unwrap_err().to_string();
-    assert!(e.contains("the solver was built for"), "{e}");
+}
+
+#[test]
+fn inexact_session_solves_stay_conservative_and_say_so() {
+    use seepage::cases::Case;
+    use seepage::solve::{Session, SessionOptions};
+    let mesh = generate::named("hex-perturbed", 3, 12).unwrap();
+    let pb = Case::Fvca6Test1.problem(&mesh).unwrap();
+    let exact = solve(&pb, Method::Mvem, &params(LinearSolver::HybridCholesky)).unwrap();
+    let options = SessionOptions {
+        params: params(LinearSolver::HybridAmgCg),
+        inexact: Some(1e-6),
+        ..Default::default()
+    };
+    let mut session = Session::new(pb.clone(), Method::Mvem, options).unwrap();
+    let s = session.solve().unwrap();
+    let info = &s.info;
+    println!(
+        "inexact 1e-6: residual {:.2e}, {} CG iterations (exact: {:.2e})",
+        info.relative_residual, info.cg_iterations, exact.info.relative_residual
+    );
+    assert_eq!(info.cg_rtol, Some(1e-6));
+    assert_eq!(info.refinement_steps, 0);
+    assert!((info.max_relative_residual - 1e-4).abs() < 1e-18);
+    // Really inexact, within its acceptance, and balanced to round-off.
+    assert!(info.relative_residual > 1e-9, "{info:?}");
+    assert!(info.relative_residual <= 1e-4, "{info:?}");
+    assert!(info.mass_balance_max < 1e-13, "{info:?}");
+    let dp = s
+        .pressure
+        .iter()
+        .zip(&exact.pressure)
+        .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+    assert!(dp <= 1e-4 * pmax(&exact.pressure), "pressure off by {dp:e}");
+    // Out-of-range tolerances are refused.
+    for bad in [0.0, -1e-6, 1.0, f64::NAN] {
+        let options = SessionOptions {
+            inexact: Some(bad),
+            ..options
+        };
+        assert!(Session::new(pb.clone(), Method::Mvem, options).is_err());
+    }
 }
 
 #[test]

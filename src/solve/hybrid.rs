@@ -364,6 +364,10 @@ pub enum FaceSolverKind {
     AmgCg { rtol: f64, max_iter: usize },
 }
 
+/// CG tolerance on the face system when an older Cholesky factorization
+/// preconditions a newer matrix.
+pub const STALE_CHOLESKY_RTOL: f64 = 1e-12;
+
 /// An older Cholesky factorization used as the preconditioner of a newer matrix.
 struct LltPreconditioner<'a>(&'a Cholesky);
 
@@ -479,7 +483,7 @@ impl FaceSolver {
                 llt, stale: false, ..
             } => Ok((llt.solve(b), 0)),
             FaceSolver::Cholesky { llt, matrix, .. } => {
-                let tol = correction.unwrap_or(1e-12);
+                let tol = correction.unwrap_or(STALE_CHOLESKY_RTOL);
                 let (x, info) = pcg_from(matrix, b, x0, &LltPreconditioner(llt), tol, 500)?;
                 Ok((x, info.iterations))
             }

@@ -8,16 +8,15 @@
 
 pub mod balance;
 pub mod hybrid;
+mod lu;
+pub mod session;
 pub mod vertex_level;
 
-use crate::assembly::{assemble, matvec, residual_norms};
 use crate::discretization::{LocalWarnings, Method};
 use crate::error::{Error, Result};
 use crate::problem::Problem;
-use faer::prelude::*;
-use hybrid::{solve_hybrid, FaceSolverKind};
 use rayon::prelude::*;
-use std::time::Instant;
+pub use session::{Session, SessionOptions};
 
 /// Available linear solvers.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -98,9 +97,22 @@ pub struct SolveInfo {
     pub nonzeros: usize,
     /// ||A x - b|| / ||b|| of the saddle-point system [E2].
     pub relative_residual: f64,
+    /// The solve is refused above this relative residual (the parameters'
+    /// `max_relative_residual`, relaxed for an inexact session solve).
+    pub max_relative_residual: f64,
     pub refinement_steps: usize,
-    /// Conjugate-gradient iterations (AMG-CG only).
+    /// Conjugate-gradient iterations (AMG-CG, or a reused Cholesky factor
+    /// preconditioning CG).
     pub cg_iterations: usize,
+    /// Relative residual at which CG stopped on the face system (`None`: a
+    /// direct solve).
+    pub cg_rtol: Option<f64>,
+    /// CG started from the previous solve's face pressures (a session's
+    /// `warm_start`).
+    pub warm_start: bool,
+    /// The preconditioner was built for older tensors (a session's
+    /// `reuse_preconditioner`).
+    pub reused_preconditioner: bool,
     /// max over cells of |sum_f s q_f - int f| / max(sum_f |q_f|, |int f|).
     pub mass_balance_max: f64,
     pub t_assemble_s: f64,
@@ -162,163 +174,7 @@ pub fn resolve(solver: LinearSolver, problem: &Problem) -> LinearSolver {
     }
 }
 
-/// Discretizes `problem` with `method` and solves it.
+/// Discretizes `problem` with `method` and solves it: a `Session` solved once.
 pub fn solve(problem: &Problem, method: Method, params: &SolverParams) -> Result<Solution> {
-    let resolved = resolve(params.solver, problem);
-    let fallback = params.solver == LinearSolver::Auto
-        && resolved == LinearSolver::HybridAmgCg
-        && problem.mesh.n_faces() <= AUTO_DIRECT_MAX_3D;
-    if !fallback {
-        return solve_with(problem, method, params, resolved);
-    }
-    let attempt = SolverParams {
-        cg_max_iter: params.cg_max_iter.min(AUTO_CG_MAX_ITER),
-        ..*params
-    };
-    match solve_with(problem, method, &attempt, resolved) {
-        Err(Error::NotConverged(msg)) => {
-            let mut s = solve_with(problem, method, params, LinearSolver::HybridCholesky)?;
-            s.info.auto_fallback = Some(msg);
-            Ok(s)
-        }
-        other => other,
-    }
-}
-
-/// `solve` with the concrete solver `resolved`.
-fn solve_with(
-    problem: &Problem,
-    method: Method,
-    params: &SolverParams,
-    resolved: LinearSolver,
-) -> Result<Solution> {
-    let t0 = Instant::now();
-    let nf = problem.mesh.n_faces();
-    let max_mb = |x: &[f64]| {
-        mass_balance(problem, &x[..nf])
-            .into_iter()
-            .fold(0.0f64, f64::max)
-    };
-    let mut cg_iterations = 0;
-    let (x, rel, t_assemble_s, t1, unknowns, nonzeros, steps, warnings) = match resolved {
-        LinearSolver::SparseLu => {
-            let sys = assemble(problem, method)?;
-            let n = sys.rhs.len();
-            let bnorm = norm(&sys.rhs).max(f64::MIN_POSITIVE);
-            let residual = |x: &[f64]| -> Vec<f64> {
-                let ax = matvec(&sys.matrix, x);
-                sys.rhs.iter().zip(ax).map(|(b, a)| b - a).collect()
-            };
-            let t_assemble_s = t0.elapsed().as_secs_f64();
-            let t1 = Instant::now();
-            let lu = sys
-                .matrix
-                .sp_lu()
-                .map_err(|e| Error::Solver(format!("sparse LU factorization failed: {e:?}")))?;
-            let b = Mat::from_fn(n, 1, |i, _| sys.rhs[i]);
-            let sol = lu.solve(&b);
-            let mut x: Vec<f64> = (0..n).map(|i| sol[(i, 0)]).collect();
-            // Iterative refinement, judged by the global residual and by the
-            // per-cell mass balance (cell rows are small next to pressure rows,
-            // so a tiny global residual alone does not put the balance at round-off).
-            let mut r = residual(&x);
-            let mut rel = norm(&r) / bnorm;
-            let mut mb = max_mb(&x);
-            let mut steps = 0;
-            while steps < params.refinement_steps && (rel > 1e-15 || mb > 1e-14) && rel.is_finite()
-            {
-                let rm = Mat::from_fn(n, 1, |i, _| r[i]);
-                let dx = lu.solve(&rm);
-                let trial: Vec<f64> = (0..n).map(|i| x[i] + dx[(i, 0)]).collect();
-                let rt = residual(&trial);
-                let relt = norm(&rt) / bnorm;
-                let mbt = max_mb(&trial);
-                steps += 1;
-                if !(relt < rel || (mbt < mb && relt <= 2.0 * rel)) {
-                    break;
-                }
-                x = trial;
-                r = rt;
-                rel = relt;
-                mb = mbt;
-            }
-            let nnz = sys.matrix.as_ref().val().len();
-            (
-                x,
-                rel,
-                t_assemble_s,
-                t1,
-                n,
-                nnz,
-                steps,
-                sys.warnings.clone(),
-            )
-        }
-        LinearSolver::HybridCholesky | LinearSolver::HybridAmgCg | LinearSolver::Auto => {
-            let t1 = Instant::now();
-            let kind = if resolved == LinearSolver::HybridCholesky {
-                FaceSolverKind::Cholesky
-            } else {
-                FaceSolverKind::AmgCg {
-                    rtol: params.cg_rtol,
-                    max_iter: params.cg_max_iter,
-                }
-            };
-            let h = solve_hybrid(problem, method, kind, params.refinement_steps)?;
-            cg_iterations = h.cg_iterations;
-            // Judged on the saddle-point system [E2], assembled cell by cell.
-            let rel = match h.relative_residual {
-                Some(rel) => rel,
-                None => {
-                    let (r, b) = residual_norms(problem, method, &h.flux, &h.pressure)?;
-                    r / b.max(f64::MIN_POSITIVE)
-                }
-            };
-            let mut x = h.flux;
-            x.extend_from_slice(&h.pressure);
-            (
-                x,
-                rel,
-                h.t_assemble_s,
-                t1,
-                h.unknowns,
-                h.nonzeros,
-                h.refinement_steps,
-                h.warnings,
-            )
-        }
-    };
-    let t_solve_s = t1.elapsed().as_secs_f64();
-    if !rel.is_finite() || x.iter().any(|v| !v.is_finite()) {
-        return Err(Error::Solver(
-            "the solution is not finite (singular system?)".into(),
-        ));
-    }
-    if rel > params.max_relative_residual {
-        return Err(Error::Solver(format!(
-            "relative residual {rel:e} exceeds the tolerance {:e}: refusing to return an inaccurate solution",
-            params.max_relative_residual
-        )));
-    }
-    let mass_balance_max = max_mb(&x);
-    let flux = x[..nf].to_vec();
-    let pressure = x[nf..].to_vec();
-    Ok(Solution {
-        flux,
-        pressure,
-        info: SolveInfo {
-            method,
-            solver: resolved,
-            unknowns,
-            nonzeros,
-            relative_residual: rel,
-            refinement_steps: steps,
-            cg_iterations,
-            mass_balance_max,
-            t_assemble_s,
-            t_solve_s,
-            warnings,
-            auto_fallback: None,
-        },
-    })
+    Session::borrowing(problem, method, SessionOptions::from(*params))?.solve()
 }
