@@ -4,19 +4,20 @@
 //! `tensor` (geometry and K) -> `mesh` -> `quadrature` -> `discretization`
 //! (RT0, MVEM, TPFA local matrices) -> `problem` -> `assembly` -> `solve` ->
 //! `postprocess` (velocities, errors) ; `cases` (exact solutions), `vtu`
-//! (output) and `scene` (TOML input) sit on top; the CLI is in `main.rs`.
+//! (output) and `app` (scenes, jobs, benchmarks) sit on top; the CLI in
+//! `main.rs` only parses arguments. `sparse` (matrices, Cholesky, AMG, CG)
+//! sits below `solve` and `pnm`; `pnm` and `particles` never import each other.
 
 // `!(x > 0.0)` is used on purpose: it is true for NaN, which must be rejected.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 // Index loops over faces/cells that address several parallel arrays read better.
 #![allow(clippy::needless_range_loop)]
 
+pub mod app;
 pub mod assembly;
-pub mod bench;
 pub mod cases;
 pub mod cputime;
 pub mod delaunay;
-pub mod dem_scene;
 pub mod discretization;
 pub mod error;
 pub mod mesh;
@@ -26,7 +27,6 @@ pub mod pnm;
 pub mod postprocess;
 pub mod problem;
 pub mod quadrature;
-pub mod scene;
 pub mod solve;
 pub mod sparse;
 pub mod tensor;

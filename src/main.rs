@@ -1,12 +1,42 @@
 //! `seepage` command line: a thin layer over the library.
 
 use clap::{Parser, Subcommand};
-use seepage::bench::darcy_case;
+use seepage::app::bench::darcy_case;
+use seepage::app::pnm_job::{PnmInputs, PnmJob};
+use seepage::app::scene::{LoadedScene, DEFAULT_SCENE};
 use seepage::discretization::Method;
-use seepage::scene::{LoadedScene, DEFAULT_SCENE};
 use seepage::solve::{LinearSolver, SolverParams};
 use std::path::PathBuf;
 use std::process::ExitCode;
+
+/// A comma-separated list of numbers (`--box`, `--wall-plane`, ...).
+#[derive(Debug, Clone)]
+struct Numbers(Vec<f64>);
+
+fn numbers(s: &str) -> Result<Numbers, String> {
+    s.split(',')
+        .map(|v| {
+            v.trim()
+                .parse::<f64>()
+                .map_err(|_| format!("'{v}' is not a number"))
+        })
+        .collect::<Result<_, _>>()
+        .map(Numbers)
+}
+
+/// A comma-separated list of positive integers (`--cells`).
+#[derive(Debug, Clone)]
+struct Counts(Vec<usize>);
+
+fn counts(s: &str) -> Result<Counts, String> {
+    s.split(',')
+        .map(|v| match v.trim().parse::<usize>() {
+            Ok(n) if n > 0 => Ok(n),
+            _ => Err(format!("'{v}' is not a positive integer")),
+        })
+        .collect::<Result<_, _>>()
+        .map(Counts)
+}
 
 #[derive(Parser)]
 #[command(
@@ -42,24 +72,24 @@ enum Command {
         #[arg(long)]
         particles: PathBuf,
         /// Cell grid box X0,Y0,Z0,X1,Y1,Z1 (2D: X0,Y0,X1,Y1).
-        #[arg(long = "box", allow_hyphen_values = true)]
-        bbox: String,
+        #[arg(long = "box", allow_hyphen_values = true, value_parser = numbers)]
+        bbox: Numbers,
         /// Cell counts NX,NY,NZ (2D: NX,NY); their number sets the dimension.
-        #[arg(long, allow_hyphen_values = true)]
-        cells: String,
+        #[arg(long, allow_hyphen_values = true, value_parser = counts)]
+        cells: Counts,
         /// The faces of the box are walls of the specimen: they bound the
         /// pores and give particle-wall contact points (docs/pnm.md).
         #[arg(long)]
         box_walls: bool,
         /// A plane wall PX,PY,PZ,NX,NY,NZ (2D: PX,PY,NX,NY), normal into the
         /// fluid; repeatable.
-        #[arg(long, allow_hyphen_values = true)]
-        wall_plane: Vec<String>,
+        #[arg(long, allow_hyphen_values = true, value_parser = numbers)]
+        wall_plane: Vec<Numbers>,
         /// A cylinder wall with the fluid inside: PX,PY,PZ,AX,AY,AZ,R (point
         /// on the axis, axis direction, radius; 2D: a circle CX,CY,R);
         /// repeatable.
-        #[arg(long, allow_hyphen_values = true)]
-        wall_cylinder: Vec<String>,
+        #[arg(long, allow_hyphen_values = true, value_parser = numbers)]
+        wall_cylinder: Vec<Numbers>,
         /// A particle within this fraction of its radius from a wall touches it.
         #[arg(long, default_value_t = 0.05)]
         wall_contact_gap: f64,
@@ -179,95 +209,6 @@ enum Bench {
     },
 }
 
-/// Runs the PNM tensor builder on files and writes its outputs; returns the
-/// report with the peak memory added.
-#[allow(clippy::too_many_arguments)]
-fn pnm_job<const D: usize>(
-    particles: &std::path::Path,
-    extra: Option<&std::path::Path>,
-    walls: &[seepage::pnm::Wall<D>],
-    grid: &seepage::pnm::FluidCells,
-    params: &seepage::pnm::PnmParams,
-    out: &std::path::Path,
-    network_vtu: bool,
-    network_flow: bool,
-) -> seepage::Result<serde_json::Value> {
-    use seepage::pnm::{build, files};
-    let t0 = std::time::Instant::now();
-    let packing = files::read_packing::<D>(particles)?;
-    let extra = match extra {
-        Some(p) => files::read_points::<D>(p)?,
-        None => Vec::new(),
-    };
-    let t_read = t0.elapsed().as_secs_f64();
-    let res = build(&packing, &extra, walls, grid, params)?;
-    let t_write = std::time::Instant::now();
-    std::fs::create_dir_all(out).map_err(|e| seepage::Error::io(out, e))?;
-    seepage::vtu::write_atomic(
-        out.join("tensors.csv"),
-        files::tensors_csv(D, &res.cells).as_bytes(),
-    )?;
-    if network_vtu {
-        seepage::vtu::write_network_vtu(out.join("network.vtu"), &res.network)?;
-    }
-    let seepage::pnm::FluidCells::Grid { lo, hi, n } = grid else {
-        unreachable!("the CLI builds a grid")
-    };
-    let mesh = seepage::mesh::generate::structured(
-        &n[..D],
-        &lo[..D],
-        &hi[..D],
-        seepage::mesh::generate::Filling::Boxes,
-        seepage::mesh::generate::Distortion::None,
-    )?;
-    let k: Vec<nalgebra::Matrix3<f64>> = res.cells.iter().map(|c| c.k).collect();
-    seepage::vtu::write_vtu(
-        out.join("cells.vtu"),
-        &mesh,
-        &[
-            seepage::vtu::CellField::matrices("permeability", &k),
-            seepage::vtu::CellField::scalar("porosity", res.cells.iter().map(|c| c.phi).collect()),
-            seepage::vtu::CellField::scalar("kbar", res.cells.iter().map(|c| c.kbar).collect()),
-            seepage::vtu::CellField::scalar("pipes", res.cells.iter().map(|c| c.pipes).collect()),
-            seepage::vtu::CellField::scalar(
-                "pipe_volume_ratio",
-                res.cells.iter().map(|c| c.pipe_volume_ratio).collect(),
-            ),
-        ],
-    )?;
-    let mut v =
-        serde_json::to_value(&res.report).map_err(|e| seepage::Error::problem(e.to_string()))?;
-    if network_flow {
-        let seepage::pnm::FluidCells::Grid { lo, hi, .. } = grid else {
-            unreachable!("the CLI builds a grid")
-        };
-        let lo = nalgebra::SVector::<f64, D>::from_fn(|k, _| lo[k]);
-        let hi = nalgebra::SVector::<f64, D>::from_fn(|k, _| hi[k]);
-        let margin = params.flow_margin_for(res.report.network_radius_mean);
-        let flow = seepage::pnm::flow::permeability(&res.network, &lo, &hi, margin)?;
-        v["network_flow"] =
-            serde_json::to_value(&flow).map_err(|e| seepage::Error::problem(e.to_string()))?;
-    }
-    v["t_read_s"] = t_read.into();
-    v["t_write_s"] = t_write.elapsed().as_secs_f64().into();
-    v["t_job_s"] = t0.elapsed().as_secs_f64().into();
-    v["peak_rss_mib"] = peak_rss_mib().into();
-    Ok(v)
-}
-
-/// Peak resident memory of this process (Linux), MiB; NaN elsewhere.
-fn peak_rss_mib() -> f64 {
-    std::fs::read_to_string("/proc/self/status")
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .find(|l| l.starts_with("VmHWM:"))
-                .and_then(|l| l.split_whitespace().nth(1)?.parse::<f64>().ok())
-        })
-        .map(|kib| kib / 1024.0)
-        .unwrap_or(f64::NAN)
-}
-
 fn print_json(v: &impl serde::Serialize) -> seepage::Result<()> {
     let s = serde_json::to_string(v).map_err(|e| seepage::Error::problem(e.to_string()))?;
     println!("{s}");
@@ -354,7 +295,9 @@ fn main() -> ExitCode {
                     spacing,
                     ..
                 },
-        } => print_json(&seepage::bench::delaunay_bench(points, lattice, spacing)?),
+        } => print_json(&seepage::app::bench::delaunay_bench(
+            points, lattice, spacing,
+        )?),
         Command::Pnm {
             particles,
             bbox,
@@ -378,25 +321,6 @@ fn main() -> ExitCode {
             model,
             magnitude,
         } => {
-            let parse = |s: &str, what: &str| -> seepage::Result<Vec<f64>> {
-                s.split(',')
-                    .map(|v| {
-                        v.trim().parse::<f64>().map_err(|_| {
-                            seepage::Error::problem(format!("--{what}: '{v}' is not a number"))
-                        })
-                    })
-                    .collect()
-            };
-            let b = parse(&bbox, "box")?;
-            let n = parse(&cells, "cells")?;
-            let dim = n.len();
-            if !(dim == 2 || dim == 3) || b.len() != 2 * dim {
-                return Err(seepage::Error::problem(format!(
-                    "--cells needs 2 or 3 counts and --box twice as many bounds (got {} and {})",
-                    n.len(),
-                    b.len()
-                )));
-            }
             let mut params = seepage::pnm::PnmParams::default();
             params.network.sphericity_min = sphericity;
             params.network.bacon.n = bacon_n;
@@ -408,58 +332,22 @@ fn main() -> ExitCode {
             params.model = model.parse()?;
             params.magnitude = magnitude.parse()?;
             params.flow_margin = flow_margin;
-            let planes = wall_plane
-                .iter()
-                .map(|w| parse(w, "wall-plane"))
-                .collect::<seepage::Result<Vec<_>>>()?;
-            let cylinders = wall_cylinder
-                .iter()
-                .map(|w| parse(w, "wall-cylinder"))
-                .collect::<seepage::Result<Vec<_>>>()?;
-            let mut lo = [0.0; 3];
-            let mut hi = [0.0; 3];
-            let mut nc = [1usize; 3];
-            for k in 0..dim {
-                lo[k] = b[k];
-                hi[k] = b[dim + k];
-                if !(n[k] >= 1.0 && n[k].fract() == 0.0) {
-                    return Err(seepage::Error::problem(format!(
-                        "--cells: {} is not a positive integer",
-                        n[k]
-                    )));
-                }
-                nc[k] = n[k] as usize;
-            }
-            let grid = seepage::pnm::FluidCells::Grid { lo, hi, n: nc };
-            let report = if dim == 3 {
-                let walls = seepage::pnm::walls::from_numbers::<3>(
-                    box_walls, &lo, &hi, &planes, &cylinders,
-                )?;
-                pnm_job::<3>(
-                    &particles,
-                    extra_points.as_deref(),
-                    &walls,
-                    &grid,
-                    &params,
-                    &out,
-                    !no_network_vtu,
-                    network_flow,
-                )?
-            } else {
-                let walls = seepage::pnm::walls::from_numbers::<2>(
-                    box_walls, &lo, &hi, &planes, &cylinders,
-                )?;
-                pnm_job::<2>(
-                    &particles,
-                    extra_points.as_deref(),
-                    &walls,
-                    &grid,
-                    &params,
-                    &out,
-                    !no_network_vtu,
-                    network_flow,
-                )?
+            let job = PnmJob {
+                inputs: PnmInputs {
+                    particles,
+                    extra_points,
+                    box_walls,
+                    wall_planes: wall_plane.into_iter().map(|w| w.0).collect(),
+                    wall_cylinders: wall_cylinder.into_iter().map(|w| w.0).collect(),
+                },
+                bbox: bbox.0,
+                cells: cells.0,
+                params,
+                out: out.clone(),
+                network_vtu: !no_network_vtu,
+                network_flow,
             };
+            let report = job.run()?;
             if json {
                 print_json(&report)
             } else {
@@ -484,9 +372,9 @@ fn main() -> ExitCode {
                     threads,
                     ..
                 },
-        } => print_json(&seepage::bench::dem_bench(&bed, steps, threads)?),
+        } => print_json(&seepage::app::bench::dem_bench(&bed, steps, threads)?),
         Command::Settle { scene, out, resume } => {
-            let sc = seepage::dem_scene::SpecimenScene::from_file(&scene)?;
+            let sc = seepage::app::dem_scene::SpecimenScene::from_file(&scene)?;
             let base = scene
                 .parent()
                 .map(std::path::Path::to_path_buf)

@@ -127,6 +127,15 @@ fn clearly_well_conditioned_spd(dim: usize, a: &Matrix3<f64>) -> bool {
     minors > 0.0 && det / minors > 1e-10 * tr
 }
 
+/// The rotation R_z(a) R_y(b) R_x(c) for angles `[a, b, c]` in degrees.
+pub fn rotation_zyx(angles_deg: [f64; 3]) -> Matrix3<f64> {
+    let [a, b, c] = angles_deg.map(f64::to_radians);
+    let rz = Matrix3::new(a.cos(), -a.sin(), 0.0, a.sin(), a.cos(), 0.0, 0.0, 0.0, 1.0);
+    let ry = Matrix3::new(b.cos(), 0.0, b.sin(), 0.0, 1.0, 0.0, -b.sin(), 0.0, b.cos());
+    let rx = Matrix3::new(1.0, 0.0, 0.0, 0.0, c.cos(), -c.sin(), 0.0, c.sin(), c.cos());
+    rz * ry * rx
+}
+
 /// Symmetric positive definite permeability tensor K [m^2].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Permeability {
@@ -189,6 +198,15 @@ impl Permeability {
         }
         let d = Matrix3::from_diagonal(&Vec3::from(values));
         Self::new(3, axes * d * axes.transpose())
+    }
+    /// 3D: principal values along the axes rotated by the intrinsic angles
+    /// `[z, y, x]` in degrees, R = R_z(a) R_y(b) R_x(c) (the scenes'
+    /// `principal` + `angles_deg`; a "yaw, pitch, roll" sequence).
+    pub fn principal_3d_angles(
+        values: [f64; 3],
+        angles_deg: [f64; 3],
+    ) -> Result<Self, TensorError> {
+        Self::principal_3d(values, rotation_zyx(angles_deg))
     }
     pub fn dim(&self) -> usize {
         self.dim

@@ -1,6 +1,7 @@
 //! Plain-text number tables (particle files, point lists): one record a line,
 //! fields separated by whitespace or commas, `#` starts a comment, blank lines
-//! skipped, and a first line of non-numbers (a header) skipped.
+//! skipped, and a first line of non-numbers (a header) skipped. And the one
+//! way every output file is written: atomically.
 
 /// One data line: its 1-based number, the trimmed text and the fields
 /// (parsed where they are numbers).
@@ -45,4 +46,18 @@ pub fn records(text: &str) -> impl Iterator<Item = Record<'_>> {
             numbers,
         })
     })
+}
+
+/// Writes `contents` to `path` atomically: a temporary file beside it, then
+/// renamed into place, so an interrupted run leaves the old file or the new
+/// one, never a truncated one.
+pub fn write_atomic(
+    path: impl AsRef<std::path::Path>,
+    contents: &[u8],
+) -> crate::error::Result<()> {
+    use crate::error::Error;
+    let path = path.as_ref();
+    let tmp = path.with_extension("tmp");
+    std::fs::write(&tmp, contents).map_err(|e| Error::io(&tmp, e))?;
+    std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
 }

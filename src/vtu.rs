@@ -5,6 +5,7 @@
 use crate::error::{Error, Result};
 use crate::mesh::{CellKind, Mesh};
 use crate::tensor::{Permeability, Vec3};
+use crate::textio::write_atomic;
 use std::path::Path;
 use vtkio::model::{
     Attribute, Attributes, ByteOrder, CellType, Cells, DataSet, IOBuffer, UnstructuredGridPiece,
@@ -169,14 +170,6 @@ fn write_piece(
             1,
         );
     write_atomic(path, text.as_bytes())
-}
-
-/// Writes `contents` to `path` atomically (temporary file, then rename).
-pub fn write_atomic(path: impl AsRef<Path>, contents: &[u8]) -> Result<()> {
-    let path = path.as_ref();
-    let tmp = path.with_extension("tmp");
-    std::fs::write(&tmp, contents).map_err(|e| Error::io(&tmp, e))?;
-    std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
 }
 
 /// Writes a pore network as VTU: one vertex cell per pore and one line cell

@@ -625,6 +625,9 @@ fn pnm_takes_negative_numbers_walls_and_reports_the_network_flow() {
         .unwrap();
     assert!(!bad.status.success());
     let e = String::from_utf8_lossy(&bad.stderr);
-    assert!(e.contains("--box: '-x' is not a number"), "{e}");
+    assert!(
+        e.contains("for '--box <BBOX>': '-x' is not a number"),
+        "{e}"
+    );
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -1,6 +1,6 @@
 //! Reading the sample Gmsh meshes under meshes/ (made with Debian's gmsh 4.8.4).
 
-use seepage::bench::darcy_case;
+use seepage::app::bench::darcy_case;
 use seepage::discretization::Method;
 use seepage::mesh::{gmsh, Mesh};
 use std::path::PathBuf;

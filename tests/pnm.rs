@@ -645,3 +645,41 @@ fn pores_of_spheres_resting_on_a_plane_stay_in_their_tetrahedron() {
         }
     }
 }
+
+/// A cell crossed by pipes of one direction only has a rank-one Eq. 22
+/// tensor: the builder reports it as computed, and `permeabilities` (the
+/// one path to a Darcy problem) refuses it, naming that cell.
+#[test]
+fn rank_one_cell_tensors_are_refused_by_name() {
+    // Twelve random disks in the unit square over 3 x 3 cells: some cells
+    // hold a single pipe (the first seed of this stream that gives one).
+    let mut u = rng(7);
+    for _ in 0..200 {
+        let n = 12;
+        let centers: Vec<Vector2<f64>> = (0..n).map(|_| Vector2::new(u(), u())).collect();
+        let radii = (0..n).map(|_| 0.01 + 0.02 * u()).collect();
+        let p = Packing { centers, radii };
+        let fluid = FluidCells::Grid {
+            lo: [0.0; 3],
+            hi: [1.0, 1.0, 0.0],
+            n: [3, 3, 1],
+        };
+        let res = build(&p, &[], &[], &fluid, &PnmParams::default()).unwrap();
+        let singular: Vec<usize> = (0..res.cells.len())
+            .filter(|&c| seepage::tensor::Permeability::new(2, res.cells[c].k).is_err())
+            .collect();
+        let Some(&first) = singular.first() else {
+            assert!(res.permeabilities().is_ok());
+            continue;
+        };
+        match res.permeabilities() {
+            Err(seepage::Error::Permeability { cell, reason }) => {
+                assert_eq!(cell, first);
+                assert!(reason.contains("not usable"), "{reason}");
+            }
+            other => panic!("cell {first} is singular, got {other:?}"),
+        }
+        return;
+    }
+    panic!("no sparse packing gave a singular cell");
+}

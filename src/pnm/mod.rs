@@ -31,6 +31,7 @@ pub use pore::Ball;
 pub use walls::Wall;
 
 use crate::error::{Error, Result};
+use crate::tensor::Permeability;
 use nalgebra::{Matrix3, SVector};
 
 /// Where the shape (the normalised tensor) of a cell's permeability comes
@@ -207,12 +208,41 @@ pub struct PnmReport {
     pub t_total_s: f64,
 }
 
-/// Network, per-cell tensors and report.
+/// Network, per-cell tensors and report. The tensors are the model's raw
+/// output (a cell crossed by pipes of one direction only gets a rank-one
+/// Eq. 22 tensor); `permeabilities` is where they become a Darcy problem's.
 #[derive(Debug, Clone)]
 pub struct PnmResult<const D: usize> {
     pub network: Network<D>,
     pub cells: Vec<CellTensor>,
     pub report: PnmReport,
+}
+
+impl<const D: usize> PnmResult<D> {
+    /// The cell tensors as a Darcy problem takes them: each checked to be
+    /// finite, symmetric and positive definite; the first cell that is not
+    /// is named, with its porosity and pipe count. Scenes, `seepage pnm` and
+    /// the coupling all take their tensors from here.
+    pub fn permeabilities(&self) -> Result<Vec<Permeability>> {
+        self.cells
+            .iter()
+            .enumerate()
+            .map(|(c, t)| {
+                Permeability::new(D, t.k).map_err(|e| Error::Permeability {
+                    cell: c,
+                    reason: format!(
+                        "the pore-network tensor is not usable ({e}); phi = {:.4}, {} pipes",
+                        t.phi, t.pipes
+                    ),
+                })
+            })
+            .collect()
+    }
+
+    /// The cell porosities.
+    pub fn porosities(&self) -> Vec<f64> {
+        self.cells.iter().map(|c| c.phi).collect()
+    }
 }
 
 /// Runs the whole pipeline. `extra_points` join the network as radius-0

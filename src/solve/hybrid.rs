@@ -1311,13 +1311,25 @@ mod tests {
     use crate::mesh::generate;
     use crate::problem::Fluid;
 
+    /// FVCA6 test 1's tensor on `mesh`, with a smooth pressure on the
+    /// boundary and a source (built here: `cases` sits above `solve`).
+    fn anisotropic(mesh: &Mesh) -> Problem<'_> {
+        let k = Permeability::from_row_major(3, &[1.0, 0.5, 0.0, 0.5, 1.0, 0.5, 0.0, 0.5, 1.0])
+            .unwrap();
+        let mut pb = Problem::new(mesh, vec![k; mesh.n_cells()], Fluid::default()).unwrap();
+        pb.set_pressure_everywhere(|x| 1.0 + (3.0 * x.x).sin() * (2.0 * x.y + 0.5).cos() + x.z)
+            .unwrap();
+        pb.set_source(|x| x.x * x.y - x.z).unwrap();
+        pb
+    }
+
     /// The residual the AMG path judges, from the stored local matrices,
     /// is the one recomputed from the tensors, and the reported one.
     #[test]
     fn residual_from_stored_local_matrices_equals_the_recomputed_one() {
         use crate::assembly::residual_parts;
         let mesh = generate::named("hex-perturbed", 3, 6).unwrap();
-        let pb = crate::cases::Case::Fvca6Test1.problem(&mesh).unwrap();
+        let pb = anisotropic(&mesh);
         let kind = FaceSolverKind::AmgCg {
             rtol: 1e-6,
             max_iter: 200,
@@ -1344,7 +1356,7 @@ mod tests {
     #[test]
     fn vertex_level_saves_cg_iterations_on_hexahedra() {
         let mesh = generate::named("hex", 3, 16).unwrap();
-        let pb = crate::cases::Case::Fvca6Test1.problem(&mesh).unwrap();
+        let pb = anisotropic(&mesh);
         let kind = FaceSolverKind::AmgCg {
             rtol: 1e-10,
             max_iter: 200,

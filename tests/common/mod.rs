@@ -1,7 +1,7 @@
 //! Helpers shared by the integration tests.
 #![allow(dead_code)]
 
-use seepage::bench::run_on_mesh;
+use seepage::app::bench::run_on_mesh;
 use seepage::cases::Case;
 use seepage::discretization::Method;
 use seepage::mesh::generate;

@@ -2,6 +2,8 @@
 //! method and outputs. Unknown keys are rejected; errors name the key and the
 //! line. See README.md and `scenes/` for examples.
 
+use super::output::OutputSpec;
+use super::pnm_job::{build_from_files, PnmInputs};
 use crate::discretization::Method;
 use crate::error::{Error, Result};
 use crate::mesh::generate::{self, Distortion, Filling};
@@ -10,7 +12,8 @@ use crate::postprocess::{cell_velocities, interstitial_velocities};
 use crate::problem::{Fluid, Problem};
 use crate::solve::{solve, LinearSolver, SolveInfo, SolverParams};
 use crate::tensor::{Permeability, TensorError};
-use crate::vtu::{write_atomic, write_vtu, CellField};
+use crate::textio::write_atomic;
+use crate::vtu::{write_vtu, CellField};
 use nalgebra::Matrix3;
 use serde::Deserialize;
 use std::collections::BTreeMap;
@@ -18,7 +21,7 @@ use std::path::{Path, PathBuf};
 use toml::Spanned;
 
 /// The scene that `seepage run` solves when given no file: a 3D anisotropic box.
-pub const DEFAULT_SCENE: &str = include_str!("../scenes/default.toml");
+pub const DEFAULT_SCENE: &str = include_str!("../../scenes/default.toml");
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -208,29 +211,6 @@ impl Default for SolverSpec {
     }
 }
 
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct OutputSpec {
-    #[serde(default = "default_dir")]
-    pub dir: String,
-    #[serde(default = "default_name")]
-    pub name: String,
-}
-fn default_dir() -> String {
-    "seepage-out".into()
-}
-fn default_name() -> String {
-    "solution".into()
-}
-impl Default for OutputSpec {
-    fn default() -> Self {
-        OutputSpec {
-            dir: default_dir(),
-            name: default_name(),
-        }
-    }
-}
-
 /// What a run wrote and measured (the JSON summary).
 #[derive(Debug, serde::Serialize)]
 pub struct RunSummary {
@@ -248,38 +228,6 @@ pub struct RunSummary {
     pub vtu: String,
     /// The pore-network report when the tensors came from `[permeability.pnm]`.
     pub pnm: Option<crate::pnm::PnmReport>,
-}
-
-/// Reads a packing (and extra points) and runs the pore-network builder.
-fn pnm_from_files<const D: usize>(
-    particles: &Path,
-    extra: Option<&Path>,
-    spec: &PnmSpec,
-    fluid: &crate::pnm::FluidCells,
-    params: &crate::pnm::PnmParams,
-) -> Result<(Vec<crate::pnm::CellTensor>, crate::pnm::PnmReport)> {
-    use crate::pnm::files;
-    let pk = files::read_packing::<D>(particles)?;
-    let ex = match extra {
-        Some(p) => files::read_points::<D>(p)?,
-        None => Vec::new(),
-    };
-    let (lo, hi) = match fluid {
-        crate::pnm::FluidCells::Grid { lo, hi, .. } => (*lo, *hi),
-        crate::pnm::FluidCells::Mesh(m) => {
-            let (l, h) = m.bounding_box();
-            (std::array::from_fn(|k| l[k]), std::array::from_fn(|k| h[k]))
-        }
-    };
-    let walls = crate::pnm::walls::from_numbers::<D>(
-        spec.box_walls.unwrap_or(false),
-        &lo,
-        &hi,
-        spec.wall_planes.as_deref().unwrap_or(&[]),
-        spec.wall_cylinders.as_deref().unwrap_or(&[]),
-    )?;
-    let r = crate::pnm::build(&pk, &ex, &walls, fluid, params)?;
-    Ok((r.cells, r.report))
 }
 
 /// A scene parsed with its source text (for line numbers) and directory (for relative paths).
@@ -443,11 +391,10 @@ impl LoadedScene {
             if dim == 2 {
                 Permeability::principal_2d(p[0], p[1], t.angle_deg.unwrap_or(0.0).to_radians())
             } else {
-                let [a, b, c] = t.angles_deg.unwrap_or([0.0; 3]).map(f64::to_radians);
-                let rz = Matrix3::new(a.cos(), -a.sin(), 0.0, a.sin(), a.cos(), 0.0, 0.0, 0.0, 1.0);
-                let ry = Matrix3::new(b.cos(), 0.0, b.sin(), 0.0, 1.0, 0.0, -b.sin(), 0.0, b.cos());
-                let rx = Matrix3::new(1.0, 0.0, 0.0, 0.0, c.cos(), -c.sin(), 0.0, c.sin(), c.cos());
-                Permeability::principal_3d([p[0], p[1], p[2]], rz * ry * rx)
+                Permeability::principal_3d_angles(
+                    [p[0], p[1], p[2]],
+                    t.angles_deg.unwrap_or([0.0; 3]),
+                )
             }
         };
         r.or_else(|e| self.plain_err(key, e))
@@ -579,11 +526,16 @@ impl LoadedScene {
         } else {
             FluidCells::Mesh(mesh)
         };
-        let path = self.base.join(spec.particles.get_ref());
-        let extra = spec
-            .extra_points
-            .as_ref()
-            .map(|p| self.base.join(p.get_ref()));
+        let inputs = PnmInputs {
+            particles: self.base.join(spec.particles.get_ref()),
+            extra_points: spec
+                .extra_points
+                .as_ref()
+                .map(|p| self.base.join(p.get_ref())),
+            box_walls: spec.box_walls.unwrap_or(false),
+            wall_planes: spec.wall_planes.clone().unwrap_or_default(),
+            wall_cylinders: spec.wall_cylinders.clone().unwrap_or_default(),
+        };
         let wrap = |e: Error| -> Error {
             Error::Scene {
                 file: self.name.clone(),
@@ -593,25 +545,18 @@ impl LoadedScene {
                 ),
             }
         };
-        let (cells, report) = if dim == 3 {
-            pnm_from_files::<3>(&path, extra.as_deref(), spec, &fluid, &params)
+        let built = if dim == 3 {
+            build_from_files::<3>(&inputs, &fluid, &params)
+                .and_then(|r| Ok((r.permeabilities()?, r.porosities(), r.report)))
         } else {
-            pnm_from_files::<2>(&path, extra.as_deref(), spec, &fluid, &params)
-        }
-        .map_err(wrap)?;
-        let mut k = Vec::with_capacity(cells.len());
-        for (c, t) in cells.iter().enumerate() {
-            k.push(
-                Permeability::new(dim, t.k).map_err(|e| Error::Permeability {
-                    cell: c,
-                    reason: format!(
-                        "the pore-network tensor is not usable ({e}); phi = {:.4}, {} pipes",
-                        t.phi, t.pipes
-                    ),
-                })?,
-            );
-        }
-        let phi = cells.iter().map(|t| t.phi).collect();
+            build_from_files::<2>(&inputs, &fluid, &params)
+                .and_then(|r| Ok((r.permeabilities()?, r.porosities(), r.report)))
+        };
+        // Bad tensors name their cell as they are; other errors get the key and line.
+        let (k, phi, report) = built.map_err(|e| match e {
+            e @ Error::Permeability { .. } => e,
+            e => wrap(e),
+        })?;
         let _ = self.pnm_cache.set((k, phi, report));
         Ok(self.pnm_cache.get())
     }
@@ -698,10 +643,8 @@ impl LoadedScene {
         };
         let sol = solve(&pb, self.scene.solver.method, &params)?;
         let vel = cell_velocities(&mesh, &sol.flux);
-        let dir = out_dir
-            .map(Path::to_path_buf)
-            .unwrap_or_else(|| PathBuf::from(&self.scene.output.dir));
-        std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
+        let dir = self.scene.output.directory(out_dir)?;
+        let stem = self.scene.output.stem(&dir, "solution");
         let mut fields = vec![
             CellField::scalar("pressure", sol.pressure.clone()),
             CellField::vector("velocity", &vel),
@@ -722,7 +665,7 @@ impl LoadedScene {
                 .or_else(|e| self.plain_err("medium.porosity", e))?;
             fields.push(CellField::vector("interstitial_velocity", &iv));
         }
-        let vtu = dir.join(format!("{}.vtu", self.scene.output.name));
+        let vtu = stem.with_extension("vtu");
         write_vtu(&vtu, &mesh, &fields)?;
         let mut outflow = BTreeMap::new();
         for f in mesh.boundary_faces() {
@@ -749,10 +692,7 @@ impl LoadedScene {
         };
         let json =
             serde_json::to_string_pretty(&summary).map_err(|e| Error::problem(e.to_string()))?;
-        write_atomic(
-            dir.join(format!("{}.json", self.scene.output.name)),
-            json.as_bytes(),
-        )?;
+        write_atomic(stem.with_extension("json"), json.as_bytes())?;
         Ok(summary)
     }
 }

@@ -4,15 +4,17 @@
 //! a checkpoint after every chunk, so that a killed run resumes (`--resume`).
 //! See `scenes/specimen_gap_graded.toml`.
 
+use super::output::OutputSpec;
 use crate::error::{Error, Result};
 use crate::particles::specimen::{self, Container, Mixture};
 use crate::particles::{
     contacts_per_particle, coordination, ContactModel, ContactParams, Damping, Engine,
     EngineConfig, ParticleBackend, ParticleInit, Stiffness, Wall,
 };
-use crate::vtu::{write_atomic, write_particles_vtu, CellField};
+use crate::textio::write_atomic;
+use crate::vtu::{write_particles_vtu, CellField};
 use serde::Deserialize;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -151,29 +153,6 @@ impl Default for RunSpec {
     }
 }
 
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct OutputSpec {
-    #[serde(default = "dir")]
-    pub dir: String,
-    #[serde(default = "name")]
-    pub name: String,
-}
-fn dir() -> String {
-    "seepage-out".into()
-}
-fn name() -> String {
-    "specimen".into()
-}
-impl Default for OutputSpec {
-    fn default() -> Self {
-        OutputSpec {
-            dir: dir(),
-            name: name(),
-        }
-    }
-}
-
 /// What a settle run measured (written as NAME.json).
 #[derive(Debug, serde::Serialize)]
 pub struct SettleSummary {
@@ -286,11 +265,8 @@ impl SpecimenScene {
 
     /// Runs (or resumes) the settling and writes the outputs.
     pub fn run(&self, base: &Path, out: Option<&Path>, resume: bool) -> Result<SettleSummary> {
-        let dir = out
-            .map(Path::to_path_buf)
-            .unwrap_or_else(|| PathBuf::from(&self.output.dir));
-        std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
-        let stem = dir.join(&self.output.name);
+        let dir = self.output.directory(out)?;
+        let stem = self.output.stem(&dir, "specimen");
         let ckpt = stem.with_extension("ckpt");
         let (particles, walls) = self.build(base)?;
         let pp = self.contact.params("contact")?;

@@ -1,0 +1,11 @@
+//! The application layer: what a user runs. Darcy scenes (`scene`),
+//! specimen scenes (`dem_scene`), the pore-network job (`pnm_job`) and the
+//! benchmark runners (`bench`), with one output specification (`output`).
+//! Everything here composes the library below it; the CLI (`main.rs`) only
+//! parses arguments and calls into this layer.
+
+pub mod bench;
+pub mod dem_scene;
+pub mod output;
+pub mod pnm_job;
+pub mod scene;
