@@ -5,6 +5,7 @@
 //! (RT0, MVEM, TPFA local matrices) -> `problem` -> `assembly` -> `solve` ->
 //! `postprocess` (velocities, errors) ; `cases` (exact solutions), `vtu`
 //! (output) and `scene` (TOML input) sit on top; the CLI is in `main.rs`.
+//! `rng` (the one deterministic random generator) depends on nothing.
 
 // `!(x > 0.0)` is used on purpose: it is true for NaN, which must be rejected.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
@@ -26,6 +27,7 @@ pub mod pnm;
 pub mod postprocess;
 pub mod problem;
 pub mod quadrature;
+pub mod rng;
 pub mod scene;
 pub mod solve;
 pub mod tensor;

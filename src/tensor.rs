@@ -283,13 +283,8 @@ mod tests {
     fn fast_acceptance_agrees_with_eigenvalues() {
         // Accepted by the cheap test only when the eigenvalues accept it too,
         // across condition numbers 1 .. 1e16 and random rotations.
-        let mut seed = 7u64;
-        let mut rnd = || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (seed >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rng = crate::rng::Rng::new(7);
+        let mut rnd = || rng.uniform();
         for e in 0..=16 {
             for _ in 0..20 {
                 let (a, b, c) = (rnd() * 6.3, rnd() * 6.3, rnd() * 6.3);

@@ -4,14 +4,10 @@
 use seepage::delaunay::{tetrahedralize, NONE};
 
 fn lcg_points(n: usize, seed: u64) -> Vec<[f64; 3]> {
-    let mut s = seed;
-    let mut u = move || {
-        s = s
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (s >> 11) as f64 / (1u64 << 53) as f64
-    };
-    (0..n).map(|_| [u(), u(), u()]).collect()
+    let mut r = seepage::rng::Rng::new(seed);
+    (0..n)
+        .map(|_| [r.uniform(), r.uniform(), r.uniform()])
+        .collect()
 }
 
 fn lattice(n: usize, h: f64) -> Vec<[f64; 3]> {

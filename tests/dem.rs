@@ -97,13 +97,8 @@ fn without_damping_energy_is_conserved_over_many_collisions() {
     cfg.walls = Wall::boxed([0.0; 3], [0.1; 3], false);
     let tc = PI / (2e4 / (mass(r) / 2.0)).sqrt();
     cfg.dt = Some(tc / 100.0);
-    let mut s = 3u64;
-    let mut u = || {
-        s = s
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (s >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-    };
+    let mut rng = seepage::rng::Rng::new(3);
+    let mut u = || rng.range(-0.5, 0.5);
     let mut ps = simple_cubic([5, 5, 5], 0.02, r, [0.01; 3], 2500.0);
     for p in &mut ps {
         p.velocity = [u(), u(), u()];

@@ -9,16 +9,10 @@ use seepage::pnm::pore::pore_ball;
 use seepage::pnm::{build, FluidCells, Packing, PipeKind, PnmParams, PnmResult};
 use std::f64::consts::PI;
 
+/// Uniform deviates in [0, 1) from the crate's generator.
 fn rng(seed: u64) -> impl FnMut() -> f64 {
-    let mut s = seed
-        .wrapping_mul(2862933555777941757)
-        .wrapping_add(3037000493);
-    move || {
-        s = s
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (s >> 11) as f64 / (1u64 << 53) as f64
-    }
+    let mut r = seepage::rng::Rng::new(seed);
+    move || r.uniform()
 }
 
 fn lattice3(n: [usize; 3], h: [f64; 3], r: f64) -> Packing<3> {

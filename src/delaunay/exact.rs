@@ -374,13 +374,8 @@ mod tests {
     #[test]
     fn agrees_with_robust_on_random_and_degenerate_quintuples() {
         let mut s = Scratch::default();
-        let mut seed = 11u64;
-        let mut u = || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (seed >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rng = crate::rng::Rng::new(11);
+        let mut u = || rng.uniform();
         for trial in 0..20000 {
             let mut p = [[0.0; 3]; 5];
             for q in &mut p {

@@ -48,18 +48,6 @@ fn hilbert_key(mut x: [u32; 3]) -> u64 {
     key
 }
 
-/// A small deterministic generator (xorshift64*), so that runs are reproducible.
-pub(crate) struct XorShift(pub u64);
-
-impl XorShift {
-    pub fn next(&mut self) -> u64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        self.0.wrapping_mul(0x2545_f491_4f6c_dd1d)
-    }
-}
-
 /// BRIO order of `points`: shuffled, split into rounds of doubling size (the
 /// last round is half of all points), each round sorted by Hilbert index.
 pub fn brio_order(points: &[[f64; 3]]) -> Vec<u32> {
@@ -83,11 +71,8 @@ pub fn brio_order(points: &[[f64; 3]]) -> Vec<u32> {
         .map(|p| hilbert_key([0, 1, 2].map(|k| ((p[k] - lo[k]) * scale) as u32)))
         .collect();
     let mut order: Vec<u32> = (0..n as u32).collect();
-    let mut rng = XorShift(0x9e37_79b9_7f4a_7c15);
-    for i in (1..n).rev() {
-        let j = (rng.next() % (i as u64 + 1)) as usize;
-        order.swap(i, j);
-    }
+    // A fixed seed: the order, and so the run, is reproducible.
+    crate::rng::Rng::new(0).shuffle(&mut order);
     let mut end = n;
     while end > 0 {
         let start = if end > 64 { end / 2 } else { 0 };

@@ -188,7 +188,7 @@ struct Builder<'a> {
     mark: Vec<u32>,
     epoch: u32,
     last: u32,
-    rng: hilbert::XorShift,
+    rng: crate::rng::Rng,
     stack: Vec<u32>,
     cavity: Vec<u32>,
     boundary: Vec<(u32, u8, u32)>,
@@ -208,7 +208,7 @@ impl<'a> Builder<'a> {
             mark: Vec::with_capacity(cap),
             epoch: 0,
             last: 0,
-            rng: hilbert::XorShift(0x2545_f491_4f6c_dd1d),
+            rng: crate::rng::Rng::new(1),
             stack: Vec::new(),
             cavity: Vec::new(),
             boundary: Vec::new(),
@@ -384,7 +384,7 @@ impl<'a> Builder<'a> {
     fn locate(&mut self, q: u32) -> u32 {
         let mut t = self.last;
         'walk: loop {
-            let start = (self.rng.next() >> 33) as usize;
+            let start = self.rng.below(4) as usize;
             for k in 0..4 {
                 let i = (start + k) & 3;
                 if self.orient_with(t, i, q) < 0.0 {
@@ -556,8 +556,8 @@ mod tests {
     fn insphere_sign_is_minus_the_lifted_determinant() {
         // The perturbation rule is derived from the lifted 5x5 determinant L;
         // check the sign relation it relies on: insphere = -L in our convention.
-        let mut rng = hilbert::XorShift(7);
-        let mut u = || (rng.next() >> 11) as f64 / (1u64 << 53) as f64;
+        let mut rng = crate::rng::Rng::new(7);
+        let mut u = || rng.uniform();
         for _ in 0..200 {
             let q: [[f64; 3]; 5] = std::array::from_fn(|_| [u(), u(), u()]);
             if orient(&q[0], &q[1], &q[2], &q[3]) <= 0.0 {

@@ -36,15 +36,10 @@ pub enum Filling {
     Simplices,
 }
 
-/// Deterministic SplitMix64 hash to [-1, 1].
+/// Deterministic per-index noise in [-1, 1) (`rng::hash`, so independent of
+/// the order in which nodes are visited).
 fn unit_noise(seed: u64, i: u64) -> f64 {
-    let mut z = seed
-        .wrapping_add(0x9E37_79B9_7F4A_7C15)
-        .wrapping_add(i.wrapping_mul(0xBF58_476D_1CE4_E5B9));
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^= z >> 31;
-    (z >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+    crate::rng::unit(crate::rng::hash(seed, i)) * 2.0 - 1.0
 }
 
 /// Zigzag in [-1, 1] with kinks at multiples of 1/4 (value 1 at 0, 1/2, 1).

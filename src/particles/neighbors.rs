@@ -142,13 +142,8 @@ mod tests {
 
     #[test]
     fn matches_brute_force_with_a_size_ratio_of_ten() {
-        let mut s = 5u64;
-        let mut u = || {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (s >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rng = crate::rng::Rng::new(5);
+        let mut u = || rng.uniform();
         let n = 600;
         let x: Vec<V3> = (0..n).map(|_| [u(), u(), u() * 2.0]).collect();
         let r: Vec<f64> = (0..n)

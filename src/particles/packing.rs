@@ -30,8 +30,8 @@
 //! fixed order by one thread and the global sums over fixed chunks in order,
 //! so the output is bit-identical for any number of rayon threads.
 
-use super::specimen::Rng;
 use crate::error::{Error, Result};
+use crate::rng::Rng;
 use nalgebra::SVector;
 use rayon::prelude::*;
 
@@ -335,7 +335,7 @@ pub fn compacted_random<const D: usize>(spec: &PackingSpec<D>) -> Result<RandomP
 
     let mut rng = Rng::new(spec.seed);
     let [rmin, rmax] = spec.radius;
-    let raw: Vec<f64> = (0..n).map(|_| rmin + (rmax - rmin) * rng.u()).collect();
+    let raw: Vec<f64> = (0..n).map(|_| rng.range(rmin, rmax)).collect();
     let raw_volume: f64 = raw.iter().map(|&r| ball(r)).sum();
     let scale = (spec.solid_fraction * volume / raw_volume).powf(1.0 / D as f64);
     let r_max = rmax * scale;
@@ -348,7 +348,7 @@ pub fn compacted_random<const D: usize>(spec: &PackingSpec<D>) -> Result<RandomP
     let radii: Vec<f64> = raw.iter().map(|r| r * scale).collect();
     let x: Vec<SVector<f64, D>> = radii
         .iter()
-        .map(|&r| SVector::from_fn(|k, _| lo[k] + r + (size[k] - 2.0 * r) * rng.u()))
+        .map(|&r| SVector::from_fn(|k, _| lo[k] + r + (size[k] - 2.0 * r) * rng.uniform()))
         .collect();
 
     let skin = SKIN * r_max;

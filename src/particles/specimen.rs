@@ -6,6 +6,7 @@
 use super::engine::ParticleInit;
 use super::vec3::V3;
 use crate::error::{Error, Result};
+use crate::rng::Rng;
 use std::path::Path;
 
 /// Simple cubic lattice: n[0] x n[1] x n[2] spheres of radius `r`, spacing
@@ -57,25 +58,6 @@ pub struct Mixture {
     pub seed: u64,
 }
 
-/// Seeded 64-bit linear congruential generator (Knuth's MMIX constants); the
-/// top 53 bits give the uniform deviate. Deterministic across platforms, so
-/// specimens and packings are reproducible from their seed.
-pub(crate) struct Rng(u64);
-impl Rng {
-    /// Spreads the seed over the 64-bit state (kept odd).
-    pub(crate) fn new(seed: u64) -> Self {
-        Rng(seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) | 1)
-    }
-    /// Uniform deviate in [0, 1).
-    pub(crate) fn u(&mut self) -> f64 {
-        self.0 = self
-            .0
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (self.0 >> 11) as f64 / (1u64 << 53) as f64
-    }
-}
-
 /// Places the mixture as a loose cloud without overlaps in the container
 /// stretched upwards by `loosen` (e.g. 3: the cloud occupies three container
 /// heights), coarse particles first (material 0), then fines (material 1).
@@ -123,13 +105,12 @@ pub fn gap_graded(mix: &Mixture, container: &Container, loosen: f64) -> Result<V
     let mut diam: Vec<(f64, u16)> = Vec::new();
     let (mut vc, mut vf) = (0.0, 0.0);
     while vc < (1.0 - mix.fines_content) * target {
-        let d =
-            mix.coarse_diameter[0] + (mix.coarse_diameter[1] - mix.coarse_diameter[0]) * rng.u();
+        let d = rng.range(mix.coarse_diameter[0], mix.coarse_diameter[1]);
         vc += sphere(d);
         diam.push((d, 0));
     }
     while vf < mix.fines_content * target {
-        let d = mix.fines_diameter[0] + (mix.fines_diameter[1] - mix.fines_diameter[0]) * rng.u();
+        let d = rng.range(mix.fines_diameter[0], mix.fines_diameter[1]);
         vf += sphere(d);
         diam.push((d, 1));
     }
@@ -146,9 +127,9 @@ pub fn gap_graded(mix: &Mixture, container: &Container, loosen: f64) -> Result<V
         let mut placed = false;
         for _attempt in 0..2000 {
             let x = [
-                lo[0] + r + (hi[0] - lo[0] - d) * rng.u(),
-                lo[1] + r + (hi[1] - lo[1] - d) * rng.u(),
-                lo[2] + r + (hi[2] - lo[2] - d) * rng.u(),
+                lo[0] + r + (hi[0] - lo[0] - d) * rng.uniform(),
+                lo[1] + r + (hi[1] - lo[1] - d) * rng.uniform(),
+                lo[2] + r + (hi[2] - lo[2] - d) * rng.uniform(),
             ];
             if !inside(x, r) {
                 continue;
