@@ -11,6 +11,7 @@
 //! overlap above half a radius or a non-finite value stops the run.
 
 use super::contact::{evaluate, Coefficients, ContactForce, ContactParams, History, Kinematics};
+use super::engine_io::{self, Image, Parts};
 use super::neighbors::candidate_pairs;
 use super::vec3::*;
 use super::walls::Wall;
@@ -111,9 +112,6 @@ impl EngineConfig {
         }
     }
 }
-
-/// A contact list with its histories: (body a, body b) index pairs.
-pub(super) type ContactList = (Vec<(u32, u32)>, Vec<History>);
 
 /// Servo-controlled platen [M8] (PFC's wall servo): the plane wall
 /// `walls[wall]` moves along its normal with speed
@@ -947,34 +945,22 @@ impl ParticleBackend for Engine {
     }
 
     fn checkpoint(&self) -> Result<Vec<u8>> {
-        super::engine_io::write(self)
+        Ok(engine_io::write(&self.parts()?))
     }
 
     fn restore(&mut self, bytes: &[u8]) -> Result<()> {
-        *self = super::engine_io::read(bytes)?;
+        *self = Engine::from_image(engine_io::read(bytes)?)?;
         Ok(())
     }
 }
 
-/// Access for the checkpoint writer.
-pub(super) struct Parts<'a> {
-    pub cfg: &'a EngineConfig,
-    pub scalars: [f64; 4],
-    pub steps: u64,
-    pub id: &'a [u64],
-    pub mat: &'a [u16],
-    pub vecs: [&'a [V3]; 7],
-    pub scal: [&'a [f64]; 3],
-    pub pairs: &'a [(u32, u32)],
-    pub pair_h: &'a [History],
-    pub walls_l: &'a [(u32, u32)],
-    pub wall_h: &'a [History],
-}
-
 impl Engine {
-    pub(super) fn parts(&self) -> Parts<'_> {
-        Parts {
-            cfg: &self.cfg,
+    /// The state for the checkpoint writer.
+    fn parts(&self) -> Result<Parts<'_>> {
+        let cfg_json = serde_json::to_vec(&self.cfg)
+            .map_err(|e| Error::Particles(format!("checkpoint: {e}")))?;
+        Ok(Parts {
+            cfg_json,
             scalars: [self.dt, self.skin, self.time, self.platen_travel],
             steps: self.steps,
             id: &self.id,
@@ -987,29 +973,32 @@ impl Engine {
                 &self.t_ext,
                 &self.f,
                 &self.t,
+                &self.x_build,
             ],
             scal: [&self.r, &self.m, &self.inv_i],
             pairs: &self.pairs,
             pair_h: &self.pair_h,
             walls_l: &self.walls_l,
             wall_h: &self.wall_h,
-        }
+        })
     }
 
-    /// Rebuilds an engine from checkpointed parts: lists and histories are
+    /// Rebuilds an engine from a checkpoint image: lists and histories are
     /// taken as saved, so the continuation is bit-identical.
-    #[allow(clippy::too_many_arguments)]
-    pub(super) fn from_parts(
-        cfg: EngineConfig,
-        scalars: [f64; 4],
-        steps: u64,
-        id: Vec<u64>,
-        mat: Vec<u16>,
-        vecs: [Vec<V3>; 8],
-        scal: [Vec<f64>; 3],
-        pairs: ContactList,
-        walls: ContactList,
-    ) -> Result<Engine> {
+    fn from_image(image: Image) -> Result<Engine> {
+        let Image {
+            cfg_json,
+            scalars,
+            steps,
+            id,
+            mat,
+            vecs,
+            scal,
+            pairs,
+            walls,
+        } = image;
+        let cfg: EngineConfig = serde_json::from_slice(&cfg_json)
+            .map_err(|e| Error::Particles(format!("checkpoint config: {e}")))?;
         let [x, v, w, f_ext, t_ext, f, t, x_build] = vecs;
         let [r, m, inv_i] = scal;
         let n = x.len();
@@ -1060,9 +1049,5 @@ impl Engine {
         e.x_build = x_build;
         e.platen_travel = scalars[3];
         Ok(e)
-    }
-
-    pub(super) fn x_build(&self) -> &[V3] {
-        &self.x_build
     }
 }

@@ -1,11 +1,49 @@
 //! Engine checkpoints: a versioned binary image of the full state (little
 //! endian), so that a restored engine continues bit-identically.
 //! Layout: magic, config as JSON, scalars, then every array with its length.
+//!
+//! This module knows the byte format only: the engine hands it a borrowed
+//! [`Parts`] view and rebuilds itself from the [`Image`] read back, so the
+//! dependency goes one way (engine -> engine_io).
 
 use super::contact::History;
-use super::engine::{ContactList, Engine, EngineConfig};
 use super::vec3::V3;
 use crate::error::{Error, Result};
+
+/// A contact list with its histories: (body a, body b) index pairs.
+pub(super) type ContactList = (Vec<(u32, u32)>, Vec<History>);
+
+/// The state to checkpoint, borrowed from the engine.
+pub(super) struct Parts<'a> {
+    /// The engine configuration as JSON.
+    pub cfg_json: Vec<u8>,
+    /// dt, skin, time, platen travel.
+    pub scalars: [f64; 4],
+    pub steps: u64,
+    pub id: &'a [u64],
+    pub mat: &'a [u16],
+    /// x, v, w, f_ext, t_ext, f, t, x_build.
+    pub vecs: [&'a [V3]; 8],
+    /// r, m, inv_i.
+    pub scal: [&'a [f64]; 3],
+    pub pairs: &'a [(u32, u32)],
+    pub pair_h: &'a [History],
+    pub walls_l: &'a [(u32, u32)],
+    pub wall_h: &'a [History],
+}
+
+/// A checkpoint read back: the same fields as [`Parts`], owned.
+pub(super) struct Image {
+    pub cfg_json: Vec<u8>,
+    pub scalars: [f64; 4],
+    pub steps: u64,
+    pub id: Vec<u64>,
+    pub mat: Vec<u16>,
+    pub vecs: [Vec<V3>; 8],
+    pub scal: [Vec<f64>; 3],
+    pub pairs: ContactList,
+    pub walls: ContactList,
+}
 
 const MAGIC: &[u8; 8] = b"SEEPDEM2";
 
@@ -98,12 +136,10 @@ impl R<'_> {
     }
 }
 
-pub(super) fn write(e: &Engine) -> Result<Vec<u8>> {
-    let p = e.parts();
+/// The checkpoint bytes of `p`.
+pub(super) fn write(p: &Parts) -> Vec<u8> {
     let mut w = W(MAGIC.to_vec());
-    let cfg =
-        serde_json::to_vec(p.cfg).map_err(|e| Error::Particles(format!("checkpoint: {e}")))?;
-    w.bytes(&cfg);
+    w.bytes(&p.cfg_json);
     p.scalars.iter().for_each(|&s| w.f64(s));
     w.u64(p.steps);
     w.u64(p.id.len() as u64);
@@ -112,16 +148,17 @@ pub(super) fn write(e: &Engine) -> Result<Vec<u8>> {
     for v in p.vecs {
         w.v3s(v);
     }
-    w.v3s(e.x_build());
     for s in p.scal {
         w.f64s(s);
     }
     w.pairs(p.pairs, p.pair_h);
     w.pairs(p.walls_l, p.wall_h);
-    Ok(w.0)
+    w.0
 }
 
-pub(super) fn read(bytes: &[u8]) -> Result<Engine> {
+/// Parses checkpoint bytes; errors on a foreign, truncated or padded image
+/// (the configuration JSON is parsed by the engine).
+pub(super) fn read(bytes: &[u8]) -> Result<Image> {
     let mut r = R(bytes, 0);
     if r.take(8)? != MAGIC {
         return Err(Error::Particles(
@@ -129,8 +166,7 @@ pub(super) fn read(bytes: &[u8]) -> Result<Engine> {
         ));
     }
     let l = r.len(None)?;
-    let cfg: EngineConfig = serde_json::from_slice(r.take(l)?)
-        .map_err(|e| Error::Particles(format!("checkpoint config: {e}")))?;
+    let cfg_json = r.take(l)?.to_vec();
     let scalars = [r.f64()?, r.f64()?, r.f64()?, r.f64()?];
     let steps = r.u64()?;
     let n = r.len(None)?;
@@ -154,15 +190,15 @@ pub(super) fn read(bytes: &[u8]) -> Result<Engine> {
             bytes.len() - r.1
         )));
     }
-    Engine::from_parts(
-        cfg,
+    Ok(Image {
+        cfg_json,
         scalars,
         steps,
         id,
         mat,
         vecs,
         scal,
-        (pairs, ph),
-        (walls, wh),
-    )
+        pairs: (pairs, ph),
+        walls: (walls, wh),
+    })
 }
