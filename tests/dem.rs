@@ -4,8 +4,8 @@
 use seepage::particles::contract::check_backend;
 use seepage::particles::specimen::{gap_graded, simple_cubic, Container, Mixture};
 use seepage::particles::{
-    ContactModel, ContactParams, Damping, Engine, EngineConfig, ParticleBackend, ParticleInit,
-    Stiffness, Wall,
+    contacts_per_particle, ContactModel, ContactParams, Damping, Engine, EngineConfig,
+    ParticleBackend, ParticleInit, Stiffness, Wall,
 };
 use std::f64::consts::PI;
 
@@ -348,6 +348,7 @@ fn perforated_plate_passes_fines_and_holds_coarse() {
             r.id
         );
         assert!(r.mass < mass(0.002) && r.position[2] < -0.05);
+        assert!(r.radius == 0.001 && r.velocity[2] < 0.0);
     }
     for &c in &coarse {
         let i = e.ids().iter().position(|&x| x == c).unwrap();
@@ -426,6 +427,50 @@ fn small_box_engine() -> Engine {
 #[test]
 fn the_built_in_engine_passes_the_backend_contract() {
     check_backend(&small_box_engine, 0.02).unwrap();
+}
+
+#[test]
+fn removing_a_loaded_particle_drops_its_contacts_and_the_run_goes_on() {
+    let mut e = small_box_engine();
+    e.advance(0.3).unwrap();
+    let c = e.contacts();
+    let per = contacts_per_particle(&e, &c);
+    let k = (0..e.len()).max_by_key(|&i| (per[i], i)).unwrap();
+    assert!(
+        per[k] >= 2,
+        "the settled box has no loaded particle: {per:?}"
+    );
+    let victim = e.ids()[k];
+    let (walls_before, pairs_before) = (e.wall_forces(), c.pairs.len());
+    let touched: Vec<usize> = c
+        .walls
+        .iter()
+        .filter(|w| w.particle == victim)
+        .map(|w| w.wall)
+        .collect();
+    let rep = e.remove(&[victim]).unwrap();
+    assert_eq!(rep.len(), 1);
+    assert_eq!((rep[0].id, rep[0].radius), (victim, 0.005));
+    assert!((rep[0].mass - mass(0.005)).abs() < 1e-15);
+    let c = e.contacts();
+    assert_eq!(c.pairs.len(), pairs_before - per[k]);
+    assert!(c.pairs.iter().all(|p| p.a != victim && p.b != victim));
+    assert!(c.walls.iter().all(|w| w.particle != victim));
+    // Walls it did not touch carry exactly the same force.
+    let w = e.wall_forces();
+    for k in (0..w.len()).filter(|k| !touched.contains(k)) {
+        assert_eq!(w[k].map(f64::to_bits), walls_before[k].map(f64::to_bits));
+    }
+    // The others settle on without it; removing everyone leaves an empty box.
+    e.advance(0.05).unwrap();
+    assert!(!e.ids().contains(&victim));
+    let all = e.ids().to_vec();
+    let rep = e.remove(&all).unwrap();
+    assert_eq!(rep.iter().map(|r| r.id).collect::<Vec<_>>(), all);
+    assert!(e.is_empty() && e.contacts().pairs.is_empty());
+    e.advance(0.01).unwrap();
+    let err = e.remove(&[victim]).unwrap_err().to_string();
+    assert!(err.contains(&format!("particle {victim}")), "{err}");
 }
 
 #[test]

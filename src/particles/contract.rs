@@ -3,7 +3,12 @@
 //! can run `check_backend` in its tests. `make` must return the same fresh
 //! backend on every call, with at least two particles that can move.
 
+use super::vec3::V3;
 use super::ParticleBackend;
+
+fn bits(v: &[V3]) -> Vec<u64> {
+    v.iter().flatten().map(|c| c.to_bits()).collect()
+}
 
 fn same_state(a: &dyn ParticleBackend, b: &dyn ParticleBackend) -> bool {
     a.ids() == b.ids()
@@ -115,6 +120,118 @@ pub fn check_backend<B: ParticleBackend>(
         if !a.ids().contains(&w.particle) {
             return Err(format!("wall contact {w:?} names an unknown particle"));
         }
+    }
+    check_removal(make, interval, &b)
+}
+
+/// The removal clauses; `reference` is a fresh backend advanced by `interval`.
+fn check_removal<B: ParticleBackend>(
+    make: &dyn Fn() -> B,
+    interval: f64,
+    reference: &B,
+) -> Result<(), String> {
+    let err = |e: crate::error::Error| e.to_string();
+    let mut g = make();
+    g.advance(interval).map_err(err)?;
+    let n = g.len();
+    let ids = g.ids().to_vec();
+    // An empty list removes nothing.
+    let none = g.remove(&[]).map_err(err)?;
+    if !none.is_empty() || !same_state(&g, reference) {
+        return Err("remove(&[]) changed the state or reported removals".into());
+    }
+    // An unknown or repeated id is refused, named, and nothing changes.
+    let unknown = (0u64..).find(|i| !ids.contains(i)).unwrap_or(u64::MAX);
+    for (list, named) in [
+        (vec![unknown], unknown),
+        (vec![ids[0], unknown], unknown),
+        (vec![ids[0], ids[0]], ids[0]),
+    ] {
+        match g.remove(&list) {
+            Ok(_) => return Err(format!("remove({list:?}) was accepted")),
+            Err(e) if !e.to_string().contains(&named.to_string()) => {
+                return Err(format!(
+                    "remove({list:?}) failed without naming {named}: {e}"
+                ))
+            }
+            Err(_) => {}
+        }
+        if g.len() != n || !same_state(&g, reference) {
+            return Err(format!("the refused remove({list:?}) changed the state"));
+        }
+    }
+    // Removing one particle: reported with its state, gone from the views,
+    // the others unchanged and in their order.
+    let k = n / 2;
+    let victim = ids[k];
+    let (x0, v0) = (g.positions().to_vec(), g.velocities().to_vec());
+    let (r0, m0) = (g.radii().to_vec(), g.masses().to_vec());
+    let rep = g.remove(&[victim]).map_err(err)?;
+    let ok = rep.len() == 1
+        && rep[0].id == victim
+        && rep[0].mass.to_bits() == m0[k].to_bits()
+        && rep[0].radius.to_bits() == r0[k].to_bits()
+        && bits(&[rep[0].position]) == bits(&x0[k..=k])
+        && bits(&[rep[0].velocity]) == bits(&v0[k..=k])
+        && rep[0].time.to_bits() == g.time().to_bits();
+    if !ok {
+        return Err(format!(
+            "remove([{victim}]) reported {rep:?}, not the particle's state"
+        ));
+    }
+    let others = |v: &[V3]| -> Vec<u64> {
+        let mut w = v.to_vec();
+        w.remove(k);
+        bits(&w)
+    };
+    let mut ids_left = ids.clone();
+    ids_left.remove(k);
+    let (mut r_left, mut m_left) = (r0.clone(), m0.clone());
+    r_left.remove(k);
+    m_left.remove(k);
+    if g.ids() != ids_left
+        || g.len() != n - 1
+        || g.positions().len() != n - 1
+        || g.velocities().len() != n - 1
+        || g.radii() != r_left
+        || g.masses() != m_left
+        || bits(g.positions()) != others(&x0)
+        || bits(g.velocities()) != others(&v0)
+    {
+        return Err(format!(
+            "after remove([{victim}]) the other particles changed or moved in the views"
+        ));
+    }
+    let cs = g.contacts();
+    if cs.pairs.iter().any(|p| p.a == victim || p.b == victim)
+        || cs.walls.iter().any(|w| w.particle == victim)
+    {
+        return Err(format!("contacts still name the removed particle {victim}"));
+    }
+    // A checkpoint after the removal continues bit-identically.
+    let bytes = g.checkpoint().map_err(err)?;
+    g.advance(interval).map_err(err)?;
+    if g.ids().contains(&victim) {
+        return Err(format!("the removed particle {victim} came back"));
+    }
+    let mut h = make();
+    h.restore(&bytes).map_err(err)?;
+    h.advance(interval).map_err(err)?;
+    if !same_state(&g, &h) {
+        return Err("restore after a removal + advance differs from the uninterrupted run".into());
+    }
+    // A removal after a restore follows the uninterrupted run.
+    let mut p = make();
+    p.advance(interval).map_err(err)?;
+    let bytes = p.checkpoint().map_err(err)?;
+    p.remove(&[victim]).map_err(err)?;
+    p.advance(interval).map_err(err)?;
+    let mut q = make();
+    q.restore(&bytes).map_err(err)?;
+    q.remove(&[victim]).map_err(err)?;
+    q.advance(interval).map_err(err)?;
+    if !same_state(&p, &q) {
+        return Err("restore + remove + advance differs from the uninterrupted run".into());
     }
     Ok(())
 }

@@ -475,7 +475,14 @@ impl Engine {
         self.walls_l = wl;
         self.wall_h = whist;
         self.wall_out = vec![ContactForce::default(); self.walls_l.len()];
-        // Incidence, in a fixed order.
+        self.build_incidence();
+        self.x_build = self.x.clone();
+        self.platen_travel = 0.0;
+    }
+
+    /// Per particle, the contacts it takes part in, in a fixed order.
+    fn build_incidence(&mut self) {
+        let n = self.x.len();
         let mut count = vec![0u32; n + 1];
         for &(a, b) in &self.pairs {
             count[a as usize + 1] += 1;
@@ -501,8 +508,6 @@ impl Engine {
         }
         self.inc_start = count;
         self.inc = inc;
-        self.x_build = self.x.clone();
-        self.platen_travel = 0.0;
     }
 
     /// Contact forces [M1]-[M4], gravity and fluid forces into f and t.
@@ -766,20 +771,37 @@ impl Engine {
         if out.is_empty() {
             return Vec::new();
         }
-        let removed = out
-            .iter()
-            .map(|&i| Removed {
-                id: self.id[i],
-                mass: self.m[i],
-                position: self.x[i],
-                time: self.time,
-            })
-            .collect();
-        let n = self.x.len();
-        let mut keep = vec![true; n];
+        let removed = out.iter().map(|&i| self.removal_record(i)).collect();
+        let mut keep = vec![true; self.x.len()];
         for &i in &out {
             keep[i] = false;
         }
+        self.drop_particles(&keep);
+        removed
+    }
+
+    /// The report of particle `i` leaving now.
+    fn removal_record(&self, i: usize) -> Removed {
+        Removed {
+            id: self.id[i],
+            mass: self.m[i],
+            radius: self.r[i],
+            position: self.x[i],
+            velocity: self.v[i],
+            time: self.time,
+        }
+    }
+
+    /// Drops the particles with `keep[i] == false`. The others keep their
+    /// order and their whole state, forces included; contacts with dropped
+    /// particles leave the lists, the rest keep their histories and last
+    /// forces. The Verlet lists stay valid (a subset of valid lists), so no
+    /// rebuild and no force evaluation happens here: contact forces of the
+    /// dropped particles still act in the next half kick, and the removal
+    /// takes full effect at the next force evaluation. That keeps the path
+    /// of a run restored from a checkpoint identical to the original one.
+    fn drop_particles(&mut self, keep: &[bool]) {
+        let n = self.x.len();
         let mut new_index = vec![u32::MAX; n];
         let mut k = 0u32;
         for i in 0..n {
@@ -798,42 +820,68 @@ impl Engine {
             }
             v.truncate(j);
         }
-        compact(&mut self.id, &keep);
-        compact(&mut self.x, &keep);
-        compact(&mut self.v, &keep);
-        compact(&mut self.w, &keep);
-        compact(&mut self.r, &keep);
-        compact(&mut self.m, &keep);
-        compact(&mut self.inv_i, &keep);
-        compact(&mut self.mat, &keep);
-        compact(&mut self.f_ext, &keep);
-        compact(&mut self.t_ext, &keep);
-        compact(&mut self.f, &keep);
-        compact(&mut self.t, &keep);
-        // Renumber the lists (order is preserved) and rebuild with histories.
-        let (mut pairs, mut hist) = (Vec::new(), Vec::new());
-        for (p, h) in self.pairs.iter().zip(&self.pair_h) {
-            let (a, b) = (new_index[p.0 as usize], new_index[p.1 as usize]);
-            if a != u32::MAX && b != u32::MAX {
-                pairs.push((a, b));
-                hist.push(*h);
+        compact(&mut self.id, keep);
+        compact(&mut self.x, keep);
+        compact(&mut self.v, keep);
+        compact(&mut self.w, keep);
+        compact(&mut self.r, keep);
+        compact(&mut self.m, keep);
+        compact(&mut self.inv_i, keep);
+        compact(&mut self.mat, keep);
+        compact(&mut self.f_ext, keep);
+        compact(&mut self.t_ext, keep);
+        compact(&mut self.f, keep);
+        compact(&mut self.t, keep);
+        compact(&mut self.x_build, keep);
+        // Renumber the lists; the order of the survivors is kept, so the
+        // lists stay sorted as `rebuild` makes them.
+        let keep_pair: Vec<bool> = self
+            .pairs
+            .iter()
+            .map(|p| keep[p.0 as usize] && keep[p.1 as usize])
+            .collect();
+        compact(&mut self.pairs, &keep_pair);
+        compact(&mut self.pair_c, &keep_pair);
+        compact(&mut self.pair_h, &keep_pair);
+        compact(&mut self.pair_out, &keep_pair);
+        for p in &mut self.pairs {
+            *p = (new_index[p.0 as usize], new_index[p.1 as usize]);
+        }
+        let keep_wall: Vec<bool> = self.walls_l.iter().map(|p| keep[p.0 as usize]).collect();
+        compact(&mut self.walls_l, &keep_wall);
+        compact(&mut self.wall_c, &keep_wall);
+        compact(&mut self.wall_h, &keep_wall);
+        compact(&mut self.wall_out, &keep_wall);
+        for p in &mut self.walls_l {
+            p.0 = new_index[p.0 as usize];
+        }
+        self.build_incidence();
+        self.max_overlap = self.current_max_overlap();
+    }
+
+    /// Largest overlap ratio over the listed contacts at the current
+    /// positions, as `compute_forces` measures it, with its particle index.
+    fn current_max_overlap(&self) -> (f64, usize) {
+        let (x, r) = (&self.x, &self.r);
+        let mut best = (0.0, 0);
+        for &(a, b) in &self.pairs {
+            let (a, b) = (a as usize, b as usize);
+            let dist = norm(sub(x[b], x[a]));
+            let overlap = r[a] + r[b] - dist;
+            if overlap > 0.0 && dist != 0.0 && overlap / r[a].min(r[b]) > best.0 {
+                best = (overlap / r[a].min(r[b]), a);
             }
         }
-        self.pairs = pairs;
-        self.pair_h = hist;
-        let (mut wl, mut wh) = (Vec::new(), Vec::new());
-        for (p, h) in self.walls_l.iter().zip(&self.wall_h) {
-            let a = new_index[p.0 as usize];
-            if a != u32::MAX {
-                wl.push((a, p.1));
-                wh.push(*h);
+        for &(i, wl) in &self.walls_l {
+            let i = i as usize;
+            if let Some((gap, _)) = self.wall_kinematics(i, wl as usize) {
+                let overlap = r[i] - gap;
+                if overlap > 0.0 && overlap / r[i] > best.0 {
+                    best = (overlap / r[i], i);
+                }
             }
         }
-        self.walls_l = wl;
-        self.wall_h = wh;
-        self.rebuild();
-        self.compute_forces();
-        removed
+        best
     }
 
     /// Contact forces of the current state (for diagnostics and tests).
@@ -938,6 +986,34 @@ impl ParticleBackend for Engine {
         }
         rep.time = self.time;
         Ok(rep)
+    }
+
+    fn remove(&mut self, ids: &[u64]) -> Result<Vec<Removed>> {
+        if ids.is_empty() {
+            return Ok(Vec::new());
+        }
+        let index: std::collections::HashMap<u64, usize> =
+            self.id.iter().enumerate().map(|(i, &id)| (id, i)).collect();
+        let mut keep = vec![true; self.x.len()];
+        let mut out = Vec::with_capacity(ids.len());
+        // Check everything before changing anything.
+        for &id in ids {
+            let Some(&i) = index.get(&id) else {
+                return Err(Error::Particles(format!(
+                    "cannot remove particle {id}: there is no particle with that id (nothing removed)"
+                )));
+            };
+            if !keep[i] {
+                return Err(Error::Particles(format!(
+                    "cannot remove particle {id}: it is named twice (nothing removed)"
+                )));
+            }
+            keep[i] = false;
+            out.push(i);
+        }
+        let removed = out.iter().map(|&i| self.removal_record(i)).collect();
+        self.drop_particles(&keep);
+        Ok(removed)
     }
 
     fn contacts(&self) -> Contacts {

@@ -4,8 +4,8 @@
 //! Verlet integration [M5] and a size-ratio robust neighbour search.
 //!
 //! The coupler sees only the trait: read-only views of the particle arrays,
-//! fluid forces held constant over an interval, `advance`, removal reports,
-//! contacts on request and checkpoints. `contract::check_backend` is the
+//! fluid forces held constant over an interval, `advance`, removal by id and
+//! removal reports, contacts on request and checkpoints. `contract::check_backend` is the
 //! trait's contract as a reusable test suite for any implementation.
 
 pub mod contact;
@@ -25,22 +25,35 @@ pub use walls::Wall;
 use crate::error::Result;
 use vec3::V3;
 
-/// A particle that left the domain during `advance` (eroded).
+/// A particle taken out of the back end: it left the domain during
+/// `advance`, or the coupler removed it with `ParticleBackend::remove`
+/// (eroded). Its state is the one at the moment of removal.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Removed {
+    /// The particle's id.
     pub id: u64,
+    /// Mass [kg].
     pub mass: f64,
+    /// Radius [m].
+    pub radius: f64,
+    /// Centre [m].
     pub position: V3,
+    /// Velocity [m/s].
+    pub velocity: V3,
+    /// Simulation time of the removal [s].
     pub time: f64,
 }
 
 /// What `advance` did.
 #[derive(Debug, Clone, Default, serde::Serialize)]
 pub struct AdvanceReport {
+    /// Time steps taken.
     pub steps: u64,
     /// Simulation time reached.
     pub time: f64,
+    /// Particles that left the domain, in the order they left.
     pub removed: Vec<Removed>,
+    /// Non-fatal notes from the back end.
     pub warnings: Vec<String>,
 }
 
@@ -74,10 +87,15 @@ pub struct Contacts {
 /// contact laws. Arrays are in the engine's current order; `ids` identifies
 /// particles across removals.
 pub trait ParticleBackend {
+    /// Particle ids (unique, stable across removals).
     fn ids(&self) -> &[u64];
+    /// Centres [m].
     fn positions(&self) -> &[V3];
+    /// Radii [m].
     fn radii(&self) -> &[f64];
+    /// Velocities [m/s].
     fn velocities(&self) -> &[V3];
+    /// Masses [kg].
     fn masses(&self) -> &[f64];
     /// Current simulation time [s].
     fn time(&self) -> f64;
@@ -85,6 +103,7 @@ pub trait ParticleBackend {
     fn len(&self) -> usize {
         self.ids().len()
     }
+    /// No particles left.
     fn is_empty(&self) -> bool {
         self.len() == 0
     }
@@ -93,10 +112,19 @@ pub trait ParticleBackend {
     fn set_fluid_forces(&mut self, forces: &[V3], torques: Option<&[V3]>) -> Result<()>;
     /// Advances by `duration` with the engine's own stable sub-steps.
     fn advance(&mut self, duration: f64) -> Result<AdvanceReport>;
+    /// Removes the particles named by `ids` at the current time (e.g. those
+    /// the fluid eroded) and reports them, in the order of `ids`, with the
+    /// same record as removals during `advance`. An id that is not present or
+    /// is named twice is an error naming it, and then nothing is removed.
+    /// The other particles keep their order and state; `checkpoint` after a
+    /// removal restores bit-identically. An empty list changes nothing.
+    fn remove(&mut self, ids: &[u64]) -> Result<Vec<Removed>>;
     /// Particle-particle and particle-wall contacts at the current state.
     fn contacts(&self) -> Contacts;
     /// The complete state as bytes; `restore` continues bit-identically.
     fn checkpoint(&self) -> Result<Vec<u8>>;
+    /// Replaces the whole state by a `checkpoint`; truncated or foreign bytes
+    /// are an error.
     fn restore(&mut self, bytes: &[u8]) -> Result<()>;
 }
 

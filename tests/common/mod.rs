@@ -1,6 +1,8 @@
 //! Helpers shared by the integration tests.
 #![allow(dead_code)]
 
+pub mod mock_backend;
+
 use seepage::bench::run_on_mesh;
 use seepage::cases::Case;
 use seepage::discretization::Method;
