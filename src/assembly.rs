@@ -209,7 +209,7 @@ pub fn residual_parts_with(
                     }
                     out[i] = (a, bb);
                 }
-                Ok(())
+                Ok::<(), Error>(())
             })
         })?;
     let face_rows: Vec<(f64, f64)> = (0..nf)

@@ -38,6 +38,10 @@ pub enum Error {
     /// Particle engine input or state is invalid; names the particle or wall.
     #[error("particles: {0}")]
     Particles(String),
+    /// A permeability tensor was rejected where there is no cell to name (a
+    /// `tensor::TensorError` passed on with `?`).
+    #[error("invalid permeability tensor: {0}")]
+    Tensor(#[from] crate::tensor::TensorError),
     /// A requested feature is not implemented yet.
     #[error("not implemented: {0}")]
     NotImplemented(String),

@@ -14,7 +14,9 @@ pub type Vec3 = Vector3<f64>;
 /// Relative tolerance for symmetry: |K_ij - K_ji| <= SYM_TOL * max |K_ij|.
 pub const SYM_TOL: f64 = 1e-12;
 
-/// Why a tensor was rejected. Converted to `Error::Permeability` with the cell id.
+/// Why a tensor was rejected. Converted to `Error::Permeability` with the cell
+/// id where there is a cell; `?` in a function returning `seepage::Result`
+/// converts it to `Error::Tensor`.
 #[derive(Debug, Clone, PartialEq)]
 pub enum TensorError {
     NotFinite,
@@ -39,6 +41,8 @@ impl std::fmt::Display for TensorError {
         }
     }
 }
+
+impl std::error::Error for TensorError {}
 
 /// Eigenvalues of the leading dim x dim block of a symmetric matrix, ascending.
 pub fn sym_eigenvalues(dim: usize, m: &Matrix3<f64>) -> Vec<f64> {

@@ -203,3 +203,32 @@ proptest! {
         }
     }
 }
+
+/// User code returning `seepage::Result` passes tensor errors on with `?`.
+fn tensor_from_user_input(k: f64) -> seepage::Result<Permeability> {
+    let p = Permeability::isotropic(3, k)?;
+    Ok(p.scaled(2.0)?)
+}
+
+#[test]
+fn tensor_errors_convert_into_the_crate_error_with_question_mark() {
+    assert!(tensor_from_user_input(1.0).is_ok());
+    let e = tensor_from_user_input(-1.0).unwrap_err();
+    assert!(
+        matches!(
+            e,
+            seepage::Error::Tensor(TensorError::NotPositiveDefinite { .. })
+        ),
+        "{e:?}"
+    );
+    assert!(
+        e.to_string()
+            .starts_with("invalid permeability tensor: not positive definite"),
+        "{e}"
+    );
+    // The tensor error is the source, and a std error on its own.
+    let source = std::error::Error::source(&e).expect("no source");
+    assert!(source.to_string().starts_with("not positive definite"));
+    let boxed: Box<dyn std::error::Error> = Box::new(TensorError::NotFinite);
+    assert_eq!(boxed.to_string(), "entries are not all finite");
+}
