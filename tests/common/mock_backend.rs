@@ -30,7 +30,7 @@ impl MockBackend {
     /// Particles (id, position, velocity, radius, mass) at t = 0, no fluid force.
     pub fn new(particles: &[(u64, V3, V3, f64, f64)], dt: f64, gravity: V3) -> Result<Self> {
         let bad = |s: String| Err(Error::Particles(s));
-        if !(dt > 0.0) || !dt.is_finite() {
+        if !(dt.is_finite() && dt > 0.0) {
             return bad(format!("mock: time step {dt} must be positive"));
         }
         let mut seen = std::collections::HashSet::new();
@@ -102,7 +102,7 @@ impl ParticleBackend for MockBackend {
     }
 
     fn advance(&mut self, duration: f64) -> Result<AdvanceReport> {
-        if !(duration >= 0.0) || !duration.is_finite() {
+        if !(duration.is_finite() && duration >= 0.0) {
             return Err(Error::Particles(format!(
                 "mock: advance duration {duration} must be >= 0"
             )));
