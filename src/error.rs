@@ -38,10 +38,12 @@ pub enum Error {
     /// Particle engine input or state is invalid; names the particle or wall.
     #[error("particles: {0}")]
     Particles(String),
-    /// A permeability tensor was rejected where there is no cell to name (a
-    /// `tensor::TensorError` passed on with `?`).
+    /// A permeability tensor was rejected where there is no cell to name: a
+    /// `tensor::TensorError` passed on with `?`, kept as the source (downcast
+    /// it for the reason). Boxed so that this module does not depend on
+    /// `tensor`; the `From` impl is in lib.rs.
     #[error("invalid permeability tensor: {0}")]
-    Tensor(#[from] crate::tensor::TensorError),
+    Tensor(#[source] Box<dyn std::error::Error + Send + Sync>),
     /// A requested feature is not implemented yet.
     #[error("not implemented: {0}")]
     NotImplemented(String),

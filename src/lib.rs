@@ -35,3 +35,12 @@ pub mod textio;
 pub mod vtu;
 
 pub use error::{Error, Result};
+
+/// `?` on a `TensorError` in a function returning `seepage::Result` gives
+/// `Error::Tensor`. The impl sits here, above both modules, so that `error`
+/// and `tensor` stay independent leaves of the layer order.
+impl From<tensor::TensorError> for Error {
+    fn from(e: tensor::TensorError) -> Self {
+        Error::Tensor(Box::new(e))
+    }
+}

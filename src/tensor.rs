@@ -16,7 +16,7 @@ pub const SYM_TOL: f64 = 1e-12;
 
 /// Why a tensor was rejected. Converted to `Error::Permeability` with the cell
 /// id where there is a cell; `?` in a function returning `seepage::Result`
-/// converts it to `Error::Tensor`.
+/// converts it to `Error::Tensor` (the `From` impl is in lib.rs).
 #[derive(Debug, Clone, PartialEq)]
 pub enum TensorError {
     NotFinite,

@@ -5,8 +5,9 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 /// Layer rank of each top-level module: a module may use only lower ranks.
-const RANKS: [(&str, u32); 21] = [
+const RANKS: [(&str, u32); 22] = [
     ("error", 0),
+    ("rng", 0),
     ("tensor", 0),
     ("cputime", 0),
     ("textio", 0),

@@ -214,13 +214,7 @@ fn tensor_from_user_input(k: f64) -> seepage::Result<Permeability> {
 fn tensor_errors_convert_into_the_crate_error_with_question_mark() {
     assert!(tensor_from_user_input(1.0).is_ok());
     let e = tensor_from_user_input(-1.0).unwrap_err();
-    assert!(
-        matches!(
-            e,
-            seepage::Error::Tensor(TensorError::NotPositiveDefinite { .. })
-        ),
-        "{e:?}"
-    );
+    assert!(matches!(e, seepage::Error::Tensor(_)), "{e:?}");
     assert!(
         e.to_string()
             .starts_with("invalid permeability tensor: not positive definite"),
@@ -228,7 +222,13 @@ fn tensor_errors_convert_into_the_crate_error_with_question_mark() {
     );
     // The tensor error is the source, and a std error on its own.
     let source = std::error::Error::source(&e).expect("no source");
-    assert!(source.to_string().starts_with("not positive definite"));
+    assert!(
+        matches!(
+            source.downcast_ref::<TensorError>(),
+            Some(TensorError::NotPositiveDefinite { .. })
+        ),
+        "{source:?}"
+    );
     let boxed: Box<dyn std::error::Error> = Box::new(TensorError::NotFinite);
     assert_eq!(boxed.to_string(), "entries are not all finite");
 }
