@@ -14,7 +14,9 @@ pub type Vec3 = Vector3<f64>;
 /// Relative tolerance for symmetry: |K_ij - K_ji| <= SYM_TOL * max |K_ij|.
 pub const SYM_TOL: f64 = 1e-12;
 
-/// Why a tensor was rejected. Converted to `Error::Permeability` with the cell id.
+/// Why a tensor was rejected. Converted to `Error::Permeability` with the cell
+/// id where there is a cell; `?` in a function returning `seepage::Result`
+/// converts it to `Error::Tensor` (the `From` impl is in lib.rs).
 #[derive(Debug, Clone, PartialEq)]
 pub enum TensorError {
     NotFinite,
@@ -39,6 +41,8 @@ impl std::fmt::Display for TensorError {
         }
     }
 }
+
+impl std::error::Error for TensorError {}
 
 /// Eigenvalues of the leading dim x dim block of a symmetric matrix, ascending.
 pub fn sym_eigenvalues(dim: usize, m: &Matrix3<f64>) -> Vec<f64> {
@@ -301,13 +305,8 @@ mod tests {
     fn fast_acceptance_agrees_with_eigenvalues() {
         // Accepted by the cheap test only when the eigenvalues accept it too,
         // across condition numbers 1 .. 1e16 and random rotations.
-        let mut seed = 7u64;
-        let mut rnd = || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (seed >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rng = crate::rng::Rng::new(7);
+        let mut rnd = || rng.uniform();
         for e in 0..=16 {
             for _ in 0..20 {
                 let (a, b, c) = (rnd() * 6.3, rnd() * 6.3, rnd() * 6.3);

@@ -178,14 +178,10 @@ pub fn delaunay_points(n: usize, lattice: bool, spacing: Option<f64>) -> Vec<[f6
         }
         p
     } else {
-        let mut s: u64 = 0x853c_49e6_748f_ea9b;
-        let mut u = move || {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (s >> 11) as f64 / (1u64 << 53) as f64
-        };
-        (0..n).map(|_| [u(), u(), u()]).collect()
+        let mut rng = crate::rng::Rng::new(0x853c_49e6_748f_ea9b);
+        (0..n)
+            .map(|_| [rng.uniform(), rng.uniform(), rng.uniform()])
+            .collect()
     }
 }
 

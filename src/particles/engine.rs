@@ -11,6 +11,7 @@
 //! overlap above half a radius or a non-finite value stops the run.
 
 use super::contact::{evaluate, Coefficients, ContactForce, ContactParams, History, Kinematics};
+use super::engine_io::{self, Image, Parts};
 use super::neighbors::candidate_pairs;
 use super::vec3::*;
 use super::walls::Wall;
@@ -111,9 +112,6 @@ impl EngineConfig {
         }
     }
 }
-
-/// A contact list with its histories: (body a, body b) index pairs.
-pub(super) type ContactList = (Vec<(u32, u32)>, Vec<History>);
 
 /// Servo-controlled platen [M8] (PFC's wall servo): the plane wall
 /// `walls[wall]` moves along its normal with speed
@@ -477,7 +475,14 @@ impl Engine {
         self.walls_l = wl;
         self.wall_h = whist;
         self.wall_out = vec![ContactForce::default(); self.walls_l.len()];
-        // Incidence, in a fixed order.
+        self.build_incidence();
+        self.x_build = self.x.clone();
+        self.platen_travel = 0.0;
+    }
+
+    /// Per particle, the contacts it takes part in, in a fixed order.
+    fn build_incidence(&mut self) {
+        let n = self.x.len();
         let mut count = vec![0u32; n + 1];
         for &(a, b) in &self.pairs {
             count[a as usize + 1] += 1;
@@ -503,8 +508,6 @@ impl Engine {
         }
         self.inc_start = count;
         self.inc = inc;
-        self.x_build = self.x.clone();
-        self.platen_travel = 0.0;
     }
 
     /// Contact forces [M1]-[M4], gravity and fluid forces into f and t.
@@ -768,20 +771,37 @@ impl Engine {
         if out.is_empty() {
             return Vec::new();
         }
-        let removed = out
-            .iter()
-            .map(|&i| Removed {
-                id: self.id[i],
-                mass: self.m[i],
-                position: self.x[i],
-                time: self.time,
-            })
-            .collect();
-        let n = self.x.len();
-        let mut keep = vec![true; n];
+        let removed = out.iter().map(|&i| self.removal_record(i)).collect();
+        let mut keep = vec![true; self.x.len()];
         for &i in &out {
             keep[i] = false;
         }
+        self.drop_particles(&keep);
+        removed
+    }
+
+    /// The report of particle `i` leaving now.
+    fn removal_record(&self, i: usize) -> Removed {
+        Removed {
+            id: self.id[i],
+            mass: self.m[i],
+            radius: self.r[i],
+            position: self.x[i],
+            velocity: self.v[i],
+            time: self.time,
+        }
+    }
+
+    /// Drops the particles with `keep[i] == false`. The others keep their
+    /// order and their whole state, forces included; contacts with dropped
+    /// particles leave the lists, the rest keep their histories and last
+    /// forces. The Verlet lists stay valid (a subset of valid lists), so no
+    /// rebuild and no force evaluation happens here: contact forces of the
+    /// dropped particles still act in the next half kick, and the removal
+    /// takes full effect at the next force evaluation. That keeps the path
+    /// of a run restored from a checkpoint identical to the original one.
+    fn drop_particles(&mut self, keep: &[bool]) {
+        let n = self.x.len();
         let mut new_index = vec![u32::MAX; n];
         let mut k = 0u32;
         for i in 0..n {
@@ -800,42 +820,68 @@ impl Engine {
             }
             v.truncate(j);
         }
-        compact(&mut self.id, &keep);
-        compact(&mut self.x, &keep);
-        compact(&mut self.v, &keep);
-        compact(&mut self.w, &keep);
-        compact(&mut self.r, &keep);
-        compact(&mut self.m, &keep);
-        compact(&mut self.inv_i, &keep);
-        compact(&mut self.mat, &keep);
-        compact(&mut self.f_ext, &keep);
-        compact(&mut self.t_ext, &keep);
-        compact(&mut self.f, &keep);
-        compact(&mut self.t, &keep);
-        // Renumber the lists (order is preserved) and rebuild with histories.
-        let (mut pairs, mut hist) = (Vec::new(), Vec::new());
-        for (p, h) in self.pairs.iter().zip(&self.pair_h) {
-            let (a, b) = (new_index[p.0 as usize], new_index[p.1 as usize]);
-            if a != u32::MAX && b != u32::MAX {
-                pairs.push((a, b));
-                hist.push(*h);
+        compact(&mut self.id, keep);
+        compact(&mut self.x, keep);
+        compact(&mut self.v, keep);
+        compact(&mut self.w, keep);
+        compact(&mut self.r, keep);
+        compact(&mut self.m, keep);
+        compact(&mut self.inv_i, keep);
+        compact(&mut self.mat, keep);
+        compact(&mut self.f_ext, keep);
+        compact(&mut self.t_ext, keep);
+        compact(&mut self.f, keep);
+        compact(&mut self.t, keep);
+        compact(&mut self.x_build, keep);
+        // Renumber the lists; the order of the survivors is kept, so the
+        // lists stay sorted as `rebuild` makes them.
+        let keep_pair: Vec<bool> = self
+            .pairs
+            .iter()
+            .map(|p| keep[p.0 as usize] && keep[p.1 as usize])
+            .collect();
+        compact(&mut self.pairs, &keep_pair);
+        compact(&mut self.pair_c, &keep_pair);
+        compact(&mut self.pair_h, &keep_pair);
+        compact(&mut self.pair_out, &keep_pair);
+        for p in &mut self.pairs {
+            *p = (new_index[p.0 as usize], new_index[p.1 as usize]);
+        }
+        let keep_wall: Vec<bool> = self.walls_l.iter().map(|p| keep[p.0 as usize]).collect();
+        compact(&mut self.walls_l, &keep_wall);
+        compact(&mut self.wall_c, &keep_wall);
+        compact(&mut self.wall_h, &keep_wall);
+        compact(&mut self.wall_out, &keep_wall);
+        for p in &mut self.walls_l {
+            p.0 = new_index[p.0 as usize];
+        }
+        self.build_incidence();
+        self.max_overlap = self.current_max_overlap();
+    }
+
+    /// Largest overlap ratio over the listed contacts at the current
+    /// positions, as `compute_forces` measures it, with its particle index.
+    fn current_max_overlap(&self) -> (f64, usize) {
+        let (x, r) = (&self.x, &self.r);
+        let mut best = (0.0, 0);
+        for &(a, b) in &self.pairs {
+            let (a, b) = (a as usize, b as usize);
+            let dist = norm(sub(x[b], x[a]));
+            let overlap = r[a] + r[b] - dist;
+            if overlap > 0.0 && dist != 0.0 && overlap / r[a].min(r[b]) > best.0 {
+                best = (overlap / r[a].min(r[b]), a);
             }
         }
-        self.pairs = pairs;
-        self.pair_h = hist;
-        let (mut wl, mut wh) = (Vec::new(), Vec::new());
-        for (p, h) in self.walls_l.iter().zip(&self.wall_h) {
-            let a = new_index[p.0 as usize];
-            if a != u32::MAX {
-                wl.push((a, p.1));
-                wh.push(*h);
+        for &(i, wl) in &self.walls_l {
+            let i = i as usize;
+            if let Some((gap, _)) = self.wall_kinematics(i, wl as usize) {
+                let overlap = r[i] - gap;
+                if overlap > 0.0 && overlap / r[i] > best.0 {
+                    best = (overlap / r[i], i);
+                }
             }
         }
-        self.walls_l = wl;
-        self.wall_h = wh;
-        self.rebuild();
-        self.compute_forces();
-        removed
+        best
     }
 
     /// Contact forces of the current state (for diagnostics and tests).
@@ -942,39 +988,55 @@ impl ParticleBackend for Engine {
         Ok(rep)
     }
 
+    fn remove(&mut self, ids: &[u64]) -> Result<Vec<Removed>> {
+        if ids.is_empty() {
+            return Ok(Vec::new());
+        }
+        let index: std::collections::HashMap<u64, usize> =
+            self.id.iter().enumerate().map(|(i, &id)| (id, i)).collect();
+        let mut keep = vec![true; self.x.len()];
+        let mut out = Vec::with_capacity(ids.len());
+        // Check everything before changing anything.
+        for &id in ids {
+            let Some(&i) = index.get(&id) else {
+                return Err(Error::Particles(format!(
+                    "cannot remove particle {id}: there is no particle with that id (nothing removed)"
+                )));
+            };
+            if !keep[i] {
+                return Err(Error::Particles(format!(
+                    "cannot remove particle {id}: it is named twice (nothing removed)"
+                )));
+            }
+            keep[i] = false;
+            out.push(i);
+        }
+        let removed = out.iter().map(|&i| self.removal_record(i)).collect();
+        self.drop_particles(&keep);
+        Ok(removed)
+    }
+
     fn contacts(&self) -> Contacts {
         self.collect_contacts()
     }
 
     fn checkpoint(&self) -> Result<Vec<u8>> {
-        super::engine_io::write(self)
+        Ok(engine_io::write(&self.parts()?))
     }
 
     fn restore(&mut self, bytes: &[u8]) -> Result<()> {
-        *self = super::engine_io::read(bytes)?;
+        *self = Engine::from_image(engine_io::read(bytes)?)?;
         Ok(())
     }
 }
 
-/// Access for the checkpoint writer.
-pub(super) struct Parts<'a> {
-    pub cfg: &'a EngineConfig,
-    pub scalars: [f64; 4],
-    pub steps: u64,
-    pub id: &'a [u64],
-    pub mat: &'a [u16],
-    pub vecs: [&'a [V3]; 7],
-    pub scal: [&'a [f64]; 3],
-    pub pairs: &'a [(u32, u32)],
-    pub pair_h: &'a [History],
-    pub walls_l: &'a [(u32, u32)],
-    pub wall_h: &'a [History],
-}
-
 impl Engine {
-    pub(super) fn parts(&self) -> Parts<'_> {
-        Parts {
-            cfg: &self.cfg,
+    /// The state for the checkpoint writer.
+    fn parts(&self) -> Result<Parts<'_>> {
+        let cfg_json = serde_json::to_vec(&self.cfg)
+            .map_err(|e| Error::Particles(format!("checkpoint: {e}")))?;
+        Ok(Parts {
+            cfg_json,
             scalars: [self.dt, self.skin, self.time, self.platen_travel],
             steps: self.steps,
             id: &self.id,
@@ -987,29 +1049,32 @@ impl Engine {
                 &self.t_ext,
                 &self.f,
                 &self.t,
+                &self.x_build,
             ],
             scal: [&self.r, &self.m, &self.inv_i],
             pairs: &self.pairs,
             pair_h: &self.pair_h,
             walls_l: &self.walls_l,
             wall_h: &self.wall_h,
-        }
+        })
     }
 
-    /// Rebuilds an engine from checkpointed parts: lists and histories are
+    /// Rebuilds an engine from a checkpoint image: lists and histories are
     /// taken as saved, so the continuation is bit-identical.
-    #[allow(clippy::too_many_arguments)]
-    pub(super) fn from_parts(
-        cfg: EngineConfig,
-        scalars: [f64; 4],
-        steps: u64,
-        id: Vec<u64>,
-        mat: Vec<u16>,
-        vecs: [Vec<V3>; 8],
-        scal: [Vec<f64>; 3],
-        pairs: ContactList,
-        walls: ContactList,
-    ) -> Result<Engine> {
+    fn from_image(image: Image) -> Result<Engine> {
+        let Image {
+            cfg_json,
+            scalars,
+            steps,
+            id,
+            mat,
+            vecs,
+            scal,
+            pairs,
+            walls,
+        } = image;
+        let cfg: EngineConfig = serde_json::from_slice(&cfg_json)
+            .map_err(|e| Error::Particles(format!("checkpoint config: {e}")))?;
         let [x, v, w, f_ext, t_ext, f, t, x_build] = vecs;
         let [r, m, inv_i] = scal;
         let n = x.len();
@@ -1060,9 +1125,5 @@ impl Engine {
         e.x_build = x_build;
         e.platen_travel = scalars[3];
         Ok(e)
-    }
-
-    pub(super) fn x_build(&self) -> &[V3] {
-        &self.x_build
     }
 }
