@@ -15,7 +15,7 @@ const RANKS: [(&str, u32); 24] = [
     ("cputime", 1),
     ("textio", 1),
     ("parallel", 1),
-    ("rng", 1),
+    ("rng", 0),
     ("mesh", 2),
     ("delaunay", 2),
     ("sparse", 2),
