@@ -161,7 +161,11 @@ impl<'a> Session<'a> {
         let t0 = Instant::now();
         let params = self.options.params;
         let nf = self.problem.mesh.n_faces();
-        let (x, rel, stats) = match self.solver {
+        let Raw {
+            x,
+            relative_residual: rel,
+            stats,
+        } = match self.solver {
             LinearSolver::SparseLu => {
                 let out = solve_lu(&self.problem, self.method, &params)?;
                 let stats = Stats {
@@ -175,7 +179,11 @@ impl<'a> Session<'a> {
                     reused_preconditioner: false,
                     cg_rtol: None,
                 };
-                (out.x, out.relative_residual, stats)
+                Raw {
+                    x: out.x,
+                    relative_residual: out.relative_residual,
+                    stats,
+                }
             }
             _ => self.solve_hybridized()?,
         };
@@ -236,7 +244,7 @@ impl<'a> Session<'a> {
     /// The hybridized solve, with `Auto`'s fallback from AMG-CG to Cholesky
     /// when CG does not converge within `AUTO_CG_MAX_ITER` (strong
     /// anisotropy) on systems Cholesky can take.
-    fn solve_hybridized(&mut self) -> Result<(Vec<f64>, f64, Stats)> {
+    fn solve_hybridized(&mut self) -> Result<Raw> {
         let params = self.options.params;
         let fallback = params.solver == LinearSolver::Auto
             && self.solver == LinearSolver::HybridAmgCg
@@ -252,7 +260,7 @@ impl<'a> Session<'a> {
         }
     }
 
-    fn solve_hybridized_once(&mut self, capped: bool) -> Result<(Vec<f64>, f64, Stats)> {
+    fn solve_hybridized_once(&mut self, capped: bool) -> Result<Raw> {
         let params = self.options.params;
         let cg_rtol = self.options.inexact.unwrap_or(params.cg_rtol);
         let kind = match self.solver {
@@ -329,7 +337,11 @@ impl<'a> Session<'a> {
         self.face_pressure = Some(out.face_pressure);
         let mut x = out.flux;
         x.extend_from_slice(&out.pressure);
-        Ok((x, rel, stats))
+        Ok(Raw {
+            x,
+            relative_residual: rel,
+            stats,
+        })
     }
 
     /// `next` keeps what the session was built for.
@@ -351,6 +363,14 @@ impl<'a> Session<'a> {
         }
         Ok(())
     }
+}
+
+/// A solver's answer before the session's checks: fluxes then cell
+/// pressures, the [E2] residual, and what the solver reports.
+struct Raw {
+    x: Vec<f64>,
+    relative_residual: f64,
+    stats: Stats,
 }
 
 /// What the solver reports besides the solution.
