@@ -16,6 +16,7 @@
 pub mod app;
 pub mod assembly;
 pub mod cases;
+pub mod coupling;
 pub mod cputime;
 pub mod delaunay;
 pub mod discretization;

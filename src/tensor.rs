@@ -277,6 +277,10 @@ impl InversePermeability {
             kinv: self.kinv * a,
         }
     }
+    /// K^-1 v.
+    pub fn apply(&self, v: &Vec3) -> Vec3 {
+        self.kinv * v
+    }
 }
 
 #[cfg(test)]

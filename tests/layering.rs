@@ -216,7 +216,7 @@ fn cited_equation_labels_exist_in_theory() {
             }
             let b = line.as_bytes();
             for k in 0..b.len().saturating_sub(3) {
-                if b[k] == b'[' && b"EDPQCSNM".contains(&b[k + 1]) && b[k + 2].is_ascii_digit() {
+                if b[k] == b'[' && b"EDPQCSNMF".contains(&b[k + 1]) && b[k + 2].is_ascii_digit() {
                     let end = line[k..].find(']').map(|e| k + e + 1).unwrap_or(k);
                     let label = &line[k..end];
                     if label.len() < 3
