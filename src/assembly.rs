@@ -138,13 +138,40 @@ pub fn residual_norms(
     Ok((r.flux_rows.hypot(r.balance_rows), r.rhs))
 }
 
-/// The residual of [E2] split by rows: the face rows (Darcy's law, in
-/// pressure units) and the cell rows (balance, in flux units), and ||b||.
+/// `ResidualParts::relative` of the fluxes and pressures.
+pub fn relative_residual(
+    problem: &Problem,
+    method: Method,
+    flux: &[f64],
+    pressure: &[f64],
+) -> Result<f64> {
+    Ok(residual_parts(problem, method, flux, pressure)?.relative())
+}
+
+/// The residual of [E2] split by rows: the face rows of unknown fluxes
+/// (Darcy's law, in pressure units) and the cell rows with the rows of
+/// prescribed fluxes (balance, in flux units), ||b||, and each block's scale:
+/// the norm over its rows of |b_i| + sum_j |a_ij x_j| (the size of the terms
+/// the row balances).
 #[derive(Debug, Clone, Copy)]
 pub struct ResidualParts {
     pub flux_rows: f64,
     pub balance_rows: f64,
     pub rhs: f64,
+    pub flux_scale: f64,
+    pub balance_scale: f64,
+}
+
+impl ResidualParts {
+    /// The residual relative to its terms, block by block [E2]:
+    /// max(||r_face|| / scale_face, ||r_cell|| / scale_cell). Each ratio is
+    /// dimensionless, so the measure does not depend on the units (||r|| /
+    /// ||b|| mixes pressures with fluxes: in SI units with K ~ 1e-8 m^2 it
+    /// reported 3.5e-8 for a TPFA solve exact to round-off).
+    pub fn relative(&self) -> f64 {
+        let ratio = |r: f64, s: f64| if s > 0.0 { r / s } else { r };
+        ratio(self.flux_rows, self.flux_scale).max(ratio(self.balance_rows, self.balance_scale))
+    }
 }
 
 /// `residual_norms` by rows.
@@ -184,7 +211,7 @@ pub fn residual_parts_with(
     for c in 0..nc {
         slot.push(slot[c] + mesh.cell_faces(c).len());
     }
-    let mut part = vec![(0.0, 0.0); slot[nc]];
+    let mut part = vec![(0.0, 0.0, 0.0); slot[nc]];
     split_rows(&mut part, &slot)
         .into_par_iter()
         .enumerate()
@@ -200,64 +227,90 @@ pub fn residual_parts_with(
                     }
                     let mut a = -sf * pressure[c];
                     let mut bb = sf * problem.gravity_load(c, f);
+                    let mut size = a.abs() + bb.abs();
                     for (j, &(g, sg)) in faces.iter().enumerate() {
                         let v = sf * sg * m[i * n + j];
-                        match known[g] {
-                            Some(q) => bb -= v * q,
-                            None => a += v * flux[g],
-                        }
+                        let term = match known[g] {
+                            Some(q) => {
+                                bb -= v * q;
+                                v * q
+                            }
+                            None => {
+                                a += v * flux[g];
+                                v * flux[g]
+                            }
+                        };
+                        size += term.abs();
                     }
-                    out[i] = (a, bb);
+                    out[i] = (a, bb, size);
                 }
                 Ok::<(), Error>(())
             })
         })?;
-    let face_rows: Vec<(f64, f64)> = (0..nf)
+    let face_rows: Vec<(f64, f64, f64)> = (0..nf)
         .into_par_iter()
         .with_min_len(4096)
         .map(|f| {
-            let mut sum = (0.0, 0.0);
+            let mut sum = (0.0, 0.0, 0.0);
             for c in mesh.face_cells(f) {
                 if c < nc {
                     let i = mesh.cell_faces(c).iter().position(|&(g, _)| g == f);
-                    let (a, bb) = part[slot[c] + i.expect("face of its cell")];
-                    sum = (sum.0 + a, sum.1 + bb);
+                    let (a, bb, size) = part[slot[c] + i.expect("face of its cell")];
+                    sum = (sum.0 + a, sum.1 + bb, sum.2 + size);
                 }
             }
             sum
         })
         .collect();
     drop(part);
-    let cell_rows: Vec<(f64, f64)> = (0..nc)
+    let cell_rows: Vec<(f64, f64, f64)> = (0..nc)
         .into_par_iter()
         .with_min_len(4096)
         .map(|c| {
             let (mut a, mut bb) = (0.0, -problem.cell_source[c]);
+            let mut size = bb.abs();
             for &(g, sg) in mesh.cell_faces(c) {
                 match known[g] {
                     Some(q) => bb += sg * q,
                     None => a -= sg * flux[g],
                 }
+                size += known[g].unwrap_or(flux[g]).abs();
             }
-            (a, bb)
+            (a, bb, size)
         })
         .collect();
-    let (mut ax, mut b): (Vec<f64>, Vec<f64>) = face_rows.into_iter().chain(cell_rows).unzip();
+    let mut rows: Vec<(f64, f64, f64)> = face_rows.into_iter().chain(cell_rows).collect();
+    // Rows of prescribed fluxes are flux rows: they join the balance block.
+    let mut prescribed = vec![false; nf];
     for f in 0..nf {
         match (problem.face_condition[f], known[f]) {
             (_, Some(q)) => {
-                ax[f] = flux[f];
-                b[f] = q;
+                rows[f] = (flux[f], q, flux[f].abs() + q.abs());
+                prescribed[f] = true;
             }
-            (Some(FaceCondition::Pressure(p)), None) => b[f] -= p,
+            (Some(FaceCondition::Pressure(p)), None) => {
+                rows[f].1 -= p;
+                rows[f].2 += p.abs();
+            }
             _ => {}
         }
     }
-    let norm =
-        |rows: std::ops::Range<usize>| rows.map(|i| (b[i] - ax[i]).powi(2)).sum::<f64>().sqrt();
+    let (mut r_face, mut s_face, mut r_bal, mut s_bal, mut b2) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    for (i, &(ax, b, size)) in rows.iter().enumerate() {
+        b2 += b * b;
+        if i < nf && !prescribed[i] {
+            r_face += (b - ax) * (b - ax);
+            s_face += size * size;
+        } else {
+            r_bal += (b - ax) * (b - ax);
+            s_bal += size * size;
+        }
+    }
     Ok(ResidualParts {
-        flux_rows: norm(0..nf),
-        balance_rows: norm(nf..nf + nc),
-        rhs: b.iter().map(|x| x * x).sum::<f64>().sqrt(),
+        flux_rows: r_face.sqrt(),
+        balance_rows: r_bal.sqrt(),
+        rhs: b2.sqrt(),
+        flux_scale: s_face.sqrt(),
+        balance_scale: s_bal.sqrt(),
     })
 }

@@ -649,3 +649,44 @@ fn amg_cg_on_thin_layers_with_and_without_vertex_level() {
         );
     }
 }
+
+/// The residual the solves are judged by is relative to each block's own
+/// terms [E2], so it does not depend on the units: the same flow in SI units
+/// (K ~ 5e-8 m^2, mu = 1e-3 Pa s, a 1e-5 m^3/s inflow, pressures of a few
+/// Pa) and in unit-free numbers is exact to round-off either way (||r|| /
+/// ||b|| had reported 3.5e-8 for the SI TPFA solve, past the refusal
+/// threshold, while the solution was exact).
+#[test]
+fn the_refusal_residual_does_not_depend_on_the_units() {
+    let mesh = generate::structured(
+        &[10, 20, 10],
+        &[0.0; 3],
+        &[0.1, 0.2, 0.1],
+        generate::Filling::Boxes,
+        generate::Distortion::None,
+    )
+    .unwrap();
+    for (k, mu, inflow) in [(5.478e-8, 1e-3, 1e-5), (1.0, 1.0, 1.0)] {
+        let fluid = Fluid {
+            viscosity: mu,
+            ..Fluid::default()
+        };
+        let k = Permeability::isotropic(3, k).unwrap();
+        let mut pb = Problem::new(&mesh, vec![k; mesh.n_cells()], fluid).unwrap();
+        pb.set_flux("ymin", -inflow / 0.01).unwrap();
+        pb.set_pressure("ymax", |_| 0.0).unwrap();
+        for solver in [LinearSolver::HybridCholesky, LinearSolver::SparseLu] {
+            for method in [Method::Tpfa, Method::Mvem] {
+                let s = solve(&pb, method, &params(solver)).unwrap();
+                assert!(
+                    s.info.relative_residual < 1e-14,
+                    "K {:e}, {solver:?}, {method:?}: {:e}",
+                    k.matrix()[(0, 0)],
+                    s.info.relative_residual
+                );
+                let out: f64 = mesh.faces_with_tag("ymax").iter().map(|&f| s.flux[f]).sum();
+                assert!((out - inflow).abs() <= 1e-12 * inflow);
+            }
+        }
+    }
+}

@@ -1,7 +1,10 @@
 //! Where the pore network, the particles and the Darcy solver meet: the
-//! coupled PNM-CFD-DEM loop of Cao et al. 2024 (section 3, Fig. 8). So far
-//! the fluid-particle force laws (`forces`); the stepper that drives a
-//! `ParticleBackend` through porosity -> tensors -> re-solve -> forces is
-//! not implemented yet.
+//! coupled PNM-CFD-DEM loop of Cao et al. 2024 (section 3, Fig. 8): the
+//! fluid-particle force laws (`forces`) and the stepper that drives any
+//! `ParticleBackend` through porosity -> tensors -> re-solve -> forces
+//! (`stepper`). Scenes, outputs and `seepage couple` are not implemented yet.
 
 pub mod forces;
+pub mod stepper;
+
+pub use stepper::{Coupler, CouplingParams, DragLaw, FluidState, PermeabilityModel};

@@ -178,7 +178,7 @@ impl FluidCells<'_> {
 /// Cells holding a point, sharing it equally (up to 2^D cells on grid
 /// faces, edges and corners); empty when the point is outside all cells.
 #[derive(Debug, Clone, Copy, Default)]
-pub(crate) struct Located {
+pub struct Located {
     pub n: u8,
     cells: [u32; 8],
 }
@@ -193,12 +193,9 @@ impl Located {
     }
 }
 
-pub(crate) fn locate(
-    cells: &FluidCells,
-    loc: Option<&MeshLocator>,
-    dim: usize,
-    x: &[f64],
-) -> Located {
+/// The cells of `cells` holding the point `x` (`loc` for a mesh, from
+/// `MeshLocator::new`), with equal weights on shared grid faces.
+pub fn locate(cells: &FluidCells, loc: Option<&MeshLocator>, dim: usize, x: &[f64]) -> Located {
     let mut out = Located::default();
     match cells {
         FluidCells::Grid { lo, hi, n } => {
@@ -257,7 +254,7 @@ pub(crate) fn locate(
 
 /// Point location in a mesh of convex cells: a uniform bucket grid of cell
 /// bounding boxes, then the face half-space test.
-pub(crate) struct MeshLocator {
+pub struct MeshLocator {
     lo: Vec3,
     h: Vec3,
     n: [usize; 3],
@@ -265,6 +262,7 @@ pub(crate) struct MeshLocator {
 }
 
 impl MeshLocator {
+    /// The bucket grid of `m`'s cells.
     pub fn new(m: &Mesh) -> Self {
         let (lo, hi) = m.bounding_box();
         let dim = m.dim();
@@ -448,4 +446,42 @@ pub(crate) fn pipe_sums<const D: usize>(
         }
     }
     (v, vnn, count, outside)
+}
+
+/// Porosity and mean particle radius of every cell [N8]: phi = 1 - solid
+/// volume / cell volume (exact sphere-cell overlap on a grid, or the
+/// centroid rule), the mean radius of the particles centred in the cell
+/// (0 where none is). Fails naming the first cell with phi <= 0.
+pub fn cell_porosity<const D: usize>(
+    cells: &FluidCells,
+    x: &[SVector<f64, D>],
+    r: &[f64],
+    method: PorosityMethod,
+) -> Result<(Vec<f64>, Vec<f64>)> {
+    let loc = match cells {
+        FluidCells::Mesh(m) => Some(MeshLocator::new(m)),
+        FluidCells::Grid { .. } => None,
+    };
+    let s = cell_solids(cells, loc.as_ref(), x, r, method)?;
+    let mut phi = Vec::with_capacity(s.solid.len());
+    for (c, &solid) in s.solid.iter().enumerate() {
+        let vol = cells.cell_volume(D, c);
+        let p = 1.0 - solid / vol;
+        if !(p > 0.0) {
+            return Err(Error::Pnm(format!(
+                "cell {c}: porosity {p:.4} <= 0 (solid volume {solid:.4e} in a cell of {vol:.4e})"
+            )));
+        }
+        phi.push(p);
+    }
+    let mean = (0..phi.len())
+        .map(|c| {
+            if s.count[c] > 0 {
+                s.radius_sum[c] / s.count[c] as f64
+            } else {
+                0.0
+            }
+        })
+        .collect();
+    Ok((phi, mean))
 }

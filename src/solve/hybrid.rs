@@ -1264,9 +1264,13 @@ impl HybridSolver {
             let mut flux = h.averaged_flux(mesh, &rhs, &state);
             forest.correct(mesh, &problem.cell_source, &mut flux);
             let r = h.residual_parts(problem, &flux, &state.p)?;
-            let b = r.rhs.max(f64::MIN_POSITIVE);
-            if r.flux_rows / b <= CORRECTED_RESIDUAL_TARGET || refinement_steps == 0 {
-                accepted = Some((flux, Some(r.flux_rows.hypot(r.balance_rows) / b)));
+            let darcy = if r.flux_scale > 0.0 {
+                r.flux_rows / r.flux_scale
+            } else {
+                r.flux_rows
+            };
+            if darcy <= CORRECTED_RESIDUAL_TARGET || refinement_steps == 0 {
+                accepted = Some((flux, Some(r.relative())));
             }
         }
         // Otherwise refined to round-off and averaged, as after a
@@ -1338,15 +1342,14 @@ mod tests {
         let out = h.solve_problem(&pb, 0).unwrap();
         let stored = h.residual_parts(&pb, &out.flux, &out.pressure).unwrap();
         let fresh = residual_parts(&pb, Method::Mvem, &out.flux, &out.pressure).unwrap();
-        assert!(stored.flux_rows > 1e-12 * stored.rhs, "{stored:?}");
+        assert!(stored.flux_rows > 1e-12 * stored.flux_scale, "{stored:?}");
         assert_eq!(stored.flux_rows, fresh.flux_rows);
         assert_eq!(stored.balance_rows, fresh.balance_rows);
         assert_eq!(stored.rhs, fresh.rhs);
+        assert_eq!(stored.flux_scale, fresh.flux_scale);
+        assert_eq!(stored.balance_scale, fresh.balance_scale);
         let reported = out.relative_residual.expect("computed on the AMG path");
-        assert_eq!(
-            reported,
-            stored.flux_rows.hypot(stored.balance_rows) / stored.rhs
-        );
+        assert_eq!(reported, stored.relative());
     }
 
     /// The vertex level is what the AMG hierarchy of a 3D face system starts

@@ -13,7 +13,6 @@ use std::time::Instant;
 /// Fluxes followed by cell pressures, and what the solve did.
 pub(super) struct LuOutput {
     pub x: Vec<f64>,
-    pub relative_residual: f64,
     pub unknowns: usize,
     pub nonzeros: usize,
     pub refinement_steps: usize,
@@ -74,7 +73,6 @@ pub(super) fn solve_lu(
     }
     Ok(LuOutput {
         x,
-        relative_residual: rel,
         unknowns: n,
         nonzeros: sys.matrix.as_ref().val().len(),
         refinement_steps: steps,

@@ -11,7 +11,7 @@ use super::{
     mass_balance, resolve, LinearSolver, Solution, SolveInfo, SolverParams, AUTO_CG_MAX_ITER,
     AUTO_DIRECT_MAX_3D,
 };
-use crate::assembly::residual_norms;
+use crate::assembly::relative_residual;
 use crate::discretization::Method;
 use crate::error::{Error, Result};
 use crate::problem::{FaceCondition, Problem};
@@ -168,6 +168,10 @@ impl<'a> Session<'a> {
         } = match self.solver {
             LinearSolver::SparseLu => {
                 let out = solve_lu(&self.problem, self.method, &params)?;
+                // Judged like the other solvers (its refinement used ||r|| / ||b||).
+                let nf = self.problem.mesh.n_faces();
+                let rel =
+                    relative_residual(&self.problem, self.method, &out.x[..nf], &out.x[nf..])?;
                 let stats = Stats {
                     unknowns: out.unknowns,
                     nonzeros: out.nonzeros,
@@ -181,7 +185,7 @@ impl<'a> Session<'a> {
                 };
                 Raw {
                     x: out.x,
-                    relative_residual: out.relative_residual,
+                    relative_residual: rel,
                     stats,
                 }
             }
@@ -314,10 +318,7 @@ impl<'a> Session<'a> {
         let out = h.solve_problem_from(problem, refinement_steps, guess)?;
         let rel = match out.relative_residual {
             Some(rel) => rel,
-            None => {
-                let (r, b) = residual_norms(problem, self.method, &out.flux, &out.pressure)?;
-                r / b.max(f64::MIN_POSITIVE)
-            }
+            None => relative_residual(problem, self.method, &out.flux, &out.pressure)?,
         };
         let iterative = matches!(kind, FaceSolverKind::AmgCg { .. }) || self.stale_preconditioner;
         let stats = Stats {

@@ -1,0 +1,223 @@
+//! The coupled loop (src/coupling/stepper.rs) on PFC's Darcy box (Cao et
+//! al. 2024, section 3.3; Itasca's "flow in porous media with Darcy's law"
+//! example): the state at t = 0 against the numbers the example gives, and
+//! a short coupled run.
+
+use seepage::coupling::forces::{sphere_volume, RelativeVelocity};
+use seepage::coupling::{Coupler, CouplingParams, DragLaw};
+use seepage::discretization::Method;
+use seepage::mesh::generate::{structured, Distortion, Filling};
+use seepage::mesh::Mesh;
+use seepage::particles::{
+    ContactModel, ContactParams, Damping, Engine, EngineConfig, ParticleBackend, ParticleInit,
+    Stiffness,
+};
+use seepage::pnm::FluidCells;
+use seepage::problem::{FaceCondition, Fluid, Problem};
+use seepage::solve::SessionOptions;
+use seepage::tensor::Permeability;
+use std::f64::consts::PI;
+
+const R: f64 = 2.5e-3;
+const INFLOW: f64 = 1e-5;
+
+/// 16,000 balls of r = 2.5 mm on a simple cubic lattice of 5 mm: 8 whole
+/// balls in each 1 cm cell of the 0.1 x 0.2 x 0.1 m box; linear contacts
+/// kn = 1e4 N/m, no tangential force (no friction), damping ratio 0.2; no gravity.
+fn pfc_balls() -> Engine {
+    let mut balls = Vec::new();
+    for k in 0..20 {
+        for j in 0..40 {
+            for i in 0..20 {
+                let at = |m: usize| R + 2.0 * R * m as f64;
+                balls.push(ParticleInit {
+                    id: balls.len() as u64,
+                    position: [at(i), at(j), at(k)],
+                    radius: R,
+                    density: 2600.0,
+                    material: 0,
+                    velocity: [0.0; 3],
+                });
+            }
+        }
+    }
+    let p = ContactParams {
+        // PFC's ks = 0: with no friction the Coulomb limit holds the
+        // tangential force at 0 whatever ks (the engine needs ks > 0).
+        stiffness: Stiffness::Direct { kn: 1e4, ks: 1e4 },
+        damping: Damping::Ratio {
+            normal: 0.2,
+            shear: 0.0,
+        },
+        friction: 0.0,
+        rolling: 0.0,
+    };
+    let mut cfg = EngineConfig::new(ContactModel {
+        particle_particle: p,
+        particle_wall: p,
+        pair_overrides: Vec::new(),
+        wall_overrides: Vec::new(),
+    });
+    cfg.gravity = [0.0; 3];
+    Engine::new(&balls, cfg).unwrap()
+}
+
+fn pfc_mesh() -> Mesh {
+    structured(
+        &[10, 20, 10],
+        &[0.0; 3],
+        &[0.1, 0.2, 0.1],
+        Filling::Boxes,
+        Distortion::None,
+    )
+    .unwrap()
+}
+
+/// Inflow 1e-5 m^3/s through y = 0, p = 0 on the 2 x 2 cm outlet in the
+/// middle of y = 0.2, no flow elsewhere; water, no gravity.
+fn pfc_problem(mesh: &Mesh) -> Problem<'_> {
+    let fluid = Fluid {
+        viscosity: 1e-3,
+        density: 1000.0,
+        gravity: [0.0; 3],
+    };
+    let k = Permeability::isotropic(3, 1e-8).unwrap(); // replaced by the coupler
+    let mut pb = Problem::new(mesh, vec![k; mesh.n_cells()], fluid).unwrap();
+    pb.set_flux("ymin", -INFLOW / (0.1 * 0.1)).unwrap();
+    for f in outlet_faces(mesh) {
+        pb.face_condition[f] = Some(FaceCondition::Pressure(0.0));
+    }
+    pb
+}
+
+fn outlet_faces(mesh: &Mesh) -> Vec<usize> {
+    mesh.faces_with_tag("ymax")
+        .into_iter()
+        .filter(|&f| {
+            let c = mesh.face_centroid(f);
+            (0.04..=0.06).contains(&c.x) && (0.04..=0.06).contains(&c.z)
+        })
+        .collect()
+}
+
+fn grid() -> FluidCells<'static> {
+    FluidCells::Grid {
+        lo: [0.0; 3],
+        hi: [0.1, 0.2, 0.1],
+        n: [10, 20, 10],
+    }
+}
+
+fn params() -> CouplingParams {
+    CouplingParams {
+        slip: RelativeVelocity::Pfc,
+        drag: DragLaw::DiFelice,
+        ..Default::default()
+    }
+}
+
+#[test]
+fn the_pfc_box_at_t0() {
+    let mesh = pfc_mesh();
+    let outlet = outlet_faces(&mesh);
+    assert_eq!(outlet.len(), 4);
+    let balls = pfc_balls();
+    let inlet_row: Vec<usize> = (0..mesh.n_cells())
+        .filter(|&c| mesh.cell_centroid(c).y < 0.01)
+        .collect();
+    let mut inlet_pressure = Vec::new();
+    for method in [Method::Tpfa, Method::Mvem] {
+        let pb = pfc_problem(&mesh);
+        let coupler = Coupler::new(
+            pb,
+            method,
+            SessionOptions::default(),
+            grid(),
+            params(),
+            &balls,
+        )
+        .unwrap();
+        let s = coupler.state();
+        // Porosity 1 - pi/6 in every cell (8 whole balls, exact overlap) and
+        // Kozeny-Carman K = 5.478e-8 m^2 (1/180, d = 5 mm).
+        for (c, &phi) in s.porosity.iter().enumerate() {
+            assert!(
+                (phi - (1.0 - PI / 6.0)).abs() < 1e-12,
+                "cell {c}: phi {phi}"
+            );
+            let k = s.permeability[c].matrix()[(0, 0)];
+            assert!((k - 5.478e-8).abs() < 0.001e-8, "cell {c}: K {k:e}");
+        }
+        // Inflow = outflow.
+        let out: f64 = outlet.iter().map(|&f| s.face_flux[f]).sum();
+        assert!(
+            (out - INFLOW).abs() <= 1e-10 * INFLOW,
+            "{method:?}: outflow {out:e}"
+        );
+        // Balls at rest in the inlet row: w = q = 1e-3 m/s gives Di Felice's
+        // 8.29e-7 N and a pressure-gradient force of mu q / K V_p = 1.195e-6 N
+        // downstream; the flow there is uniform to the outlet's far influence.
+        let f = coupler.forces(&balls);
+        let mut fy = Vec::new();
+        for (i, x) in balls.positions().iter().enumerate() {
+            if x[1] < 0.01 {
+                fy.push(f[i][1]);
+                assert!(f[i][0].abs() < 1e-3 * f[i][1] && f[i][2].abs() < 1e-3 * f[i][1]);
+            }
+        }
+        let mean = fy.iter().sum::<f64>() / fy.len() as f64;
+        let want = 8.29e-7 + 1e-3 * 1e-3 / 5.478e-8 * sphere_volume(R);
+        println!(
+            "{method:?}: inlet-row force {mean:.4e} N (drag + pressure {want:.4e}), spread {:.2e}",
+            fy.iter().fold(0.0f64, |m, v| m.max((v - mean).abs())) / mean
+        );
+        assert!((mean - want).abs() < 0.005 * want, "{mean:e} vs {want:e}");
+        let p_in = inlet_row.iter().map(|&c| s.pressure[c]).sum::<f64>() / inlet_row.len() as f64;
+        inlet_pressure.push(p_in);
+    }
+    println!(
+        "inlet-row mean pressure: TPFA {:.3} Pa, MVEM {:.3} Pa",
+        inlet_pressure[0], inlet_pressure[1]
+    );
+    // PFC's example (TPFA on this grid): 8.0 Pa.
+    assert!((inlet_pressure[0] - 8.0).abs() < 0.05, "{inlet_pressure:?}");
+}
+
+#[test]
+fn a_short_coupled_run_of_the_pfc_box() {
+    let mesh = pfc_mesh();
+    let outlet = outlet_faces(&mesh);
+    let mut balls = pfc_balls();
+    let dt = 2.6e-5;
+    let p = CouplingParams {
+        interval: 100.0 * dt,
+        ..params()
+    };
+    let mut coupler = Coupler::new(
+        pfc_problem(&mesh),
+        Method::Mvem,
+        SessionOptions::default(),
+        grid(),
+        p,
+        &balls,
+    )
+    .unwrap();
+    coupler.advance(&mut balls, 2).unwrap();
+    assert_eq!(coupler.intervals(), 2);
+    let s = coupler.state();
+    let out: f64 = outlet.iter().map(|&f| s.face_flux[f]).sum();
+    assert!((out - INFLOW).abs() <= 1e-10 * INFLOW);
+    // Every ball is pushed downstream; the fastest are those nearest the outlet.
+    let v = balls.velocities();
+    let vy_mean = v.iter().map(|v| v[1]).sum::<f64>() / v.len() as f64;
+    assert!(vy_mean > 0.0, "{vy_mean}");
+    let (fast, _) =
+        v.iter().enumerate().fold(
+            (0, f64::MIN),
+            |m, (i, v)| if v[1] > m.1 { (i, v[1]) } else { m },
+        );
+    let x = balls.positions()[fast];
+    println!("mean vy {vy_mean:.3e} m/s; fastest ball at {x:?}");
+    assert!(x[1] > 0.15, "fastest ball at {x:?}");
+    assert!(v.iter().all(|v| v.iter().all(|c| c.is_finite())));
+}
