@@ -200,7 +200,7 @@ impl<'m> Coupler<'m> {
                     .collect::<Result<Vec<_>>>()?
             }
             PermeabilityModel::PoreNetwork { params, walls } => {
-                if self.network_k.is_none() || self.solves % self.params.pnm_every == 0 {
+                if self.network_k.is_none() || self.solves.is_multiple_of(self.params.pnm_every) {
                     let packing = crate::pnm::Packing {
                         centers: x.clone(),
                         radii: r.to_vec(),
@@ -279,7 +279,7 @@ impl<'m> Coupler<'m> {
             backend.set_fluid_forces(&f, None)?;
             backend.advance(self.params.interval)?;
             self.intervals += 1;
-            if self.intervals % self.params.solve_every == 0 {
+            if self.intervals.is_multiple_of(self.params.solve_every) {
                 self.resolve(backend)?;
             }
         }
