@@ -221,3 +221,106 @@ fn a_short_coupled_run_of_the_pfc_box() {
     assert!(x[1] > 0.15, "fastest ball at {x:?}");
     assert!(v.iter().all(|v| v.iter().all(|c| c.is_finite())));
 }
+
+/// Erosion through a perforated plate: a fine ball over a hole is carried
+/// down through it by gravity and a downward flow, leaves the fluid cells,
+/// and is removed through the back-end trait and recorded; a coarse ball
+/// that cannot pass the hole stays.
+#[test]
+fn a_fine_ball_is_eroded_through_a_perforated_plate() {
+    use seepage::particles::Wall;
+    let mesh = structured(
+        &[4, 4, 8],
+        &[-0.02, -0.02, 0.0],
+        &[0.02, 0.02, 0.08],
+        Filling::Boxes,
+        Distortion::None,
+    )
+    .unwrap();
+    let fluid = Fluid {
+        viscosity: 1e-3,
+        density: 1000.0,
+        gravity: [0.0, 0.0, -9.81],
+    };
+    let k = Permeability::isotropic(3, 1e-8).unwrap();
+    let mut pb = Problem::new(&mesh, vec![k; mesh.n_cells()], fluid).unwrap();
+    pb.set_flux("zmax", -1e-3).unwrap(); // 1 mm/s into the top
+    pb.set_pressure("zmin", |x| -1000.0 * 9.81 * x.z).unwrap();
+    let p = ContactParams {
+        stiffness: Stiffness::Direct { kn: 1e4, ks: 1e4 },
+        damping: Damping::Ratio {
+            normal: 0.5,
+            shear: 0.5,
+        },
+        friction: 0.3,
+        rolling: 0.0,
+    };
+    let mut cfg = EngineConfig::new(ContactModel {
+        particle_particle: p,
+        particle_wall: p,
+        pair_overrides: Vec::new(),
+        wall_overrides: Vec::new(),
+    });
+    cfg.gravity = fluid.gravity;
+    let side = |normal: [f64; 3], point: [f64; 3]| Wall::Plane {
+        point,
+        normal,
+        half_extent: None,
+    };
+    cfg.walls = vec![
+        Wall::PerforatedPlate {
+            z: 0.0,
+            hole_radius: 3e-3,
+            pitch: 0.02,
+        },
+        side([1.0, 0.0, 0.0], [-0.02, 0.0, 0.0]),
+        side([-1.0, 0.0, 0.0], [0.02, 0.0, 0.0]),
+        side([0.0, 1.0, 0.0], [0.0, -0.02, 0.0]),
+        side([0.0, -1.0, 0.0], [0.0, 0.02, 0.0]),
+    ];
+    let ball = |id: u64, x: [f64; 3], r: f64| ParticleInit {
+        id,
+        position: x,
+        radius: r,
+        density: 2650.0,
+        material: 0,
+        velocity: [0.0; 3],
+    };
+    let mut e = Engine::new(
+        &[
+            ball(1, [0.0, 0.0, 0.006], 1e-3),
+            ball(2, [0.01, 0.01, 0.0041], 4e-3),
+        ],
+        cfg,
+    )
+    .unwrap();
+    let mass_fine = e.masses()[0];
+    let mut coupler = Coupler::new(
+        pb,
+        Method::Mvem,
+        SessionOptions::default(),
+        FluidCells::Grid {
+            lo: [-0.02, -0.02, 0.0],
+            hi: [0.02, 0.02, 0.08],
+            n: [4, 4, 8],
+        },
+        CouplingParams {
+            interval: 1e-3,
+            ..Default::default()
+        },
+        &e,
+    )
+    .unwrap();
+    coupler.advance(&mut e, 300).unwrap();
+    let eroded = coupler.eroded();
+    assert_eq!(eroded.len(), 1, "{eroded:?}");
+    assert_eq!(eroded[0].id, 1);
+    assert_eq!(eroded[0].mass, mass_fine);
+    assert!(eroded[0].position[2] < 0.0 && eroded[0].velocity[2] < 0.0);
+    println!("fine ball eroded at t = {:.3} s", eroded[0].time);
+    assert_eq!(e.ids(), &[2]);
+    assert!(
+        e.positions()[0][2] > 0.0,
+        "the coarse ball stays on the plate"
+    );
+}

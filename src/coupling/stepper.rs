@@ -9,7 +9,7 @@
 use super::forces::{darcy_drag, di_felice_drag, fluid_force, pressure_gradient, RelativeVelocity};
 use crate::discretization::Method;
 use crate::error::{Error, Result};
-use crate::particles::ParticleBackend;
+use crate::particles::{ParticleBackend, Removed};
 use crate::pnm::cells::{cell_porosity, kozeny_carman, locate, MeshLocator};
 use crate::pnm::{FluidCells, PnmParams, PorosityMethod, Wall};
 use crate::postprocess::cell_velocities;
@@ -102,6 +102,10 @@ pub struct Coupler<'m> {
     solves: usize,
     /// The last pore-network tensors (rebuilt every `pnm_every` re-solves).
     network_k: Option<Vec<Permeability>>,
+    /// Particles eroded: removed by the back end (its own domain) or by the
+    /// coupler (their centre left every fluid cell: an outlet, a hole of a
+    /// perforated plate), in the order of removal.
+    eroded: Vec<Removed>,
 }
 
 impl<'m> Coupler<'m> {
@@ -155,6 +159,7 @@ impl<'m> Coupler<'m> {
             intervals: 0,
             solves: 0,
             network_k: None,
+            eroded: Vec::new(),
         };
         coupler.resolve(backend)?;
         Ok(coupler)
@@ -272,12 +277,24 @@ impl<'m> Coupler<'m> {
     }
 
     /// `intervals` coupling intervals: forces set, the back end advanced by
-    /// one interval, the Darcy problem re-solved every `solve_every`.
+    /// one interval, the particles that left the fluid cells removed through
+    /// the trait (erosion), the Darcy problem re-solved every `solve_every`.
     pub fn advance(&mut self, backend: &mut dyn ParticleBackend, intervals: usize) -> Result<()> {
         for _ in 0..intervals {
             let f = self.forces(backend);
             backend.set_fluid_forces(&f, None)?;
-            backend.advance(self.params.interval)?;
+            let report = backend.advance(self.params.interval)?;
+            self.eroded.extend(report.removed);
+            let gone: Vec<u64> = backend
+                .positions()
+                .iter()
+                .zip(backend.ids())
+                .filter(|(x, _)| locate(&self.cells, self.locator.as_ref(), 3, *x).n == 0)
+                .map(|(_, &id)| id)
+                .collect();
+            if !gone.is_empty() {
+                self.eroded.extend(backend.remove(&gone)?);
+            }
             self.intervals += 1;
             if self.intervals.is_multiple_of(self.params.solve_every) {
                 self.resolve(backend)?;
@@ -289,5 +306,10 @@ impl<'m> Coupler<'m> {
     /// Coupling intervals done.
     pub fn intervals(&self) -> usize {
         self.intervals
+    }
+
+    /// The particles eroded so far (see `advance`).
+    pub fn eroded(&self) -> &[Removed] {
+        &self.eroded
     }
 }
