@@ -324,3 +324,69 @@ fn a_fine_ball_is_eroded_through_a_perforated_plate() {
         "the coarse ball stays on the plate"
     );
 }
+
+/// The PFC box in both modes at t = 0 (the paper's Table 1 compares them):
+/// on this lattice the pore-network tensor of a cell (Eq. 22 shape,
+/// Kozeny-Carman magnitude) is the isotropic Kozeny-Carman one wherever the
+/// cell's pores are whole, so the two modes agree to the boundary cells.
+#[test]
+fn the_pfc_box_in_pore_network_mode_at_t0() {
+    use seepage::coupling::PermeabilityModel;
+    use seepage::pnm::{PnmParams, Wall};
+    let mesh = pfc_mesh();
+    let balls = pfc_balls();
+    let lo = nalgebra::Vector3::new(0.0, 0.0, 0.0);
+    let hi = nalgebra::Vector3::new(0.1, 0.2, 0.1);
+    let mut fields = Vec::new();
+    for pnm in [false, true] {
+        let permeability = if pnm {
+            PermeabilityModel::PoreNetwork {
+                params: PnmParams::default(),
+                walls: Wall::box_faces(&lo, &hi),
+            }
+        } else {
+            PermeabilityModel::Conventional
+        };
+        let coupler = Coupler::new(
+            pfc_problem(&mesh),
+            Method::Mvem,
+            SessionOptions::default(),
+            grid(),
+            CouplingParams {
+                permeability,
+                ..params()
+            },
+            &balls,
+        )
+        .unwrap();
+        let s = coupler.state().clone();
+        let f = coupler.forces(&balls);
+        fields.push((s, f));
+    }
+    let (conv, net) = (&fields[0], &fields[1]);
+    let max = |v: &[f64]| v.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    let p_rel = (max(&net.0.pressure) - max(&conv.0.pressure)).abs() / max(&conv.0.pressure);
+    let speed =
+        |s: &seepage::coupling::FluidState| s.flux.iter().map(|q| q.norm()).fold(0.0, f64::max);
+    let u_rel = (speed(&net.0) - speed(&conv.0)).abs() / speed(&conv.0);
+    // Interior cells (not touching the box): the same tensor.
+    let mut interior_dev = 0.0f64;
+    for c in 0..mesh.n_cells() {
+        let x = mesh.cell_centroid(c);
+        if x.x > 0.01 && x.x < 0.09 && x.y > 0.01 && x.y < 0.19 && x.z > 0.01 && x.z < 0.09 {
+            let (a, b) = (
+                conv.0.permeability[c].matrix(),
+                net.0.permeability[c].matrix(),
+            );
+            interior_dev = interior_dev.max((a - b).abs().max() / a[(0, 0)]);
+        }
+    }
+    println!(
+        "pnm vs conventional: max pressure {:.3}%, max flux {:.3}%, interior tensors {interior_dev:.1e}",
+        100.0 * p_rel,
+        100.0 * u_rel
+    );
+    assert!(interior_dev < 1e-9, "{interior_dev:e}");
+    // Measured: 1.6 % and 2.3 % (the boundary cells).
+    assert!(p_rel < 0.05 && u_rel < 0.05);
+}
