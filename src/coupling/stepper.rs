@@ -266,7 +266,12 @@ impl<'m> Coupler<'m> {
                             di_felice_drag(r, &self.params.slip.of(q, n, &v), n, &fluid)
                         }
                         DragLaw::DarcyConsistent => {
-                            darcy_drag(r, &(q / n - v), n, &self.inverse[c], &fluid)
+                            // The porosity the cell's K was computed with
+                            // (capped): a nearly empty cell would otherwise
+                            // load its whole exchange onto its few particles
+                            // (n^2 / (1 - n) -> infinity).
+                            let nk = n.min(self.params.phi_cap);
+                            darcy_drag(r, &(q / nk - v), nk, &self.inverse[c], &fluid)
                         }
                     };
                     f += fluid_force(&drag, r, &s.pressure_gradient[c]) * w;
