@@ -390,3 +390,40 @@ fn the_pfc_box_in_pore_network_mode_at_t0() {
     // Measured: 1.6 % and 2.3 % (the boundary cells).
     assert!(p_rel < 0.05 && u_rel < 0.05);
 }
+
+/// The Darcy-consistent drag through the coupler: the PFC lattice as a
+/// fixed bed between two pressure faces; the fluid forces on all 16,000
+/// balls sum to the pressure drop times the area [F3], [F4].
+#[test]
+fn darcy_consistent_forces_through_the_coupler_sum_to_the_pressure_drop() {
+    let mesh = pfc_mesh();
+    let balls = pfc_balls();
+    let fluid = Fluid {
+        viscosity: 1e-3,
+        density: 1000.0,
+        gravity: [0.0; 3],
+    };
+    let k = Permeability::isotropic(3, 1e-8).unwrap();
+    let mut pb = Problem::new(&mesh, vec![k; mesh.n_cells()], fluid).unwrap();
+    let dp = 12.5;
+    pb.set_pressure("ymin", |_| dp).unwrap();
+    pb.set_pressure("ymax", |_| 0.0).unwrap();
+    let coupler = Coupler::new(
+        pb,
+        Method::Mvem,
+        SessionOptions::default(),
+        grid(),
+        CouplingParams {
+            drag: DragLaw::DarcyConsistent,
+            ..params()
+        },
+        &balls,
+    )
+    .unwrap();
+    let f = coupler.forces(&balls);
+    let total: [f64; 3] = std::array::from_fn(|k| f.iter().map(|v| v[k]).sum());
+    let want = dp * 0.1 * 0.1;
+    println!("sum of forces {total:?}, dp A = {want:e}");
+    assert!((total[1] - want).abs() <= 1e-10 * want, "{total:?}");
+    assert!(total[0].abs() <= 1e-10 * want && total[2].abs() <= 1e-10 * want);
+}
