@@ -119,3 +119,99 @@ fn bad_files_are_reported_with_their_name() {
     );
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// An MSH 4.1 file of one element of Gmsh type `etype` on `nodes` (tags
+/// from 11 on, the element tagged 5), nodes listed in `order` (0-based into
+/// `nodes`).
+fn one_element_msh(
+    nodes: &[[f64; 3]],
+    etype: u32,
+    order: &[usize],
+    nan_at: Option<usize>,
+) -> String {
+    let n = nodes.len();
+    let mut s = format!(
+        "$MeshFormat\n4.1 0 8\n$EndMeshFormat\n$Nodes\n1 {n} 11 {}\n3 1 0 {n}\n",
+        10 + n
+    );
+    for i in 0..n {
+        s.push_str(&format!("{}\n", 11 + i));
+    }
+    for (i, p) in nodes.iter().enumerate() {
+        if nan_at == Some(i) {
+            s.push_str(&format!("nan {} {}\n", p[1], p[2]));
+        } else {
+            s.push_str(&format!("{} {} {}\n", p[0], p[1], p[2]));
+        }
+    }
+    s.push_str(&format!("$EndNodes\n$Elements\n1 1 5 5\n3 1 {etype} 1\n5"));
+    for &k in order {
+        s.push_str(&format!(" {}", 11 + k));
+    }
+    s.push_str("\n$EndElements\n");
+    s
+}
+
+const CUBE: [[f64; 3]; 8] = [
+    [0.0, 0.0, 0.0],
+    [1.0, 0.0, 0.0],
+    [1.0, 1.0, 0.0],
+    [0.0, 1.0, 0.0],
+    [0.0, 0.0, 1.0],
+    [1.0, 0.0, 1.0],
+    [1.0, 1.0, 1.0],
+    [0.0, 1.0, 1.0],
+];
+
+/// Mirrored tetrahedra and hexahedra are treated alike: both are read in
+/// the mirrored node order (the same element, positive), while a flat
+/// element is refused; errors name the file's node and element tags, not
+/// 0-based indices.
+#[test]
+fn mirrored_elements_are_reoriented_alike_and_errors_use_file_tags() {
+    let read = |text: String| gmsh::read_bytes(text.as_bytes(), "one.msh");
+    let hex = read(one_element_msh(&CUBE, 5, &[0, 1, 2, 3, 4, 5, 6, 7], None)).unwrap();
+    assert!((hex.cell_volume(0) - 1.0).abs() < 1e-14);
+    let mirrored = read(one_element_msh(&CUBE, 5, &[0, 3, 2, 1, 4, 7, 6, 5], None)).unwrap();
+    assert!((mirrored.cell_volume(0) - 1.0).abs() < 1e-14);
+    assert_eq!(mirrored.n_faces(), 6);
+    let tet_nodes = &CUBE[..3]
+        .iter()
+        .chain([&CUBE[4]])
+        .copied()
+        .collect::<Vec<_>>();
+    for order in [[0, 1, 3, 2], [0, 1, 2, 3]] {
+        // One of the two orders is mirrored; both give the same tetrahedron.
+        let tet = read(one_element_msh(tet_nodes, 4, &order, None)).unwrap();
+        assert!((tet.cell_volume(0) - 1.0 / 6.0).abs() < 1e-14);
+    }
+    // Flat (four nodes in one plane): no order makes it positive; refused,
+    // named by its tag and its nodes' tags.
+    let e = read(one_element_msh(&CUBE[..4], 4, &[0, 1, 2, 3], None))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("one.msh")
+            && e.contains("element 5 (Tet, nodes [11, 12, 13, 14]) has zero volume")
+            && !e.contains("cell 0"),
+        "{e}"
+    );
+    // A NaN coordinate at node tag 17 (index 6) is reported as node 17.
+    let e = read(one_element_msh(
+        &CUBE,
+        5,
+        &[0, 1, 2, 3, 4, 5, 6, 7],
+        Some(6),
+    ))
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("node 17 has non-finite coordinates"), "{e}");
+    // An element listing a node twice is named by its tag with node tags.
+    let e = read(one_element_msh(&CUBE, 5, &[0, 1, 2, 3, 4, 5, 6, 6], None))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("element 5 lists a node twice: [11, 12, 13, 14, 15, 16, 17, 17]"),
+        "{e}"
+    );
+}

@@ -4,10 +4,18 @@
 //! tetrahedra, hexahedra). Physical groups become names: those of cells give
 //! cell regions, those of elements one dimension lower tag boundary faces. A
 //! boundary element that is not a face of any cell is rejected (dangling face).
-//! Triangles and tetrahedra with negative orientation are reordered (Gmsh does
-//! not guarantee an orientation); other inverted cells are rejected.
+//!
+//! Orientation: Gmsh orders an element's nodes by its entity's orientation,
+//! so a valid element may come mirrored (negative volume). Every kind is
+//! treated alike: a triangle, quadrilateral, tetrahedron or hexahedron whose
+//! signed measure (for a hexahedron, the sum over five tetrahedra of its
+//! nodes) is negative gets the mirrored node order (tri, tet: nodes 1 and 2
+//! swapped; quad: 0 3 2 1; hex: 0 3 2 1 4 7 6 5), which describes the same
+//! element positively. An element that is still not positive after that
+//! (twisted, flat) is refused. Errors name nodes and elements by the file's
+//! tags.
 
-use super::{simplex_signed_volume, CellKind, CellSpec, Mesh};
+use super::{simplex_signed_volume, CellKind, CellSpec, InputNumbers, Mesh};
 use crate::error::{Error, Result};
 use crate::tensor::Vec3;
 use mshio::mshfile::ElementType;
@@ -107,6 +115,7 @@ pub fn read_bytes(bytes: &[u8], name: &str) -> Result<Mesh> {
     // Node tags -> dense indices.
     let mut tag_to_index: HashMap<u64, usize> = HashMap::new();
     let mut nodes: Vec<Vec3> = Vec::with_capacity(nodes_sec.num_nodes as usize);
+    let mut node_tags: Vec<u64> = Vec::with_capacity(nodes_sec.num_nodes as usize);
     let mut next_dense_tag = nodes_sec.min_node_tag;
     for block in &nodes_sec.node_blocks {
         let tags: Vec<u64> = match &block.node_tags {
@@ -128,6 +137,7 @@ pub fn read_bytes(bytes: &[u8], name: &str) -> Result<Mesh> {
         for (node, tag) in block.nodes.iter().zip(tags) {
             tag_to_index.insert(tag, nodes.len());
             nodes.push(Vec3::new(node.x, node.y, node.z));
+            node_tags.push(tag);
         }
     }
 
@@ -152,8 +162,8 @@ pub fn read_bytes(bytes: &[u8], name: &str) -> Result<Mesh> {
             return Err(parse_err(
                 name,
                 format!(
-                    "2D mesh with node {i} at z = {} (only planar z = 0 meshes are 2D)",
-                    nodes[i].z
+                    "2D mesh with node {} at z = {} (only planar z = 0 meshes are 2D)",
+                    node_tags[i], nodes[i].z
                 ),
             ));
         }
@@ -168,6 +178,7 @@ pub fn read_bytes(bytes: &[u8], name: &str) -> Result<Mesh> {
     };
 
     let mut cells = Vec::new();
+    let mut cell_tags: Vec<u64> = Vec::new();
     let mut regions = Vec::new();
     let mut region_names = BTreeMap::new();
     let mut boundary: BTreeMap<String, Vec<(usize, Vec<usize>)>> = BTreeMap::new();
@@ -205,16 +216,11 @@ pub fn read_bytes(bytes: &[u8], name: &str) -> Result<Mesh> {
                     used_nodes[i] = true;
                     ids.push(i);
                 }
-                if kind.is_simplex() {
-                    let mut s = [Vec3::zeros(); 4];
-                    for (k, &i) in ids.iter().enumerate() {
-                        s[k] = nodes[i];
-                    }
-                    if simplex_signed_volume(dim, &s) < 0.0 {
-                        ids.swap(1, 2);
-                    }
+                if ids.len() == expected_nodes(kind) && signed_measure(kind, &ids, &nodes) < 0.0 {
+                    ids = mirrored(kind, &ids);
                 }
                 cells.push(CellSpec::new(kind, ids));
+                cell_tags.push(e.element_tag);
                 regions.push(region);
             }
         } else if edim as usize + 1 == dim {
@@ -238,10 +244,12 @@ pub fn read_bytes(bytes: &[u8], name: &str) -> Result<Mesh> {
     // Gmsh keeps geometry points as nodes; drop nodes that no cell uses.
     let mut remap = vec![usize::MAX; nodes.len()];
     let mut kept = Vec::new();
+    let mut kept_tags = Vec::new();
     for (i, p) in nodes.iter().enumerate() {
         if used_nodes[i] {
             remap[i] = kept.len();
             kept.push(*p);
+            kept_tags.push(node_tags[i]);
         }
     }
     for c in cells.iter_mut() {
@@ -249,7 +257,12 @@ pub fn read_bytes(bytes: &[u8], name: &str) -> Result<Mesh> {
             *n = remap[*n];
         }
     }
-    let mut mesh = Mesh::new(dim, kept, cells).map_err(|e| parse_err(name, e.to_string()))?;
+    let numbers = InputNumbers {
+        nodes: Some(kept_tags),
+        cells: Some(cell_tags),
+    };
+    let mut mesh = Mesh::with_numbers(dim, kept, cells, &numbers)
+        .map_err(|e| parse_err(name, e.to_string()))?;
     mesh.set_cell_regions(regions, region_names)?;
     for (nm, faces) in boundary {
         let mut mapped = Vec::with_capacity(faces.len());
@@ -260,8 +273,64 @@ pub fn read_bytes(bytes: &[u8], name: &str) -> Result<Mesh> {
             }
             mapped.push((elem, m));
         }
-        mesh.tag_faces_by_nodes(&nm, &mapped)
+        mesh.tag_faces_by_nodes_numbered(&nm, &mapped, &numbers)
             .map_err(|e| parse_err(name, e.to_string()))?;
     }
     Ok(mesh)
+}
+
+/// Nodes of a first-order element of `kind`.
+fn expected_nodes(kind: CellKind) -> usize {
+    match kind {
+        CellKind::Triangle => 3,
+        CellKind::Quad | CellKind::Tet => 4,
+        CellKind::Hex => 8,
+        CellKind::Polygon | CellKind::Polyhedron => 0,
+    }
+}
+
+/// Signed area or volume of an element in Gmsh's node order: positive for a
+/// positively oriented element, negative for a mirrored one. A hexahedron's
+/// is the sum over the five tetrahedra (0 1 3 4), (1 2 3 6), (1 3 4 6),
+/// (1 4 5 6), (3 4 6 7) of its nodes.
+fn signed_measure(kind: CellKind, ids: &[usize], nodes: &[Vec3]) -> f64 {
+    let tet = |a: usize, b: usize, c: usize, d: usize| {
+        simplex_signed_volume(
+            3,
+            &[nodes[ids[a]], nodes[ids[b]], nodes[ids[c]], nodes[ids[d]]],
+        )
+    };
+    match kind {
+        CellKind::Triangle => simplex_signed_volume(
+            2,
+            &[nodes[ids[0]], nodes[ids[1]], nodes[ids[2]], Vec3::zeros()],
+        ),
+        CellKind::Quad => {
+            // Shoelace.
+            (0..4)
+                .map(|k| {
+                    let (p, q) = (nodes[ids[k]], nodes[ids[(k + 1) % 4]]);
+                    p.x * q.y - q.x * p.y
+                })
+                .sum::<f64>()
+                * 0.5
+        }
+        CellKind::Tet => tet(0, 1, 2, 3),
+        CellKind::Hex => {
+            tet(0, 1, 3, 4) + tet(1, 2, 3, 6) + tet(1, 3, 4, 6) + tet(1, 4, 5, 6) + tet(3, 4, 6, 7)
+        }
+        CellKind::Polygon | CellKind::Polyhedron => 1.0,
+    }
+}
+
+/// The node order of the mirror image: the same element, orientation reversed.
+fn mirrored(kind: CellKind, ids: &[usize]) -> Vec<usize> {
+    let order: &[usize] = match kind {
+        CellKind::Triangle => &[0, 2, 1],
+        CellKind::Tet => &[0, 2, 1, 3],
+        CellKind::Quad => &[0, 3, 2, 1],
+        CellKind::Hex => &[0, 3, 2, 1, 4, 7, 6, 5],
+        CellKind::Polygon | CellKind::Polyhedron => return ids.to_vec(),
+    };
+    order.iter().map(|&k| ids[k]).collect()
 }

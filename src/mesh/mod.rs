@@ -186,10 +186,61 @@ fn face_geometry(dim: usize, m: usize, pt: impl Fn(usize) -> Vec3) -> (f64, Vec3
     (area, n, centroid, c)
 }
 
+/// How `Mesh::with_numbers` names nodes and cells in its errors: by their
+/// numbers in the input (a file's node and element tags) instead of their
+/// 0-based indices.
+#[derive(Debug, Clone, Default)]
+pub struct InputNumbers {
+    /// Per node, its number in the input ("node 9"); `None`: the index.
+    pub nodes: Option<Vec<u64>>,
+    /// Per cell, its element number in the input ("element 17"); `None`:
+    /// "cell" and the index.
+    pub cells: Option<Vec<u64>>,
+}
+
+impl InputNumbers {
+    /// "node N" for node index `i`.
+    pub fn node(&self, i: usize) -> String {
+        match &self.nodes {
+            Some(t) if i < t.len() => format!("node {}", t[i]),
+            _ => format!("node {i}"),
+        }
+    }
+    /// The numbers of a list of nodes, "[9, 10, 12]".
+    pub fn node_list(&self, ids: &[usize]) -> String {
+        let numbers: Vec<String> = ids
+            .iter()
+            .map(|&i| match &self.nodes {
+                Some(t) if i < t.len() => t[i].to_string(),
+                _ => i.to_string(),
+            })
+            .collect();
+        format!("[{}]", numbers.join(", "))
+    }
+    /// "element N" (or "cell c") for cell index `c`.
+    pub fn cell(&self, c: usize) -> String {
+        match &self.cells {
+            Some(t) if c < t.len() => format!("element {}", t[c]),
+            _ => format!("cell {c}"),
+        }
+    }
+}
+
 impl Mesh {
     /// Builds a mesh from nodes and cells, derives faces and geometry, and
     /// validates it. Errors name the offending node, cell or face.
     pub fn new(dim: usize, nodes: Vec<Vec3>, cells: Vec<CellSpec>) -> Result<Mesh> {
+        Self::with_numbers(dim, nodes, cells, &InputNumbers::default())
+    }
+
+    /// `new`, with errors naming nodes and cells by `numbers` (the tags of
+    /// the file they came from).
+    pub fn with_numbers(
+        dim: usize,
+        nodes: Vec<Vec3>,
+        cells: Vec<CellSpec>,
+        numbers: &InputNumbers,
+    ) -> Result<Mesh> {
         if dim != 2 && dim != 3 {
             return Err(Error::mesh(format!("dimension {dim} is not 2 or 3")));
         }
@@ -199,23 +250,28 @@ impl Mesh {
         for (i, p) in nodes.iter().enumerate() {
             if p.iter().any(|x| !x.is_finite()) {
                 return Err(Error::mesh(format!(
-                    "node {i} has non-finite coordinates {p:?}"
+                    "{} has non-finite coordinates ({}, {}, {})",
+                    numbers.node(i),
+                    p.x,
+                    p.y,
+                    p.z
                 )));
             }
             if dim == 2 && p.z != 0.0 {
                 return Err(Error::mesh(format!(
-                    "node {i} has z = {} in a 2D mesh (inconsistent dimension)",
+                    "{} has z = {} in a 2D mesh (inconsistent dimension)",
+                    numbers.node(i),
                     p.z
                 )));
             }
         }
-        check_duplicate_nodes(&nodes)?;
+        check_duplicate_nodes(&nodes, numbers)?;
 
         // Per-cell checks in parallel; the error of the lowest cell is reported.
         if let Some(Err(e)) = cells
             .par_iter()
             .enumerate()
-            .map(|(c, spec)| check_cell(dim, c, spec, nodes.len()))
+            .map(|(c, spec)| check_cell(dim, c, spec, nodes.len(), numbers))
             .find_first(|r| r.is_err())
         {
             return Err(e);
@@ -227,7 +283,10 @@ impl Mesh {
             }
         }
         if let Some(n) = used.iter().position(|u| !u) {
-            return Err(Error::mesh(format!("node {n} is not used by any cell")));
+            return Err(Error::mesh(format!(
+                "{} is not used by any cell",
+                numbers.node(n)
+            )));
         }
 
         // Local faces ("slots") of all cells in order, with their nodes as the
@@ -334,8 +393,9 @@ impl Mesh {
                         1 => {}
                         2 if slot_cell[b[i]] == slot_cell[b[i + 1]] => {
                             return Err(Error::mesh(format!(
-                                "cell {} has the face with nodes {lf:?} twice",
-                                slot_cell[b[i]]
+                                "{} has the face with nodes {} twice",
+                                numbers.cell(slot_cell[b[i]]),
+                                numbers.node_list(lf)
                             )));
                         }
                         2 => {
@@ -344,10 +404,11 @@ impl Mesh {
                         }
                         _ => {
                             return Err(Error::mesh(format!(
-                                "the face with nodes {lf:?} is shared by cells {}, {} and {}: non-manifold",
-                                slot_cell[b[i]],
-                                slot_cell[b[i + 1]],
-                                slot_cell[b[i + 2]]
+                                "the face with nodes {} is shared by {}, {} and {}: non-manifold",
+                                numbers.node_list(lf),
+                                numbers.cell(slot_cell[b[i]]),
+                                numbers.cell(slot_cell[b[i + 1]]),
+                                numbers.cell(slot_cell[b[i + 2]])
                             )));
                         }
                     }
@@ -429,9 +490,9 @@ impl Mesh {
             .find_first(|&f| !(face_area[f] > 0.0 && face_area[f].is_finite()));
         if let Some(f) = flat {
             return Err(Error::mesh(format!(
-                "face {f} (nodes {:?}, cell {}) has zero measure",
-                face_nodes.row(f),
-                face_cells[f][0]
+                "face {f} (nodes {}, of {}) has zero measure",
+                numbers.node_list(face_nodes.row(f)),
+                numbers.cell(face_cells[f][0])
             )));
         }
 
@@ -454,11 +515,11 @@ impl Mesh {
             face_tag: vec![None; nf],
             tag_names: Vec::new(),
         };
-        mesh.compute_cell_geometry()?;
+        mesh.compute_cell_geometry(numbers)?;
         Ok(mesh)
     }
 
-    fn compute_cell_geometry(&mut self) -> Result<()> {
+    fn compute_cell_geometry(&mut self, numbers: &InputNumbers) -> Result<()> {
         let nc = self.n_cells();
         let dim = self.dim as i32;
         // One pass: volumes and centroids written in place, the lowest cell
@@ -484,9 +545,10 @@ impl Mesh {
                 "zero volume (degenerate cell)"
             };
             return Err(Error::mesh(format!(
-                "cell {c} ({:?}, nodes {:?}) has {what}: {v:e}",
+                "{} ({:?}, nodes {}) has {what}: {v:e}",
+                numbers.cell(c),
                 self.cell_kind[c],
-                self.cell_nodes.row(c)
+                numbers.node_list(self.cell_nodes.row(c))
             )));
         }
         self.cell_volume = volume;
@@ -716,6 +778,16 @@ impl Mesh {
     /// Tags the faces given by node lists (e.g. Gmsh boundary elements). A node
     /// list that matches no face is an error naming it (a dangling face).
     pub fn tag_faces_by_nodes(&mut self, name: &str, faces: &[(usize, Vec<usize>)]) -> Result<()> {
+        self.tag_faces_by_nodes_numbered(name, faces, &InputNumbers::default())
+    }
+
+    /// `tag_faces_by_nodes`, with errors naming the nodes by `numbers`.
+    pub fn tag_faces_by_nodes_numbered(
+        &mut self,
+        name: &str,
+        faces: &[(usize, Vec<usize>)],
+        numbers: &InputNumbers,
+    ) -> Result<()> {
         let mut index: HashMap<Vec<usize>, usize> = HashMap::new();
         for f in 0..self.n_faces() {
             let mut k = self.face_nodes(f).to_vec();
@@ -730,7 +802,8 @@ impl Mesh {
                 Some(&f) => self.face_tag[f] = Some(id),
                 None => {
                     return Err(Error::mesh(format!(
-                        "boundary element {elem} of group '{name}' (nodes {nodes:?}) is not a face of any cell (dangling face)"
+                        "boundary element {elem} of group '{name}' (nodes {}) is not a face of any cell (dangling face)",
+                        numbers.node_list(nodes)
                     )))
                 }
             }
@@ -774,7 +847,7 @@ impl Mesh {
             m.face_centroid[f] = x;
             m.face_center[f] = c;
         }
-        m.compute_cell_geometry()?;
+        m.compute_cell_geometry(&InputNumbers::default())?;
         Ok(m)
     }
 
@@ -837,10 +910,17 @@ fn for_each_local_face(spec: &CellSpec, mut f: impl FnMut(&[usize])) {
 }
 
 /// Checks one cell's kind, node count and node references.
-fn check_cell(dim: usize, c: usize, spec: &CellSpec, n_nodes: usize) -> Result<()> {
+fn check_cell(
+    dim: usize,
+    c: usize,
+    spec: &CellSpec,
+    n_nodes: usize,
+    numbers: &InputNumbers,
+) -> Result<()> {
+    let cell = numbers.cell(c);
     if spec.kind.dim() != dim {
         return Err(Error::mesh(format!(
-            "cell {c} is a {:?} in a {dim}D mesh (inconsistent dimension)",
+            "{cell} is a {:?} in a {dim}D mesh (inconsistent dimension)",
             spec.kind
         )));
     }
@@ -853,7 +933,7 @@ fn check_cell(dim: usize, c: usize, spec: &CellSpec, n_nodes: usize) -> Result<(
     if let Some(n) = expected {
         if spec.nodes.len() != n {
             return Err(Error::mesh(format!(
-                "cell {c} ({:?}) has {} nodes, expected {n}",
+                "{cell} ({:?}) has {} nodes, expected {n}",
                 spec.kind,
                 spec.nodes.len()
             )));
@@ -861,33 +941,34 @@ fn check_cell(dim: usize, c: usize, spec: &CellSpec, n_nodes: usize) -> Result<(
     }
     if spec.nodes.len() < dim + 1 {
         return Err(Error::mesh(format!(
-            "cell {c} has only {} nodes",
+            "{cell} has only {} nodes",
             spec.nodes.len()
         )));
     }
     if let Some(&n) = spec.nodes.iter().find(|&&n| n >= n_nodes) {
         return Err(Error::mesh(format!(
-            "cell {c} references node {n}, but there are {n_nodes} nodes"
+            "{cell} references node {n}, but there are {n_nodes} nodes"
         )));
     }
     let mut sorted = spec.nodes.clone();
     sorted.sort_unstable();
     if sorted.windows(2).any(|w| w[0] == w[1]) {
         return Err(Error::mesh(format!(
-            "cell {c} lists a node twice: {:?}",
-            spec.nodes
+            "{cell} lists a node twice: {}",
+            numbers.node_list(&spec.nodes)
         )));
     }
     if spec.kind == CellKind::Polyhedron {
         if spec.faces.len() < 4 {
             return Err(Error::mesh(format!(
-                "polyhedron cell {c} has fewer than 4 faces"
+                "polyhedron {cell} has fewer than 4 faces"
             )));
         }
         for f in &spec.faces {
             if f.len() < 3 || f.iter().any(|n| !spec.nodes.contains(n)) {
                 return Err(Error::mesh(format!(
-                    "polyhedron cell {c} has a face {f:?} with < 3 nodes or nodes not in the cell"
+                    "polyhedron {cell} has a face {} with < 3 nodes or nodes not in the cell",
+                    numbers.node_list(f)
                 )));
             }
         }
@@ -897,7 +978,7 @@ fn check_cell(dim: usize, c: usize, spec: &CellSpec, n_nodes: usize) -> Result<(
 
 /// Rejects nodes closer than 1e-12 of the bounding-box diagonal to each other;
 /// of several such pairs, the one with the lowest later node is reported.
-fn check_duplicate_nodes(nodes: &[Vec3]) -> Result<()> {
+fn check_duplicate_nodes(nodes: &[Vec3], numbers: &InputNumbers) -> Result<()> {
     if nodes.len() < 2 {
         return Ok(());
     }
@@ -984,8 +1065,12 @@ fn check_duplicate_nodes(nodes: &[Vec3]) -> Result<()> {
         Some((i, j)) => {
             let p = nodes[i];
             Err(Error::mesh(format!(
-                "nodes {j} and {i} coincide at {:?} (duplicate nodes)",
-                [p.x, p.y, p.z]
+                "{} and {} coincide at ({}, {}, {}) (duplicate nodes)",
+                numbers.node(j),
+                numbers.node(i),
+                p.x,
+                p.y,
+                p.z
             )))
         }
         None => Ok(()),
@@ -1053,11 +1138,16 @@ mod tests {
                 let brute = (0..nodes.len())
                     .flat_map(|i| (0..i).map(move |j| (i, j)))
                     .find(|&(i, j)| (nodes[i] - nodes[j]).norm() <= tol);
-                let found = check_duplicate_nodes(&nodes).err().map(|e| e.to_string());
+                let found = check_duplicate_nodes(&nodes, &InputNumbers::default())
+                    .err()
+                    .map(|e| e.to_string());
                 match brute {
                     Some((i, j)) => {
                         let e = found.expect("pair within tol not found");
-                        assert!(e.contains(&format!("nodes {j} and {i} coincide")), "{e}");
+                        assert!(
+                            e.contains(&format!("node {j} and node {i} coincide")),
+                            "{e}"
+                        );
                     }
                     None => assert!(found.is_none(), "{found:?}"),
                 }
