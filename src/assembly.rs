@@ -8,11 +8,14 @@
 //! sum_K s_Kf rho g . (x_f - x_K) (exact for hydrostatic states on every method),
 //! and f_K = int_K f. Faces with a prescribed flux are eliminated symmetrically:
 //! their row becomes the identity and their column moves to the right-hand side.
+//! A pure Neumann problem [E3] fixes the pressure of cell 0 at 0 the same
+//! way (its balance row, implied by the others for compatible data, becomes
+//! p_0 = 0); the solver then shifts the pressures to zero mean.
 
 use crate::discretization::{local_mass, local_mass_into, with_scratch, LocalWarnings, Method};
 use crate::error::{Error, Result};
 use crate::parallel::split_rows;
-use crate::problem::{FaceCondition, Problem};
+use crate::problem::{FaceCondition, PressureLevel, Problem};
 use faer::sparse::{SparseColMat, Triplet};
 
 /// The assembled system; unknowns are [q_0..q_{nf-1}, p_0..p_{nc-1}].
@@ -22,6 +25,9 @@ pub struct SaddlePointSystem {
     pub n_faces: usize,
     pub n_cells: usize,
     pub warnings: LocalWarnings,
+    /// Pure Neumann [E3]: the cell whose pressure is fixed at 0 (its
+    /// balance row replaced by p = 0).
+    pub pinned_cell: Option<usize>,
 }
 
 /// The prescribed outward flux of every boundary face without a pressure
@@ -48,7 +54,11 @@ pub fn known_fluxes(problem: &Problem) -> Result<Vec<Option<f64>>> {
 pub fn assemble(problem: &Problem, method: Method) -> Result<SaddlePointSystem> {
     let mesh = problem.mesh;
     let (nf, nc) = (mesh.n_faces(), mesh.n_cells());
-    problem.require_pressure_condition()?;
+    problem.validate()?;
+    let pinned_cell = match problem.pressure_level()? {
+        PressureLevel::Boundary => None,
+        PressureLevel::ZeroMean => Some(0),
+    };
     let known_flux = known_fluxes(problem)?;
     let mu = problem.fluid.viscosity;
     let mut warnings = LocalWarnings::default();
@@ -70,8 +80,10 @@ pub fn assemble(problem: &Problem, method: Method) -> Result<SaddlePointSystem> 
                 }
             }
             rhs[f] += sf * problem.gravity_load(c, f);
-            trip.push(Triplet::new(f, nf + c, -sf));
-            trip.push(Triplet::new(nf + c, f, -sf));
+            if Some(c) != pinned_cell {
+                trip.push(Triplet::new(f, nf + c, -sf));
+                trip.push(Triplet::new(nf + c, f, -sf));
+            }
         }
         rhs[nf + c] -= problem.cell_source[c];
         for &(g, sg) in faces {
@@ -79,6 +91,10 @@ pub fn assemble(problem: &Problem, method: Method) -> Result<SaddlePointSystem> 
                 rhs[nf + c] += sg * q;
             }
         }
+    }
+    if let Some(c) = pinned_cell {
+        trip.push(Triplet::new(nf + c, nf + c, 1.0));
+        rhs[nf + c] = 0.0;
     }
     for f in 0..nf {
         match (problem.face_condition[f], known_flux[f]) {
@@ -106,6 +122,7 @@ pub fn assemble(problem: &Problem, method: Method) -> Result<SaddlePointSystem> 
         n_faces: nf,
         n_cells: nc,
         warnings,
+        pinned_cell,
     })
 }
 

@@ -1,7 +1,9 @@
 //! A steady Darcy problem on a mesh [E1]:
 //!   q = -(K/mu)(grad p - rho g),  div q = f,
 //!   p = p_D on Gamma_D,  q . n = g_N on Gamma_N.
-//! Boundary faces without a condition are no-flow (g_N = 0).
+//! Boundary faces without a condition are no-flow (g_N = 0). Without any
+//! pressure condition (pure Neumann) the data must balance and the pressure
+//! is the one of zero mean [E3].
 
 use crate::error::{Error, Result};
 use crate::mesh::Mesh;
@@ -39,6 +41,22 @@ pub enum FaceCondition {
     /// Outward volumetric flux through the face [m^3/s] (flux density times area).
     OutwardFlux(f64),
 }
+
+/// How the level of the pressure is fixed [E3].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PressureLevel {
+    /// Some boundary face carries a pressure condition.
+    Boundary,
+    /// No face does (pure Neumann); the sources balance the boundary
+    /// outflow, and the solution is the one whose cell pressures have zero
+    /// volume-weighted mean.
+    ZeroMean,
+}
+
+/// A pure Neumann problem is refused when its sources and boundary outflow
+/// differ by more than this fraction of their summed magnitudes [E3]
+/// (round-off in the sums is ~1e-16 per term).
+pub const NEUMANN_IMBALANCE_TOL: f64 = 1e-10;
 
 /// A problem ready to be discretized.
 #[derive(Debug, Clone)]
@@ -128,7 +146,10 @@ impl<'m> Problem<'m> {
             }
         }
         if let Some(c) = self.cell_source.iter().position(|s| !s.is_finite()) {
-            return Err(Error::problem(format!("source in cell {c} is not finite")));
+            return Err(Error::problem(format!(
+                "source in cell {c} is not finite ({})",
+                self.cell_source[c]
+            )));
         }
         Ok(())
     }
@@ -140,20 +161,108 @@ impl<'m> Problem<'m> {
         rho_g.dot(&(self.mesh.face_centroid(f) - self.mesh.cell_centroid(c)))
     }
 
-    /// Fails unless some face carries a pressure: otherwise the pressure is
-    /// determined only up to a constant.
-    pub fn require_pressure_condition(&self) -> Result<()> {
+    /// How the pressure level is fixed: by pressure faces, or, for a pure
+    /// Neumann problem, by a zero mean [E3]. A pure Neumann problem is
+    /// refused if its data are incompatible (`neumann_compatibility`) or its
+    /// mesh falls apart into pieces not joined by faces (each would have a
+    /// free pressure level).
+    pub fn pressure_level(&self) -> Result<PressureLevel> {
         if self
             .face_condition
             .iter()
             .any(|c| matches!(c, Some(FaceCondition::Pressure(_))))
         {
-            Ok(())
-        } else {
-            Err(Error::problem(
-                "no pressure boundary condition: the pressure would be determined only up to a constant",
-            ))
+            return Ok(PressureLevel::Boundary);
         }
+        self.neumann_compatibility()?;
+        let parts = self.mesh_parts();
+        if parts > 1 {
+            return Err(Error::problem(format!(
+                "no pressure condition and a mesh of {parts} pieces not joined by faces: the pressure level of each piece is free; give each a pressure condition"
+            )));
+        }
+        Ok(PressureLevel::ZeroMean)
+    }
+
+    /// The sources summed, int_Omega f [m^3/s], and the prescribed outward
+    /// boundary fluxes summed [m^3/s].
+    pub fn source_and_outflow(&self) -> (f64, f64) {
+        let sources: f64 = self.cell_source.iter().sum();
+        let outflow: f64 = self
+            .face_condition
+            .iter()
+            .map(|c| match c {
+                Some(FaceCondition::OutwardFlux(q)) => *q,
+                _ => 0.0,
+            })
+            .sum();
+        (sources, outflow)
+    }
+
+    /// Checks the compatibility condition of a pure Neumann problem [E3]:
+    /// the sources must equal the boundary outflow (to
+    /// `NEUMANN_IMBALANCE_TOL` of their magnitudes), else no steady state
+    /// exists; the error gives both sums and the imbalance.
+    pub fn neumann_compatibility(&self) -> Result<()> {
+        let (sources, outflow) = self.source_and_outflow();
+        let scale: f64 = self.cell_source.iter().map(|s| s.abs()).sum::<f64>()
+            + self
+                .face_condition
+                .iter()
+                .map(|c| match c {
+                    Some(FaceCondition::OutwardFlux(q)) => q.abs(),
+                    _ => 0.0,
+                })
+                .sum::<f64>();
+        let imbalance = sources - outflow;
+        if imbalance.abs() > NEUMANN_IMBALANCE_TOL * scale {
+            return Err(Error::problem(format!(
+                "no pressure condition (pure Neumann) and incompatible data: the sources sum to {sources:.4e} m^3/s but the prescribed boundary outflow to {outflow:.4e} m^3/s, an imbalance of {imbalance:.4e} m^3/s ({:.1e} of their magnitudes, limit {NEUMANN_IMBALANCE_TOL:e}); no steady state exists: balance them or give some boundary a pressure",
+                imbalance.abs() / scale
+            )));
+        }
+        Ok(())
+    }
+
+    /// Number of pieces of the mesh: cells joined through interior faces.
+    fn mesh_parts(&self) -> usize {
+        let mesh = self.mesh;
+        let nc = mesh.n_cells();
+        let mut seen = vec![false; nc];
+        let mut parts = 0;
+        let mut stack = Vec::new();
+        for start in 0..nc {
+            if seen[start] {
+                continue;
+            }
+            parts += 1;
+            seen[start] = true;
+            stack.push(start);
+            while let Some(c) = stack.pop() {
+                for &(f, _) in mesh.cell_faces(c) {
+                    for d in mesh.face_cells(f) {
+                        if d < nc && !seen[d] {
+                            seen[d] = true;
+                            stack.push(d);
+                        }
+                    }
+                }
+            }
+        }
+        parts
+    }
+
+    /// Shifts the pressures `p` (one per cell) to zero volume-weighted mean
+    /// [E3] and returns the shift subtracted.
+    pub fn shift_to_zero_mean(&self, p: &mut [f64]) -> f64 {
+        let mesh = self.mesh;
+        let (sum, vol) = (0..mesh.n_cells()).fold((0.0, 0.0), |(s, v), c| {
+            let w = mesh.cell_volume(c);
+            (s + w * p[c], v + w)
+        });
+        let mean = sum / vol;
+        p.iter_mut().for_each(|x| *x -= mean);
+        mean
     }
 
     fn tagged_boundary(&self, tag: &str) -> Result<Vec<usize>> {
@@ -172,43 +281,72 @@ impl<'m> Problem<'m> {
         Ok(faces)
     }
 
+    /// The face means of p_D on `faces`, all finite, or the first face
+    /// where it is not (`what` names the faces in the message).
+    fn pressure_values(
+        &self,
+        faces: &[usize],
+        p: impl Fn(&Vec3) -> f64,
+        what: &str,
+    ) -> Result<Vec<(usize, FaceCondition)>> {
+        faces
+            .iter()
+            .map(|&f| {
+                let v = quadrature::face_mean(self.mesh, f, &p);
+                if v.is_finite() {
+                    Ok((f, FaceCondition::Pressure(v)))
+                } else {
+                    Err(Error::problem(format!(
+                        "pressure {v} on face {f}{what} is not finite (no condition was changed)"
+                    )))
+                }
+            })
+            .collect()
+    }
+
     /// Pressure p_D(x) on the faces tagged `tag` (face means by quadrature).
+    /// All or nothing: on an error no face condition has changed.
     pub fn set_pressure(&mut self, tag: &str, p: impl Fn(&Vec3) -> f64) -> Result<()> {
-        for f in self.tagged_boundary(tag)? {
-            let v = quadrature::face_mean(self.mesh, f, &p);
-            if !v.is_finite() {
-                return Err(Error::problem(format!(
-                    "pressure on face {f} (tag '{tag}') is not finite"
-                )));
-            }
-            self.face_condition[f] = Some(FaceCondition::Pressure(v));
+        let faces = self.tagged_boundary(tag)?;
+        let values = self.pressure_values(&faces, p, &format!(" (tag '{tag}')"))?;
+        for (f, v) in values {
+            self.face_condition[f] = Some(v);
         }
         Ok(())
     }
-    /// Pressure p_D(x) on every boundary face.
+    /// Pressure p_D(x) on every boundary face; all or nothing.
     pub fn set_pressure_everywhere(&mut self, p: impl Fn(&Vec3) -> f64) -> Result<()> {
-        for f in self.mesh.boundary_faces().collect::<Vec<_>>() {
-            let v = quadrature::face_mean(self.mesh, f, &p);
-            if !v.is_finite() {
-                return Err(Error::problem(format!(
-                    "pressure on face {f} is not finite"
-                )));
-            }
-            self.face_condition[f] = Some(FaceCondition::Pressure(v));
+        let faces: Vec<usize> = self.mesh.boundary_faces().collect();
+        let values = self.pressure_values(&faces, p, "")?;
+        for (f, v) in values {
+            self.face_condition[f] = Some(v);
         }
         Ok(())
     }
-    /// Outward flux density g_N [m/s] on the faces tagged `tag`.
+    /// Outward flux density g_N [m/s] on the faces tagged `tag`; all or nothing.
     pub fn set_flux(&mut self, tag: &str, g: f64) -> Result<()> {
         if !g.is_finite() {
-            return Err(Error::problem(format!("flux on tag '{tag}' is not finite")));
+            return Err(Error::problem(format!(
+                "flux {g} on tag '{tag}' is not finite"
+            )));
         }
-        for f in self.tagged_boundary(tag)? {
+        let faces = self.tagged_boundary(tag)?;
+        if let Some(&f) = faces
+            .iter()
+            .find(|&&f| !(g * self.mesh.face_area(f)).is_finite())
+        {
+            return Err(Error::problem(format!(
+                "flux {g} on tag '{tag}' overflows on face {f} (area {:e})",
+                self.mesh.face_area(f)
+            )));
+        }
+        for f in faces {
             self.face_condition[f] = Some(FaceCondition::OutwardFlux(g * self.mesh.face_area(f)));
         }
         Ok(())
     }
-    /// Volumetric source density f(x) [1/s], integrated per cell.
+    /// Volumetric source density f(x) [1/s], integrated per cell; all or
+    /// nothing (a non-finite integral is refused naming its cell).
     pub fn set_source(&mut self, f: impl Fn(&Vec3) -> f64 + Sync) -> Result<()> {
         let mesh = self.mesh;
         let v: Vec<f64> = (0..mesh.n_cells())
@@ -216,7 +354,10 @@ impl<'m> Problem<'m> {
             .map(|c| quadrature::integrate_cell(mesh, c, &f))
             .collect();
         if let Some(c) = v.iter().position(|x| !x.is_finite()) {
-            return Err(Error::problem(format!("source in cell {c} is not finite")));
+            return Err(Error::problem(format!(
+                "source in cell {c} is not finite ({}; no source was changed)",
+                v[c]
+            )));
         }
         self.cell_source = v;
         Ok(())

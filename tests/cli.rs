@@ -180,8 +180,13 @@ fn scene_errors_name_key_and_line() {
         &GOOD.replace("cells = [4, 4]", "cells = [4, 4]\ncell_kind = \"pentagon\""),
     );
     assert!(e.contains("line 4") && e.contains("mesh.cell_kind"), "{e}");
+    // No pressure anywhere and 1 m^3/s out: a pure Neumann problem with
+    // nothing flowing in, refused with the imbalance [E3].
     let e = run_scene_text("nobc", &GOOD.replace("pressure = 1.0", "flux = 1.0"));
-    assert!(e.contains("no pressure boundary condition"), "{e}");
+    assert!(
+        e.contains("pure Neumann") && e.contains("imbalance of -1.0000e0 m^3/s"),
+        "{e}"
+    );
 }
 
 #[test]

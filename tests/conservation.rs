@@ -5,7 +5,7 @@ mod common;
 use seepage::discretization::Method;
 use seepage::mesh::{generate, Mesh};
 use seepage::problem::{Fluid, Problem};
-use seepage::solve::{solve, SolverParams};
+use seepage::solve::{solve, LinearSolver, SolverParams};
 use seepage::tensor::{Permeability, Vec3};
 
 /// Per-cell tensors with contrasts of 1e6 and random frames (deterministic).
@@ -105,11 +105,20 @@ fn conservative_on_every_method_and_mesh() {
 fn refuses_ill_posed_problems() {
     let m = generate::named("quad", 2, 3).unwrap();
     let k = vec![Permeability::isotropic(2, 1.0).unwrap(); m.n_cells()];
-    let pb = Problem::new(&m, k.clone(), Fluid::default()).unwrap();
+    // No condition anywhere but a source: a pure Neumann problem whose
+    // source has nowhere to go [E3].
+    let mut pb = Problem::new(&m, k.clone(), Fluid::default()).unwrap();
+    pb.set_source(|_| 1.0).unwrap();
     let e = solve(&pb, Method::Mvem, &SolverParams::default())
         .unwrap_err()
         .to_string();
-    assert!(e.contains("no pressure boundary condition"), "{e}");
+    assert!(
+        e.contains("pure Neumann")
+            && e.contains("the sources sum to 1.0000e0 m^3/s")
+            && e.contains("outflow to 0.0000e0 m^3/s")
+            && e.contains("imbalance of 1.0000e0 m^3/s"),
+        "{e}"
+    );
     let mut pb = Problem::new(&m, k.clone(), Fluid::default()).unwrap();
     assert!(pb
         .set_pressure("nowhere", |_| 0.0)
@@ -165,5 +174,65 @@ fn hydrostatic_state_has_no_flow() {
                 s.pressure[c]
             );
         }
+    }
+}
+
+/// Every setter checks everything before it changes anything: a pressure
+/// that is NaN on some faces of a tag (or of the boundary), a flux that
+/// overflows, a NaN source leave the problem as it was, and a NaN written
+/// into the public fields is refused by the solve naming its face or cell.
+#[test]
+fn setters_validate_before_they_mutate() {
+    let m = generate::named("quad", 2, 4).unwrap();
+    let k = vec![Permeability::isotropic(2, 1.0).unwrap(); m.n_cells()];
+    let mut pb = Problem::new(&m, k, Fluid::default()).unwrap();
+    pb.set_pressure("xmax", |_| 0.0).unwrap();
+    let before = pb.clone();
+    // NaN above y = 0.5 only: the lower faces of xmin would be set first.
+    let half_nan = |x: &Vec3| if x.y > 0.5 { f64::NAN } else { 1.0 };
+    let e = pb.set_pressure("xmin", half_nan).unwrap_err().to_string();
+    assert!(e.contains("tag 'xmin'") && e.contains("not finite"), "{e}");
+    assert_eq!(pb.face_condition, before.face_condition);
+    let e = pb
+        .set_pressure_everywhere(half_nan)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("not finite"), "{e}");
+    assert_eq!(pb.face_condition, before.face_condition);
+    let e = pb.set_flux("xmin", 1e308 * 10.0).unwrap_err().to_string();
+    assert!(e.contains("flux inf on tag 'xmin'"), "{e}");
+    assert_eq!(pb.face_condition, before.face_condition);
+    // A finite flux density that overflows on faces of area 2.5.
+    let big = generate::structured(
+        &[4, 4],
+        &[0.0, 0.0],
+        &[10.0, 10.0],
+        generate::Filling::Boxes,
+        generate::Distortion::None,
+    )
+    .unwrap();
+    let kb = vec![Permeability::isotropic(2, 1.0).unwrap(); big.n_cells()];
+    let mut pbig = Problem::new(&big, kb, Fluid::default()).unwrap();
+    let e = pbig.set_flux("xmin", f64::MAX).unwrap_err().to_string();
+    assert!(e.contains("overflows on face"), "{e}");
+    assert!(pbig.face_condition.iter().all(|c| c.is_none()));
+    let e = pb
+        .set_source(|x| if x.x > 0.6 { f64::NAN } else { 1.0 })
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("in cell") && e.contains("not finite"), "{e}");
+    assert_eq!(pb.cell_source, before.cell_source);
+    // The problem as it was still solves.
+    solve(&pb, Method::Mvem, &SolverParams::default()).unwrap();
+    // A NaN written into the public source field: refused at the solve,
+    // naming the cell (not "the solution is not finite").
+    pb.cell_source[5] = f64::NAN;
+    for solver in [LinearSolver::HybridCholesky, LinearSolver::SparseLu] {
+        let params = SolverParams {
+            solver,
+            ..Default::default()
+        };
+        let e = solve(&pb, Method::Mvem, &params).unwrap_err().to_string();
+        assert!(e.contains("source in cell 5 is not finite (NaN)"), "{e}");
     }
 }

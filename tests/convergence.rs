@@ -186,3 +186,149 @@ fn tpfa_converges_on_k_orthogonal_meshes() {
     let rf = common::rate(&hs, &ep.iter().map(|e| e.flux).collect::<Vec<_>>());
     assert!(rp >= 1.9 && rf >= 1.9, "TPFA rates p {rp}, flux {rf}");
 }
+
+/// A pure Neumann problem [E3]: p = cos(pi x) cos(pi y) on the unit square
+/// has zero normal flux on every side and zero mean, with f = 2 pi^2 p. With
+/// the exact cell integrals of f (they sum to zero to round-off) every solver
+/// returns the zero-mean solution, second order at the centroids on uniform
+/// quadrilaterals as with pressure conditions, and the same one whatever the
+/// solver.
+#[test]
+fn pure_neumann_problem_converges_to_the_zero_mean_solution() {
+    use seepage::mesh::generate;
+    use seepage::postprocess::errors;
+    use seepage::problem::{Fluid, PressureLevel, Problem};
+    use seepage::solve::{solve, LinearSolver, SolverParams};
+    use seepage::tensor::{Permeability, Vec3};
+    use std::f64::consts::PI;
+    let p = |x: &Vec3| (PI * x.x).cos() * (PI * x.y).cos();
+    let u = |x: &Vec3| {
+        Vec3::new(
+            PI * (PI * x.x).sin() * (PI * x.y).cos(),
+            PI * (PI * x.x).cos() * (PI * x.y).sin(),
+            0.0,
+        )
+    };
+    let mut hs = Vec::new();
+    let (mut ep, mut ef) = (Vec::new(), Vec::new());
+    for n in [16, 32] {
+        let mesh = generate::named("quad", 2, n).unwrap();
+        let k = vec![Permeability::isotropic(2, 1.0).unwrap(); mesh.n_cells()];
+        let mut pb = Problem::new(&mesh, k, Fluid::default()).unwrap();
+        // Exact integrals of f = 2 pi^2 cos(pi x) cos(pi y) over the rectangles.
+        for c in 0..mesh.n_cells() {
+            let xs: Vec<Vec3> = mesh
+                .cell_nodes(c)
+                .iter()
+                .map(|&i| mesh.nodes()[i])
+                .collect();
+            let lo = xs.iter().fold(Vec3::repeat(f64::INFINITY), |a, b| a.inf(b));
+            let hi = xs
+                .iter()
+                .fold(Vec3::repeat(f64::NEG_INFINITY), |a, b| a.sup(b));
+            pb.cell_source[c] = 2.0
+                * ((PI * hi.x).sin() - (PI * lo.x).sin())
+                * ((PI * hi.y).sin() - (PI * lo.y).sin());
+        }
+        assert_eq!(pb.pressure_level().unwrap(), PressureLevel::ZeroMean);
+        let mut reference: Option<Vec<f64>> = None;
+        for solver in [
+            LinearSolver::HybridCholesky,
+            LinearSolver::HybridAmgCg,
+            LinearSolver::SparseLu,
+        ] {
+            let params = SolverParams {
+                solver,
+                ..Default::default()
+            };
+            let s = solve(&pb, Method::Mvem, &params).unwrap();
+            assert!(s.info.mass_balance_max < 1e-12, "{solver:?}: {:?}", s.info);
+            assert!(s.info.relative_residual < 1e-11, "{solver:?}: {:?}", s.info);
+            let mean: f64 = (0..mesh.n_cells())
+                .map(|c| mesh.cell_volume(c) * s.pressure[c])
+                .sum();
+            assert!(mean.abs() < 1e-13, "{solver:?}: mean pressure {mean:e}");
+            for f in mesh.boundary_faces() {
+                assert!(
+                    s.flux[f].abs() < 1e-13,
+                    "{solver:?}: boundary flux {}",
+                    s.flux[f]
+                );
+            }
+            match &reference {
+                None => {
+                    let e = errors(&mesh, &s.flux, &s.pressure, p, u);
+                    println!(
+                        "pure Neumann n={n}: err_p {:.3e} err_flux {:.3e}",
+                        e.pressure, e.flux
+                    );
+                    hs.push(1.0 / n as f64);
+                    ep.push(e.pressure);
+                    ef.push(e.flux);
+                    reference = Some(s.pressure.clone());
+                }
+                Some(r) => {
+                    let d = r
+                        .iter()
+                        .zip(&s.pressure)
+                        .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+                    assert!(d < 1e-9, "{solver:?}: pressures differ by {d:e}");
+                }
+            }
+        }
+    }
+    let (rp, rf) = (common::rate(&hs, &ep), common::rate(&hs, &ef));
+    println!("pure Neumann rates: pressure {rp:.3}, flux {rf:.3}");
+    assert!(rp >= 1.9, "pressure rate {rp:.3}");
+    assert!(rf >= 1.9, "flux rate {rf:.3}");
+    assert!(ep[1] < 5e-3, "{ep:?}");
+}
+
+/// Incompatible pure Neumann data are refused with both sums and the
+/// imbalance, at construction and at a session's update (which then leaves
+/// the session as it was).
+#[test]
+fn incompatible_pure_neumann_problem_is_refused_with_the_imbalance() {
+    use seepage::mesh::generate;
+    use seepage::problem::{Fluid, Problem};
+    use seepage::solve::{solve, Session, SessionOptions, SolverParams};
+    use seepage::tensor::Permeability;
+    let mesh = generate::named("quad", 2, 4).unwrap();
+    let k = vec![Permeability::isotropic(2, 1.0).unwrap(); mesh.n_cells()];
+    let mut pb = Problem::new(&mesh, k, Fluid::default()).unwrap();
+    pb.set_flux("xmax", 1.0).unwrap(); // 1 m^3/s out, nothing in
+    for solver in [
+        seepage::solve::LinearSolver::HybridCholesky,
+        seepage::solve::LinearSolver::SparseLu,
+    ] {
+        let params = SolverParams {
+            solver,
+            ..Default::default()
+        };
+        let e = solve(&pb, Method::Mvem, &params).unwrap_err().to_string();
+        assert!(
+            e.contains("pure Neumann")
+                && e.contains("sources sum to 0.0000e0 m^3/s")
+                && e.contains("outflow to 1.0000e0 m^3/s")
+                && e.contains("imbalance of -1.0000e0 m^3/s"),
+            "{e}"
+        );
+    }
+    // Balanced by an inflow: solved; unbalancing it in an update is refused.
+    pb.set_flux("xmin", -1.0).unwrap();
+    let mut session = Session::new(pb.clone(), Method::Mvem, SessionOptions::default()).unwrap();
+    let first = session.solve().unwrap();
+    let q_out: f64 = mesh
+        .faces_with_tag("xmax")
+        .iter()
+        .map(|&f| first.flux[f])
+        .sum();
+    assert!((q_out - 1.0).abs() < 1e-12, "outflow {q_out}");
+    let e = session
+        .update(|p| p.set_flux("xmin", -2.0))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("imbalance of 1.0000e0 m^3/s"), "{e}");
+    assert_eq!(session.problem().face_condition, pb.face_condition);
+    assert_eq!(session.solve().unwrap().pressure, first.pressure);
+}

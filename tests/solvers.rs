@@ -199,9 +199,21 @@ fn session_resolves_match_one_shot_solves() {
     let after = session.solve().unwrap();
     assert_eq!(after.flux, before.flux);
     assert_eq!(after.pressure, before.pressure);
-    // A session keeps its pressure faces: a problem without any is refused.
-    let free = Problem::new(&mesh, field(1.0), Fluid::default()).unwrap();
-    assert!(Session::new(free, Method::Mvem, chol.into()).is_err());
+    // A problem without pressure faces is pure Neumann [E3]: with no data
+    // at all its zero-mean solution is zero; with a source and nowhere for
+    // it to go it is refused.
+    let mut free = Problem::new(&mesh, field(1.0), Fluid::default()).unwrap();
+    let zero = Session::new(free.clone(), Method::Mvem, chol.into())
+        .unwrap()
+        .solve()
+        .unwrap();
+    assert!(zero.pressure.iter().chain(&zero.flux).all(|&v| v == 0.0));
+    free.cell_source[0] = 1.0;
+    let e = Session::new(free, Method::Mvem, chol.into())
+        .err()
+        .expect("refused")
+        .to_string();
+    assert!(e.contains("pure Neumann") && e.contains("imbalance"), "{e}");
 }
 
 #[test]

@@ -18,6 +18,11 @@
 //! After AMG-CG the balance is instead restored exactly by a correction along
 //! a spanning forest (`balance`, [S1b]), refined only if Darcy's law then
 //! misses `CORRECTED_RESIDUAL_TARGET`.
+//!
+//! A pure Neumann problem (no pressure face) [E3] fixes the face pressure of
+//! one boundary face at 0, which makes the face system SPD; its continuity
+//! row, left out, holds for compatible data because the rows sum to the
+//! compatibility condition. The pressures are then shifted to zero mean.
 
 use super::balance::BalanceForest;
 use super::vertex_level;
@@ -28,7 +33,7 @@ use crate::discretization::{
 use crate::error::{Error, Result};
 use crate::mesh::Mesh;
 use crate::parallel::split_rows;
-use crate::problem::{FaceCondition, Problem};
+use crate::problem::{FaceCondition, PressureLevel, Problem};
 use crate::sparse::amg::{Amg, AmgParams};
 use crate::sparse::cholesky::{self, Cholesky};
 use crate::sparse::{pcg_from, Col, Csr, Preconditioner};
@@ -533,6 +538,11 @@ pub struct HybridSolver {
     /// fluxes balance every cell (`balance`); `None` for a factorization
     /// (refined to round-off instead) or if a cell cannot reach one.
     forest: Option<BalanceForest>,
+    /// Pure Neumann problem [E3]: the boundary face whose face pressure is
+    /// fixed at 0 (treated as a pressure face: its continuity row, implied
+    /// by the others for compatible data, is left out); the pressures are
+    /// shifted to zero mean after each solve.
+    pinned: Option<usize>,
 }
 
 /// Above this fraction of changed cells an update recomputes every cell and
@@ -605,11 +615,17 @@ impl HybridSolver {
     /// Builds the pattern, eliminates all cells and factorizes.
     pub fn new(problem: &Problem, method: Method, kind: FaceSolverKind) -> Result<HybridSolver> {
         let mesh = problem.mesh;
-        problem.require_pressure_condition()?;
+        problem.validate()?;
+        let pinned = match problem.pressure_level()? {
+            PressureLevel::Boundary => None,
+            PressureLevel::ZeroMean => mesh.boundary_faces().next(),
+        };
         let mut index = vec![NONE; mesh.n_faces()];
         let mut face_of = Vec::new();
         for (f, slot) in index.iter_mut().enumerate() {
-            if !matches!(problem.face_condition[f], Some(FaceCondition::Pressure(_))) {
+            let fixed = matches!(problem.face_condition[f], Some(FaceCondition::Pressure(_)))
+                || Some(f) == pinned;
+            if !fixed {
                 *slot = face_of.len();
                 face_of.push(f);
             }
@@ -654,6 +670,7 @@ impl HybridSolver {
             viscosity: problem.fluid.viscosity,
             face: None,
             forest,
+            pinned,
         };
         let n = solver.face_of.len();
         let val = solver.fill_values(mesh, &ptr, &idx);
@@ -806,7 +823,8 @@ impl HybridSolver {
             )));
         }
         if let Some(f) = (0..mesh.n_faces()).find(|&f| {
-            let is_p = matches!(problem.face_condition[f], Some(FaceCondition::Pressure(_)));
+            let is_p = matches!(problem.face_condition[f], Some(FaceCondition::Pressure(_)))
+                || Some(f) == self.pinned;
             is_p != (self.index[f] == NONE)
         }) {
             return Err(Error::problem(format!(
@@ -935,7 +953,12 @@ impl HybridSolver {
             })
             .collect();
         drop(t);
-        let x0: Option<Vec<f64>> = guess.map(|g| self.face_of.iter().map(|&f| g[f]).collect());
+        // A pure Neumann solve's guess (face pressures of zero mean) is
+        // moved to the pinned face's level.
+        let x0: Option<Vec<f64>> = guess.map(|g| {
+            let base = self.pinned.map_or(0.0, |f| g[f]);
+            self.face_of.iter().map(|&f| g[f] - base).collect()
+        });
         let (x, iterations) = self.face()?.solve(&b, x0.as_deref(), correction)?;
         let lambda: Vec<f64> = (0..mesh.n_faces())
             .into_par_iter()
@@ -1210,6 +1233,9 @@ impl HybridSolver {
     ) -> Result<HybridOutput> {
         let h = self;
         let mesh = problem.mesh;
+        if h.pinned.is_some() {
+            problem.neumann_compatibility()?;
+        }
         if let Some(g) = guess {
             if g.len() != mesh.n_faces() {
                 return Err(Error::problem(format!(
@@ -1290,10 +1316,17 @@ impl HybridSolver {
             }
         };
         let (unknowns, nonzeros) = h.size()?;
+        let (mut pressure, mut face_pressure) = (state.p, state.lambda);
+        if h.pinned.is_some() {
+            // [E3] Zero mean; fluxes and the [E2] residual do not change
+            // (no pressure face: B^T 1 vanishes on the rows of [E2]).
+            let mean = problem.shift_to_zero_mean(&mut pressure);
+            face_pressure.iter_mut().for_each(|l| *l -= mean);
+        }
         Ok(HybridOutput {
             flux,
-            pressure: state.p,
-            face_pressure: state.lambda,
+            pressure,
+            face_pressure,
             refinement_steps: steps,
             cg_iterations: iterations,
             relative_residual,

@@ -3,7 +3,7 @@
 //! the hybridized ones are checked against.
 
 use super::{mass_balance, norm, SolverParams};
-use crate::assembly::{assemble, matvec};
+use crate::assembly::{assemble, matvec, residual_norms};
 use crate::discretization::{LocalWarnings, Method};
 use crate::error::{Error, Result};
 use crate::problem::Problem;
@@ -71,6 +71,13 @@ pub(super) fn solve_lu(
         r = rt;
         rel = relt;
         mb = mbt;
+    }
+    if sys.pinned_cell.is_some() {
+        // [E3] Zero mean pressure; the residual is that of [E2] itself,
+        // the balance row of the pinned cell included.
+        problem.shift_to_zero_mean(&mut x[nf..]);
+        let (r, b) = residual_norms(problem, method, &x[..nf], &x[nf..])?;
+        rel = r / b.max(f64::MIN_POSITIVE);
     }
     Ok(LuOutput {
         x,

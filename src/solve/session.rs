@@ -14,7 +14,7 @@ use super::{
 use crate::assembly::residual_norms;
 use crate::discretization::Method;
 use crate::error::{Error, Result};
-use crate::problem::{FaceCondition, Problem};
+use crate::problem::{FaceCondition, PressureLevel, Problem};
 use crate::tensor::Permeability;
 use std::borrow::Cow;
 use std::time::Instant;
@@ -74,6 +74,8 @@ pub struct Session<'a> {
     stale_preconditioner: bool,
     /// Face pressures of the last hybridized solve (the warm start).
     face_pressure: Option<Vec<f64>>,
+    /// Pressure faces, or pure Neumann with zero mean pressure [E3].
+    level: PressureLevel,
 }
 
 impl<'a> Session<'a> {
@@ -103,7 +105,8 @@ impl<'a> Session<'a> {
                 )));
             }
         }
-        problem.require_pressure_condition()?;
+        problem.validate()?;
+        let level = problem.pressure_level()?;
         let solver = resolve(options.params.solver, &problem);
         Ok(Session {
             problem,
@@ -115,6 +118,7 @@ impl<'a> Session<'a> {
             tensors_changed: false,
             stale_preconditioner: false,
             face_pressure: None,
+            level,
         })
     }
 
@@ -129,7 +133,8 @@ impl<'a> Session<'a> {
     /// Changes the problem through `change`, all or nothing: `change` works
     /// on a copy, which replaces the session's problem only if `change`
     /// succeeds and the result is valid for this session (same mesh, same
-    /// pressure faces, finite values, tensors of the mesh's dimension).
+    /// pressure faces, finite values, tensors of the mesh's dimension, and
+    /// for a pure Neumann problem sources that still balance the outflow).
     pub fn update(&mut self, change: impl FnOnce(&mut Problem<'a>) -> Result<()>) -> Result<()> {
         let mut next = self.problem.as_ref().clone();
         change(&mut next)?;
@@ -353,6 +358,9 @@ impl<'a> Session<'a> {
             ));
         }
         next.validate()?;
+        if self.level == PressureLevel::ZeroMean {
+            next.neumann_compatibility()?;
+        }
         let pressure = |c: &Option<FaceCondition>| matches!(c, Some(FaceCondition::Pressure(_)));
         if let Some(f) = (0..mesh.n_faces()).find(|&f| {
             pressure(&next.face_condition[f]) != pressure(&self.problem.face_condition[f])
