@@ -68,3 +68,53 @@ fn slivers_are_reported_then_refused() {
     let e = sliver_pair(1e-14).unwrap_err().to_string();
     assert!(e.contains("cell 1") && e.contains("zero volume"), "{e}");
 }
+
+/// TPFA measures the K-orthogonality of every face [D3]: a uniform box with
+/// a diagonal tensor has none to report; rotating a 100:1 tensor by 30
+/// degrees about z makes every face with an x or y normal non-K-orthogonal,
+/// the worst angle that of K e_y with e_y. Other methods do not need it.
+#[test]
+fn tpfa_reports_faces_that_are_not_k_orthogonal() {
+    let mesh = seepage::mesh::generate::named("hex", 3, 8).unwrap();
+    let run = |k: Permeability, method: Method| {
+        let mut pb = Problem::new(&mesh, vec![k; mesh.n_cells()], Fluid::default()).unwrap();
+        pb.set_pressure("xmin", |_| 1.0).unwrap();
+        pb.set_pressure("xmax", |_| 0.0).unwrap();
+        solve(&pb, method, &SolverParams::default())
+            .unwrap()
+            .info
+            .warnings
+    };
+    let w = run(
+        Permeability::diagonal(&[1.0, 2.0, 3.0]).unwrap(),
+        Method::Tpfa,
+    );
+    assert_eq!(w.tpfa_non_k_orthogonal_faces, 0, "{w:?}");
+    assert!(w.tpfa_max_k_angle_deg < 1e-6, "{w:?}");
+    assert!(w.messages().is_empty(), "{:?}", w.messages());
+    let k = Permeability::principal_3d_angles([1.0, 0.01, 0.01], [30.0, 0.0, 0.0]).unwrap();
+    let w = run(k, Method::Tpfa);
+    let lateral = (0..mesh.n_faces())
+        .filter(|&f| mesh.face_normal(f).z.abs() < 0.5)
+        .count();
+    assert_eq!(w.tpfa_non_k_orthogonal_faces, lateral, "{w:?}");
+    let ky = k.apply(&Vec3::new(0.0, 1.0, 0.0));
+    let expect = ky.x.abs().atan2(ky.y).to_degrees();
+    assert!(expect > 50.0, "{expect}");
+    assert!(
+        (w.tpfa_max_k_angle_deg - expect).abs() < 1e-9,
+        "{w:?} vs {expect}"
+    );
+    let f = w.tpfa_worst_k_angle_face;
+    assert!(
+        mesh.face_normal(f).y.abs() > 0.99,
+        "worst face {f} is a y face"
+    );
+    let m = w.messages();
+    assert!(
+        m[0].contains(&format!("{lateral} faces are not K-orthogonal"))
+            && m[0].contains(&format!("worst face {f}")),
+        "{m:?}"
+    );
+    assert_eq!(run(k, Method::Mvem).tpfa_non_k_orthogonal_faces, 0);
+}

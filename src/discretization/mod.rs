@@ -56,13 +56,53 @@ pub struct LocalWarnings {
     /// TPFA half transmissibilities that were not positive (K-orthogonality badly
     /// violated); their absolute value is used, as in MRST.
     pub tpfa_nonpositive_half_transmissibilities: usize,
+    /// TPFA only: faces that are not K-orthogonal, where on either side K n
+    /// and the line between the cell centres (to the face centroid on the
+    /// boundary) are more than `tpfa::K_ORTHOGONALITY_WARN_DEG` apart [D3]:
+    /// TPFA is inconsistent there (its flux error does not vanish under
+    /// refinement).
+    pub tpfa_non_k_orthogonal_faces: usize,
+    /// TPFA only: the largest of those angles [degrees] over all faces ...
+    pub tpfa_max_k_angle_deg: f64,
+    /// ... and its face.
+    pub tpfa_worst_k_angle_face: usize,
     /// Largest 1-norm condition estimate ||M_K||_1 ||M_K^-1||_1 of a local mass
-    /// matrix, and its cell (hybridized solvers only; 0 when not computed).
+    /// matrix (hybridized solvers only; 0 when not computed) ...
     pub max_local_condition: f64,
+    /// ... and its cell.
     pub worst_condition_cell: usize,
     /// Cells whose local condition exceeds `CONDITION_WARN` (slivers, extreme
     /// anisotropy): the solve goes on, with fewer correct digits.
     pub ill_conditioned_cells: usize,
+}
+
+impl LocalWarnings {
+    /// The warnings in words, one line each (empty when there is nothing to say).
+    pub fn messages(&self) -> Vec<String> {
+        let mut out = Vec::new();
+        if self.tpfa_non_k_orthogonal_faces > 0 {
+            out.push(format!(
+                "TPFA: {} faces are not K-orthogonal (K n more than {} degree from the line between the cell centres); worst face {}: {:.1} degrees. TPFA is inconsistent there and its fluxes are off by O(1) however fine the mesh: use mvem or rt0",
+                self.tpfa_non_k_orthogonal_faces,
+                tpfa::K_ORTHOGONALITY_WARN_DEG,
+                self.tpfa_worst_k_angle_face,
+                self.tpfa_max_k_angle_deg
+            ));
+        }
+        if self.tpfa_nonpositive_half_transmissibilities > 0 {
+            out.push(format!(
+                "TPFA: {} half transmissibilities were not positive; their absolute values were used",
+                self.tpfa_nonpositive_half_transmissibilities
+            ));
+        }
+        if self.ill_conditioned_cells > 0 {
+            out.push(format!(
+                "{} cells have a local mass matrix condition above {CONDITION_WARN:.0e} (worst cell {}: {:.1e}); their fluxes carry fewer correct digits",
+                self.ill_conditioned_cells, self.worst_condition_cell, self.max_local_condition
+            ));
+        }
+        out
+    }
 }
 
 /// Local condition above which a cell is counted as ill-conditioned.

@@ -169,7 +169,7 @@ impl<'a> Session<'a> {
         let Raw {
             x,
             relative_residual: rel,
-            stats,
+            mut stats,
         } = match self.solver {
             LinearSolver::SparseLu => {
                 let out = solve_lu(&self.problem, self.method, &params)?;
@@ -193,6 +193,13 @@ impl<'a> Session<'a> {
             _ => self.solve_hybridized()?,
         };
         let t_solve_s = t0.elapsed().as_secs_f64() - stats.t_assemble_s;
+        if self.method == Method::Tpfa {
+            crate::discretization::tpfa::record_k_orthogonality(
+                self.problem.mesh,
+                &self.problem.permeability,
+                &mut stats.warnings,
+            );
+        }
         let max_relative_residual = match self.options.inexact {
             Some(t) => params
                 .max_relative_residual
