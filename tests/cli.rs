@@ -636,3 +636,60 @@ fn pnm_takes_negative_numbers_walls_and_reports_the_network_flow() {
     );
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// `seepage pnm` refuses a box that no particle reaches (it would report
+/// porosity 1 everywhere) and counts the particles outside the box, with a
+/// warning.
+#[test]
+fn pnm_refuses_an_empty_box_and_reports_particles_outside() {
+    let dir = tmpdir("pnm-empty");
+    let mut f = String::new();
+    for k in 0..4 {
+        for j in 0..4 {
+            for i in 0..4 {
+                f.push_str(&format!(
+                    "{} {} {} 0.4\n",
+                    i as f64 + 0.5,
+                    j as f64 + 0.5,
+                    k as f64 + 0.5
+                ));
+            }
+        }
+    }
+    std::fs::write(dir.join("p.xyzr"), f).unwrap();
+    let pnm = |bbox: &str| {
+        bin()
+            .args(["pnm", "--particles"])
+            .arg(dir.join("p.xyzr"))
+            .args([
+                "--box",
+                bbox,
+                "--cells",
+                "1,1,1",
+                "--no-network-vtu",
+                "--json",
+                "--out",
+            ])
+            .arg(dir.join("out"))
+            .output()
+            .unwrap()
+    };
+    let out = pnm("10,10,10,11,11,11");
+    assert!(!out.status.success());
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        e.contains("no particle reaches the box of the cells [10.0, 10.0, 10.0] - [11.0, 11.0, 11.0]: all 64 particles"),
+        "{e}"
+    );
+    // The inner 2 x 2 x 2 box: 64 - 8 particles outside (a sphere of radius
+    // 0.4 centred 0.5 outside a face misses it).
+    let v = json_of(&pnm("1,1,1,3,3,3"));
+    assert_eq!(v["particles_outside"], 56, "{v}");
+    let w: Vec<String> = serde_json::from_value(v["warnings"].clone()).unwrap();
+    assert!(
+        w.iter()
+            .any(|w| w.starts_with("56 of 64 particles lie wholly outside the box of the cells")),
+        "{w:?}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}

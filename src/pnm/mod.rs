@@ -166,6 +166,9 @@ impl<const D: usize> Packing<D> {
 pub struct PnmReport {
     pub dim: usize,
     pub particles: usize,
+    /// Particles wholly outside the box of the cells: they count in no cell's
+    /// porosity (they still carry network pores); a warning says so.
+    pub particles_outside: usize,
     /// Points the network was built on (selected particles + extra points).
     pub network_points: usize,
     /// Mean radius of the network particles (not the extra points).
@@ -259,6 +262,7 @@ pub fn build<const D: usize>(
     assert!(D == 2 || D == 3, "the pore network is 2D or 3D");
     packing.validate()?;
     fluid.validate(D)?;
+    let particles_outside = particles_outside_cells(packing, fluid)?;
     if let Some(i) = extra_points
         .iter()
         .position(|p| p.iter().any(|v| !v.is_finite()))
@@ -406,6 +410,12 @@ pub fn build<const D: usize>(
         });
     }
     let mut warnings = eq11_warnings::<D>(fluid, &solids.r_max);
+    if particles_outside > 0 {
+        warnings.push(format!(
+            "{particles_outside} of {} particles lie wholly outside the box of the cells: they count in no cell's porosity (their pores are still in the network)",
+            packing.centers.len()
+        ));
+    }
     let mut ratios: Vec<f64> = out.iter().map(|c| c.pipe_volume_ratio).collect();
     ratios.sort_unstable_by(f64::total_cmp);
     let over: Vec<usize> = (0..nc)
@@ -435,6 +445,7 @@ pub fn build<const D: usize>(
     let report = PnmReport {
         dim: D,
         particles: packing.centers.len(),
+        particles_outside,
         network_points: x.len(),
         network_radius_mean,
         tetrahedra: s.simplices,
@@ -470,6 +481,49 @@ pub fn build<const D: usize>(
         cells: out,
         report,
     })
+}
+
+/// The number of particles of `packing` whose sphere (disc) misses the box
+/// of `fluid` (its bounding box for a mesh); an error if every particle
+/// does: the cells would hold no solid at all (porosity 1 everywhere).
+fn particles_outside_cells<const D: usize>(
+    packing: &Packing<D>,
+    fluid: &FluidCells,
+) -> Result<usize> {
+    let (lo, hi): ([f64; 3], [f64; 3]) = match fluid {
+        FluidCells::Grid { lo, hi, .. } => (*lo, *hi),
+        FluidCells::Mesh(m) => {
+            let (l, h) = m.bounding_box();
+            ([l.x, l.y, l.z], [h.x, h.y, h.z])
+        }
+    };
+    let outside = |c: &SVector<f64, D>, r: f64| {
+        let d2: f64 = (0..D)
+            .map(|k| (lo[k] - c[k]).max(c[k] - hi[k]).max(0.0).powi(2))
+            .sum();
+        d2 >= r * r
+    };
+    let n = packing
+        .centers
+        .iter()
+        .zip(&packing.radii)
+        .filter(|(c, &r)| outside(c, r))
+        .count();
+    if n > 0 && n == packing.centers.len() {
+        let (mut plo, mut phi) = ([f64::INFINITY; D], [f64::NEG_INFINITY; D]);
+        for c in &packing.centers {
+            for k in 0..D {
+                plo[k] = plo[k].min(c[k]);
+                phi[k] = phi[k].max(c[k]);
+            }
+        }
+        return Err(Error::Pnm(format!(
+            "no particle reaches the box of the cells {:?} - {:?}: all {n} particles (centres within {plo:?} - {phi:?}) lie outside it, which would leave every cell at porosity 1; check the box against the particle file",
+            &lo[..D],
+            &hi[..D]
+        )));
+    }
+    Ok(n)
 }
 
 /// The cell-size rule of the particle centroid method (paper Eq. 11):
