@@ -693,3 +693,41 @@ fn pnm_refuses_an_empty_box_and_reports_particles_outside() {
     );
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// `settle` errors speak of the scene's values, not of Rust structures.
+#[test]
+fn settle_errors_are_written_for_people() {
+    let dir = tmpdir("settle-bad");
+    let settle = |text: &str| {
+        let f = dir.join("scene.toml");
+        std::fs::write(&f, text).unwrap();
+        let out = bin()
+            .arg("settle")
+            .arg(&f)
+            .arg("--out")
+            .arg(&dir)
+            .output()
+            .unwrap();
+        assert!(!out.status.success());
+        String::from_utf8_lossy(&out.stderr).to_string()
+    };
+    let lattice = "[specimen]\nkind = \"lattice\"\nn = [2, 2, 2]\nspacing = 0.011\nradius = 0.005\ndensity = 2500.0\n[contact]\nkn = -1.0e4\nks = 5.0e3\n";
+    let e = settle(lattice);
+    assert!(
+        e.contains("contact: stiffness kn = -10000 must be a positive number") && !e.contains('{'),
+        "{e}"
+    );
+    let e = settle(&lattice.replace("kn = -1.0e4", "kn = 1.0e4\ndamping_shear = -0.5"));
+    assert!(
+        e.contains("shear damping ratio -0.5 must be a non-negative number"),
+        "{e}"
+    );
+    let graded = "[specimen]\nkind = \"gap_graded\"\ncontainer = { box = { size = [0.05, 0.05, 0.05] } }\ncoarse_diameter = [0.008, 0.01]\nfines_diameter = [0.001, 0.002]\nfines_content = 1.5\ndensity = 2650.0\n[contact]\nkn = 1.0e4\nks = 5.0e3\n";
+    let e = settle(graded);
+    assert!(
+        e.contains("fines_content = 1.5: the fines' mass fraction must lie in [0, 1)")
+            && !e.contains("Mixture"),
+        "{e}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -50,25 +50,36 @@ pub struct ContactParams {
 impl ContactParams {
     /// Checks that every parameter is finite and physical.
     pub fn validate(&self) -> Result<(), String> {
-        let (a, b) = match self.stiffness {
-            Stiffness::Direct { kn, ks } => (kn, ks),
-            Stiffness::Deformability { emod, kratio } => (emod, kratio),
+        let ((na, a), (nb, b)) = match self.stiffness {
+            Stiffness::Direct { kn, ks } => (("kn", kn), ("ks", ks)),
+            Stiffness::Deformability { emod, kratio } => (("emod", emod), ("kratio", kratio)),
         };
-        if !(a > 0.0 && b > 0.0 && a.is_finite() && b.is_finite()) {
-            return Err(format!("stiffness {:?} must be positive", self.stiffness));
+        for (name, v) in [(na, a), (nb, b)] {
+            if !(v > 0.0 && v.is_finite()) {
+                return Err(format!("stiffness {name} = {v} must be a positive number"));
+            }
         }
-        let (dn, ds) = match self.damping {
-            Damping::Ratio { normal, shear } | Damping::Rate { normal, shear } => (normal, shear),
+        let (kind, dn, ds) = match self.damping {
+            Damping::Ratio { normal, shear } => ("ratio", normal, shear),
+            Damping::Rate { normal, shear } => ("rate", normal, shear),
         };
-        if !(dn >= 0.0 && ds >= 0.0 && dn.is_finite() && ds.is_finite()) {
-            return Err(format!("damping {:?} must be >= 0", self.damping));
+        for (side, v) in [("normal", dn), ("shear", ds)] {
+            if !(v >= 0.0 && v.is_finite()) {
+                return Err(format!(
+                    "{side} damping {kind} {v} must be a non-negative number"
+                ));
+            }
         }
         if let Damping::Ratio { normal, .. } = self.damping {
             if normal >= 1.0 {
                 return Err(format!("normal damping ratio {normal} must be < 1"));
             }
         }
-        if !(self.friction >= 0.0 && self.rolling >= 0.0) {
+        if !(self.friction >= 0.0
+            && self.rolling >= 0.0
+            && self.friction.is_finite()
+            && self.rolling.is_finite())
+        {
             return Err(format!(
                 "friction {} and rolling {} must be >= 0",
                 self.friction, self.rolling

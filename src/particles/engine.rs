@@ -321,7 +321,8 @@ impl Engine {
                 && p.max_speed > 0.0;
             if !ok {
                 return Err(Error::Particles(format!(
-                    "platen {p:?}: wall must be a plane, stress >= 0, area, gain and max_speed > 0"
+                    "platen on wall {}: needs a plane wall, stress >= 0 and area, gain, max_speed > 0 (got stress {}, area {}, gain {}, max_speed {})",
+                    p.wall, p.stress, p.area, p.gain, p.max_speed
                 )));
             }
         }

@@ -63,19 +63,39 @@ pub struct Mixture {
 /// heights), coarse particles first (material 0), then fines (material 1).
 /// Errors when the cloud cannot be placed (too dense).
 pub fn gap_graded(mix: &Mixture, container: &Container, loosen: f64) -> Result<Vec<ParticleInit>> {
-    let ok = mix.coarse_diameter[0] > 0.0
-        && mix.coarse_diameter[1] >= mix.coarse_diameter[0]
-        && mix.fines_diameter[0] > 0.0
-        && mix.fines_diameter[1] >= mix.fines_diameter[0]
-        && (0.0..1.0).contains(&mix.fines_content)
-        && mix.solid_fraction > 0.0
-        && mix.solid_fraction < 0.7
-        && mix.density > 0.0
-        && loosen >= 1.0;
-    if !ok {
-        return Err(Error::Particles(format!(
-            "invalid mixture {mix:?} or loosening {loosen}"
-        )));
+    let bad = |m: String| Err(Error::Particles(m));
+    for (name, [lo, hi]) in [
+        ("coarse_diameter", mix.coarse_diameter),
+        ("fines_diameter", mix.fines_diameter),
+    ] {
+        if !(lo > 0.0 && hi >= lo && hi.is_finite()) {
+            return bad(format!(
+                "{name} = [{lo}, {hi}]: needs 0 < smallest <= largest (finite)"
+            ));
+        }
+    }
+    if !(0.0..1.0).contains(&mix.fines_content) {
+        return bad(format!(
+            "fines_content = {}: the fines' mass fraction must lie in [0, 1)",
+            mix.fines_content
+        ));
+    }
+    if !(mix.solid_fraction > 0.0 && mix.solid_fraction < 0.7) {
+        return bad(format!(
+            "solid_fraction = {}: must lie in (0, 0.7) (a loose cloud to settle)",
+            mix.solid_fraction
+        ));
+    }
+    if !(mix.density > 0.0 && mix.density.is_finite()) {
+        return bad(format!(
+            "density = {}: must be a positive number [kg/m^3]",
+            mix.density
+        ));
+    }
+    if !(loosen >= 1.0 && loosen.is_finite()) {
+        return bad(format!(
+            "loosen = {loosen}: the cloud's height over the container's must be >= 1"
+        ));
     }
     let (lo, hi, vol) = match *container {
         Container::Box { size } => (
