@@ -52,14 +52,22 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Solve a scene (TOML); without a file, the embedded default 3D anisotropic scene.
+    /// Writes DIR/NAME.vtu and DIR/NAME.json; prints a summary, or the JSON
+    /// summary with --json.
+    #[command(allow_negative_numbers = true)]
     Run {
+        /// Scene file (TOML; README.md lists the keys); default: the embedded scene.
         scene: Option<PathBuf>,
         /// Output directory (overrides output.dir of the scene).
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Print the JSON summary (the content of NAME.json) on one line instead.
+        #[arg(long)]
+        json: bool,
     },
     /// Benchmarks.
     Bench {
+        /// Which benchmark.
         #[command(subcommand)]
         which: Bench,
     },
@@ -108,8 +116,10 @@ enum Command {
         /// Magnitude of the cell tensors: kozeny-carman (the paper) or network.
         #[arg(long, default_value = "kozeny-carman")]
         magnitude: String,
+        /// Output directory.
         #[arg(long, default_value = "seepage-out/pnm")]
         out: PathBuf,
+        /// Print one JSON report (default: a one-line summary and the warnings).
         #[arg(long)]
         json: bool,
         /// Drop Delaunay simplices with sphericity below this (paper Eq. 1).
@@ -139,8 +149,11 @@ enum Command {
     },
     /// Generate and settle a particle specimen (TOML scene), writing the
     /// particles as VTU and CSV, a JSON summary and a checkpoint.
+    #[command(allow_negative_numbers = true)]
     Settle {
+        /// Specimen scene file (TOML; see scenes/specimen_gap_graded.toml).
         scene: PathBuf,
+        /// Output directory (overrides output.dir of the scene).
         #[arg(long)]
         out: Option<PathBuf>,
         /// Continue from OUT/NAME.ckpt if it exists.
@@ -154,6 +167,7 @@ enum Command {
 #[derive(Subcommand)]
 enum Bench {
     /// Solve a catalogue case with an exact solution and report errors and times.
+    #[command(allow_negative_numbers = true)]
     Darcy {
         /// fvca5-1, fvca6-1, aniso-rot, aniso-rot-3d, layered
         #[arg(long)]
@@ -161,6 +175,7 @@ enum Bench {
         /// quad, tri, hex, tet, with -perturbed, -distorted or -kershaw; tri-unstructured
         #[arg(long, default_value = "tet")]
         mesh: String,
+        /// Cells per side of the unit square or cube.
         #[arg(long, default_value_t = 8)]
         n: usize,
         /// rt0, mvem or tpfa
@@ -181,12 +196,15 @@ enum Bench {
     },
     /// Time the built-in DEM engine on a settled bed with the reference model
     /// of shared/data/README.md (kn = 2e4 N/m, dt = 2e-5 s, open box).
+    #[command(allow_negative_numbers = true)]
     Dem {
         /// Bed file: x y z r per line.
         #[arg(long)]
         bed: PathBuf,
+        /// Time steps to run.
         #[arg(long, default_value_t = 1000)]
         steps: u64,
+        /// Worker threads.
         #[arg(long, default_value_t = 1)]
         threads: usize,
         /// Print one JSON object (the only output format).
@@ -194,7 +212,9 @@ enum Bench {
         json: bool,
     },
     /// Time the 3D Delaunay tetrahedralization of random or lattice points.
+    #[command(allow_negative_numbers = true)]
     Delaunay {
+        /// Number of points (uniform random in the unit cube, fixed seed).
         #[arg(long)]
         points: usize,
         /// A simple cubic lattice of round(points^(1/3)) points a side instead.
@@ -218,12 +238,15 @@ fn print_json(v: &impl serde::Serialize) -> seepage::Result<()> {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result: seepage::Result<()> = (|| match cli.command {
-        Command::Run { scene, out } => {
+        Command::Run { scene, out, json } => {
             let loaded = match &scene {
                 Some(p) => LoadedScene::from_file(p)?,
                 None => LoadedScene::from_str(DEFAULT_SCENE, "<default scene>", PathBuf::new())?,
             };
             let s = loaded.run(out.as_deref())?;
+            if json {
+                return print_json(&s);
+            }
             println!(
                 "{}: {} cells, {} faces, {} in {:.3} s (assembly {:.3} s), residual {:.1e}, mass balance {:.1e}",
                 s.scene,
@@ -239,6 +262,13 @@ fn main() -> ExitCode {
                 "pressure in [{:.4e}, {:.4e}], max |u| = {:.4e} m/s",
                 s.pressure_min, s.pressure_max, s.velocity_max
             );
+            println!(
+                "viscosity {:e} Pa s ({})",
+                s.fluid.viscosity, s.viscosity_source
+            );
+            for w in &s.warnings {
+                println!("warning: {w}");
+            }
             if let Some(r) = &s.pnm {
                 println!(
                     "pore network: {} particles, {} pores, {} pipes A + {} B, {} cells ({} without pipes)",
@@ -284,6 +314,9 @@ fn main() -> ExitCode {
                     "{} {} {} n={} cells={} dofs={} err_p={:.3e} err_flux={:.3e} err_vel={:.3e} residual={:.1e} mass_balance={:.1e} t={:.3}s",
                     r.case, r.mesh, r.method, r.n, r.cells, r.dofs, r.err_p, r.err_flux, r.err_vel, r.residual, r.mass_balance_max, r.t_total_s
                 );
+                for w in &r.warnings {
+                    println!("warning: {w}");
+                }
             }
             Ok(())
         }
@@ -405,5 +438,43 @@ fn main() -> ExitCode {
             eprintln!("error: {e}");
             ExitCode::FAILURE
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Cli;
+    use clap::CommandFactory;
+
+    /// The arguments of `cmd` and of all its subcommands that have no help
+    /// text, as "command path: --name".
+    fn undocumented(cmd: &clap::Command, path: &str, out: &mut Vec<String>) {
+        for a in cmd.get_arguments() {
+            let builtin = matches!(a.get_id().as_str(), "help" | "version");
+            if !builtin && a.get_help().is_none_or(|h| h.to_string().trim().is_empty()) {
+                out.push(format!("{path}: {}", a.get_id()));
+            }
+        }
+        for sub in cmd.get_subcommands() {
+            if sub.get_about().is_none() {
+                out.push(format!("{path} {}: no about text", sub.get_name()));
+            }
+            undocumented(sub, &format!("{path} {}", sub.get_name()), out);
+        }
+    }
+
+    #[test]
+    fn every_argument_and_subcommand_has_help() {
+        let cmd = Cli::command();
+        cmd.clone().debug_assert();
+        let mut missing = Vec::new();
+        undocumented(&cmd, "seepage", &mut missing);
+        assert!(missing.is_empty(), "without help text: {missing:?}");
+        // The walk sees the arguments: e.g. `bench darcy --contrast`.
+        let darcy = cmd
+            .find_subcommand("bench")
+            .and_then(|b| b.find_subcommand("darcy"))
+            .expect("bench darcy");
+        assert!(darcy.get_arguments().any(|a| a.get_id() == "contrast"));
     }
 }

@@ -637,6 +637,247 @@ fn pnm_takes_negative_numbers_walls_and_reports_the_network_flow() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// Writes `text` as DIR/scene.toml and runs it with `--json`: the exit
+/// status, the JSON printed and stderr.
+fn run_json(name: &str, text: &str) -> (bool, Value, String) {
+    let dir = tmpdir(name);
+    let f = dir.join("scene.toml");
+    std::fs::write(&f, text).unwrap();
+    let out = bin()
+        .arg("run")
+        .arg(&f)
+        .arg("--out")
+        .arg(&dir)
+        .arg("--json")
+        .output()
+        .unwrap();
+    std::fs::remove_dir_all(&dir).ok();
+    let v = serde_json::from_slice(&out.stdout).unwrap_or(Value::Null);
+    (
+        out.status.success(),
+        v,
+        String::from_utf8_lossy(&out.stderr).to_string(),
+    )
+}
+
+const FLOW: &str = "[mesh]\ngenerator = \"box\"\ncells = [4, 4]\n\n[permeability.default]\nisotropic = 1.0e-12\n\n[[boundary]]\ntag = \"xmin\"\npressure = 1.0\n\n[[boundary]]\ntag = \"xmax\"\npressure = 0.0\n";
+
+/// Without `[fluid]` a scene is water (1.0e-3 Pa s), and the JSON (printed
+/// with `run --json`, the same as NAME.json) and the summary say so.
+#[test]
+fn a_scene_without_viscosity_is_water_and_says_so() {
+    let (ok, v, e) = run_json("water", FLOW);
+    assert!(ok, "{e}");
+    assert_eq!(v["fluid"]["viscosity"], 1.0e-3);
+    let source = v["viscosity_source"].as_str().unwrap();
+    assert!(source.starts_with("default: water, 1e-3 Pa s"), "{source}");
+    // Darcy's law with mu = 1e-3: Q = K / mu * dp / L * A.
+    let q = v["boundary_outflow"]["xmax"].as_f64().unwrap();
+    assert!((q - 1e-12 / 1e-3).abs() < 1e-10 * 1e-9, "{q:e}");
+    let (ok, v, e) = run_json(
+        "oil",
+        &FLOW.replace("[permeability", "[fluid]\nviscosity = 0.1\n\n[permeability"),
+    );
+    assert!(ok, "{e}");
+    assert_eq!(v["fluid"]["viscosity"], 0.1);
+    assert_eq!(v["viscosity_source"], "fluid.viscosity");
+    // The one-line summary names the viscosity and where it came from.
+    let dir = tmpdir("water-text");
+    let f = dir.join("scene.toml");
+    std::fs::write(&f, FLOW).unwrap();
+    let out = run_scene(&f, &dir);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        text.contains("viscosity 1e-3 Pa s (default: water"),
+        "{text}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// A tag given twice is refused with both lines; before, the last one won.
+#[test]
+fn a_boundary_tag_given_twice_is_refused_with_both_lines() {
+    let e = run_scene_text("duptag", &FLOW.replace("tag = \"xmax\"", "tag = \"xmin\""));
+    assert!(
+        e.contains(
+            "line 13: boundary[1].tag: tag 'xmin' is given twice: first in boundary[0] at line 9"
+        ),
+        "{e}"
+    );
+}
+
+/// TPFA on a box with a 30-degree rotated 100:1 tensor: the run warns with
+/// the count and the worst face, and the JSON has them; MVEM does not.
+#[test]
+fn tpfa_warns_about_faces_that_are_not_k_orthogonal() {
+    let scene = |method: &str| {
+        format!(
+            "[mesh]\ngenerator = \"box\"\ncells = [8, 8, 8]\n\n[permeability.default]\nprincipal = [1.0e-12, 1.0e-14, 1.0e-14]\nangles_deg = [30.0, 0.0, 0.0]\n\n[[boundary]]\ntag = \"xmin\"\npressure = 1.0\n\n[[boundary]]\ntag = \"xmax\"\npressure = 0.0\n\n[solver]\nmethod = \"{method}\"\n"
+        )
+    };
+    let (ok, v, e) = run_json("tpfa", &scene("tpfa"));
+    assert!(ok, "{e}");
+    let w = &v["solve"]["warnings"];
+    // Every face with an x or y normal: 2 x 9 x 8 x 8.
+    assert_eq!(w["tpfa_non_k_orthogonal_faces"], 1152, "{w}");
+    assert!(w["tpfa_max_k_angle_deg"].as_f64().unwrap() > 50.0, "{w}");
+    let words = v["warnings"][0].as_str().unwrap();
+    assert!(
+        words.starts_with("TPFA: 1152 faces are not K-orthogonal") && words.contains("worst face"),
+        "{words}"
+    );
+    let (ok, v, e) = run_json("mvem", &scene("mvem"));
+    assert!(ok, "{e}");
+    assert_eq!(v["solve"]["warnings"]["tpfa_non_k_orthogonal_faces"], 0);
+    assert_eq!(v["warnings"].as_array().unwrap().len(), 0, "{v}");
+}
+
+/// Box extents, cell counts, tensor values, the viscosity and the solver
+/// tolerance are refused with their key and line.
+#[test]
+fn scene_values_are_refused_with_key_and_line() {
+    for (name, from, to, want) in [
+        (
+            "zero-cells",
+            "cells = [4, 4]",
+            "cells = [0, 4]",
+            "line 3: mesh.cells: counts must be positive, got [0, 4]",
+        ),
+        (
+            "one-count",
+            "cells = [4, 4]",
+            "cells = [4]",
+            "line 3: mesh.cells: needs 2 or 3 counts",
+        ),
+        (
+            "empty-box",
+            "cells = [4, 4]",
+            "cells = [4, 4]\nlower = [0.0, 2.0]",
+            "line 4: mesh.lower: upper[1] = 1 is not above lower[1] = 2",
+        ),
+        (
+            "inf-lower",
+            "cells = [4, 4]",
+            "cells = [4, 4]\nlower = [0.0, -inf]",
+            "line 4: mesh.lower: value 1 (-inf) is not finite",
+        ),
+        (
+            "bad-k",
+            "isotropic = 1.0e-12",
+            "isotropic = -1.0e-12",
+            "line 6: permeability.default:",
+        ),
+        (
+            "two-forms",
+            "isotropic = 1.0e-12",
+            "isotropic = 1.0e-12\ndiagonal = [1.0, 1.0]",
+            "line 6: permeability.default: give exactly one of",
+        ),
+        (
+            "viscosity",
+            "[permeability",
+            "[fluid]\nviscosity = -1.0\n\n[permeability",
+            "line 6: fluid.viscosity: must be a positive number [Pa s], got -1",
+        ),
+        (
+            "tolerance",
+            "pressure = 0.0\n",
+            "pressure = 0.0\n\n[solver]\nmax_relative_residual = -1e-9\n",
+            "line 17: solver.max_relative_residual: -0.000000001 is negative",
+        ),
+        (
+            "zero-tol",
+            "pressure = 0.0\n",
+            "pressure = 0.0\n\n[solver]\nmax_relative_residual = 0.0\n",
+            "line 17: solver.max_relative_residual: 0 is zero",
+        ),
+    ] {
+        let e = run_scene_text(name, &FLOW.replace(from, to));
+        assert!(e.contains(want), "{name}: {e}");
+    }
+}
+
+/// One spelling per solver: `amg-cg` in the CLI, scenes and JSON alike;
+/// the old `hybrid-amg-cg` is refused everywhere.
+#[test]
+fn solver_names_have_one_spelling() {
+    let darcy = |solver: &str| {
+        bin()
+            .args([
+                "bench", "darcy", "--case", "fvca6-1", "--mesh", "hex", "--n", "4", "--method",
+                "mvem", "--json", "--solver", solver,
+            ])
+            .output()
+            .unwrap()
+    };
+    let v = json_of(&darcy("amg-cg"));
+    assert_eq!(v["solver"], "amg-cg");
+    assert_eq!(v["info"]["solver"], "amg-cg");
+    let v = json_of(&darcy("hybrid-cholesky"));
+    assert_eq!(v["solver"], "hybrid-cholesky");
+    let bad = darcy("hybrid-amg-cg");
+    assert!(!bad.status.success());
+    let e = String::from_utf8_lossy(&bad.stderr);
+    assert!(
+        e.contains("unknown solver 'hybrid-amg-cg' (auto, hybrid-cholesky, amg-cg, sparse-lu)"),
+        "{e}"
+    );
+    let scene = |solver: &str| format!("{FLOW}\n[solver]\nsolver = \"{solver}\"\n");
+    let (ok, v, e) = run_json("amg", &scene("amg-cg"));
+    assert!(ok, "{e}");
+    assert_eq!(v["solve"]["solver"], "amg-cg");
+    let e = run_scene_text("old-name", &scene("hybrid-amg-cg"));
+    assert!(e.contains("line 17") && e.contains("hybrid-amg-cg"), "{e}");
+}
+
+/// Negative numbers parse after every numeric option; out-of-range values
+/// are then refused by the library by name, not by the argument parser.
+#[test]
+fn negative_numbers_parse_after_every_numeric_option() {
+    let out = bin()
+        .args([
+            "bench",
+            "darcy",
+            "--case",
+            "aniso-rot",
+            "--mesh",
+            "quad",
+            "--n",
+            "4",
+            "--contrast",
+            "-10",
+        ])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert!(e.contains("contrast must lie in [1, 1e12], got -10"), "{e}");
+    let out = bin()
+        .args([
+            "bench",
+            "delaunay",
+            "--points",
+            "27",
+            "--lattice",
+            "--spacing",
+            "-0.5",
+            "--json",
+        ])
+        .output()
+        .unwrap();
+    let v = json_of(&out);
+    assert_eq!(v["points"], 27);
+    let out = bin()
+        .args(["bench", "dem", "--bed", "nowhere.xyzr", "--steps", "-1"])
+        .output()
+        .unwrap();
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        e.contains("invalid value '-1' for '--steps <STEPS>'"),
+        "{e}"
+    );
+}
+
 /// `seepage pnm` refuses a box that no particle reaches (it would report
 /// porosity 1 everywhere) and counts the particles outside the box, with a
 /// warning.

@@ -37,6 +37,8 @@ pub struct DarcyBench {
     pub t_total_s: f64,
     pub residual: f64,
     pub mass_balance_max: f64,
+    /// `info.warnings` in words (e.g. TPFA on faces that are not K-orthogonal).
+    pub warnings: Vec<String>,
     pub info: SolveInfo,
 }
 
@@ -115,7 +117,7 @@ pub fn darcy_case(
         case: case.name().into(),
         contrast,
         method: method.name().into(),
-        solver: format!("{:?}", info.solver),
+        solver: info.solver.name().into(),
         mesh: mesh_file
             .map(|s| s.to_string())
             .unwrap_or_else(|| mesh_kind.into()),
@@ -137,6 +139,7 @@ pub fn darcy_case(
         t_total_s,
         residual: info.relative_residual,
         mass_balance_max: info.mass_balance_max,
+        warnings: info.warnings.messages(),
         info,
     })
 }

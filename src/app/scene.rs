@@ -23,96 +23,106 @@ use toml::Spanned;
 /// The scene that `seepage run` solves when given no file: a 3D anisotropic box.
 pub const DEFAULT_SCENE: &str = include_str!("../../scenes/default.toml");
 
+/// Viscosity of water at 20 C [Pa s]: what a scene without
+/// `fluid.viscosity` uses (the run's JSON says so in `viscosity_source`).
+pub const WATER_VISCOSITY: f64 = 1.0e-3;
+
+/// A Darcy scene: the tables of the TOML file (README.md lists the keys).
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Scene {
+    /// `[mesh]`.
     pub mesh: MeshSpec,
+    /// `[fluid]`; without it, water (`WATER_VISCOSITY`), no gravity.
     #[serde(default)]
     pub fluid: FluidSpec,
+    /// `[permeability]`.
     pub permeability: PermeabilitySpec,
+    /// `[[boundary]]`, one per tag; faces without a condition are no-flow.
     #[serde(default)]
     pub boundary: Vec<BoundarySpec>,
+    /// `[[source]]`.
     #[serde(default)]
     pub source: Vec<SourceSpec>,
+    /// `[medium]`.
     #[serde(default)]
     pub medium: MediumSpec,
+    /// `[solver]`.
     #[serde(default)]
     pub solver: SolverSpec,
+    /// `[output]`.
     #[serde(default)]
     pub output: OutputSpec,
 }
 
+/// `[mesh]`: how the mesh is made.
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MeshSpec {
     /// "box", "polygon" or "gmsh".
     pub generator: Spanned<String>,
-    pub cells: Option<Vec<usize>>,
-    pub lower: Option<Vec<f64>>,
-    pub upper: Option<Vec<f64>>,
+    /// Cells per axis of a box (2 or 3 positive counts: the dimension).
+    pub cells: Option<Spanned<Vec<usize>>>,
+    /// Lower corner of a box (default the origin).
+    pub lower: Option<Spanned<Vec<f64>>>,
+    /// Upper corner of a box (default all ones).
+    pub upper: Option<Spanned<Vec<f64>>>,
     /// "hex"/"quad" (boxes) or "tet"/"tri" (simplices), for "box".
     pub cell_kind: Option<Spanned<String>>,
     /// "none", "random", "smooth" or "kershaw", for "box".
     pub distortion: Option<Spanned<String>>,
+    /// Polygon vertices, for "polygon".
     pub polygon: Option<Vec<[f64; 2]>>,
-    pub max_area: Option<f64>,
+    /// Largest triangle area, for "polygon".
+    pub max_area: Option<Spanned<f64>>,
+    /// MSH 4.1 file relative to the scene, for "gmsh".
     pub file: Option<Spanned<String>>,
 }
 
-#[derive(Debug, Deserialize)]
+/// `[fluid]`.
+#[derive(Debug, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
 pub struct FluidSpec {
-    #[serde(default = "one")]
-    pub viscosity: f64,
-    #[serde(default)]
-    pub density: f64,
-    #[serde(default)]
-    pub gravity: Option<Vec<f64>>,
-}
-fn one() -> f64 {
-    1.0
-}
-impl Default for FluidSpec {
-    fn default() -> Self {
-        FluidSpec {
-            viscosity: 1.0,
-            density: 0.0,
-            gravity: None,
-        }
-    }
+    /// Dynamic viscosity [Pa s]; default `WATER_VISCOSITY`.
+    pub viscosity: Option<Spanned<f64>>,
+    /// Density [kg/m^3] (for gravity and heads); default 0.
+    pub density: Option<Spanned<f64>>,
+    /// Gravity vector [m/s^2], one component per dimension; default none.
+    pub gravity: Option<Spanned<Vec<f64>>>,
 }
 
-/// One tensor, given in exactly one of the forms.
+/// One tensor, given in exactly one of the forms; in `[[permeability.regions]]`
+/// with the region it applies to.
 #[derive(Debug, Deserialize, Clone)]
 #[serde(deny_unknown_fields)]
 pub struct TensorSpec {
-    pub isotropic: Option<f64>,
-    pub diagonal: Option<Vec<f64>>,
+    /// Region name (Gmsh physical name) or number: in `[[permeability.regions]]`
+    /// only, where it is required.
+    pub region: Option<Spanned<String>>,
+    /// k I.
+    pub isotropic: Option<Spanned<f64>>,
+    /// The diagonal entries.
+    pub diagonal: Option<Spanned<Vec<f64>>>,
     /// Row-major d x d entries.
-    pub full: Option<Vec<f64>>,
+    pub full: Option<Spanned<Vec<f64>>>,
     /// Principal values; with `angle_deg` (2D) or `angles_deg` = [z, y, x] (3D,
     /// axes = columns of Rz Ry Rx).
-    pub principal: Option<Vec<f64>>,
-    pub angle_deg: Option<f64>,
-    pub angles_deg: Option<[f64; 3]>,
+    pub principal: Option<Spanned<Vec<f64>>>,
+    /// 2D: angle of the first principal axis [degrees].
+    pub angle_deg: Option<Spanned<f64>>,
+    /// 3D: the angles of Rz Ry Rx [degrees].
+    pub angles_deg: Option<Spanned<[f64; 3]>>,
 }
 
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct RegionTensor {
-    /// Region name (Gmsh physical name) or number.
-    pub region: Spanned<String>,
-    #[serde(flatten)]
-    pub tensor: TensorSpec,
-}
-
+/// `[permeability]`.
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PermeabilitySpec {
     /// Tensor for every cell not covered by `regions` or `file`.
     pub default: Option<TensorSpec>,
+    /// Per-region tensors, each with its `region`.
     #[serde(default)]
-    pub regions: Vec<RegionTensor>,
+    pub regions: Vec<TensorSpec>,
     /// CSV with a header: cell, kxx, kyy, kxy (2D) or cell, kxx, kyy, kzz, kxy, kxz, kyz (3D).
     pub file: Option<Spanned<String>>,
     /// Tensors from a particle packing through the pore-network model; applied
@@ -152,9 +162,12 @@ pub struct PnmSpec {
     pub wall_contact_gap: Option<f64>,
 }
 
+/// `[[boundary]]`: one condition on the faces of one tag.
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct BoundarySpec {
+    /// Boundary tag (box sides xmin ... zmax, or a Gmsh physical name); each
+    /// tag at most once.
     pub tag: Spanned<String>,
     /// Pressure [Pa].
     pub pressure: Option<f64>,
@@ -165,66 +178,75 @@ pub struct BoundarySpec {
     pub head: Option<f64>,
 }
 
+/// `[[source]]`.
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SourceSpec {
     /// Region name or number; all cells if absent.
     pub region: Option<Spanned<String>>,
     /// Volumetric source density [1/s].
-    pub rate: f64,
+    pub rate: Spanned<f64>,
 }
 
+/// `[medium]`.
 #[derive(Debug, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
 pub struct MediumSpec {
-    /// Porosity for the interstitial velocity output.
-    pub porosity: Option<f64>,
+    /// Porosity in (0, 1] for the interstitial velocity output.
+    pub porosity: Option<Spanned<f64>>,
 }
 
-#[derive(Debug, Deserialize)]
+/// `[solver]`.
+#[derive(Debug, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
 pub struct SolverSpec {
-    #[serde(default = "default_method")]
-    pub method: Method,
-    /// "auto" (default), "hybrid-cholesky", "hybrid-amg-cg" or "sparse-lu".
-    #[serde(default = "default_solver")]
-    pub solver: LinearSolver,
-    #[serde(default = "default_tol")]
-    pub max_relative_residual: f64,
+    /// "rt0", "mvem" (default) or "tpfa".
+    pub method: Option<Method>,
+    /// "auto" (default), "hybrid-cholesky", "amg-cg" or "sparse-lu".
+    pub solver: Option<LinearSolver>,
+    /// Relative residual above which the solve is refused, in (0, 1);
+    /// default `SolverParams::default()`'s 1e-9.
+    pub max_relative_residual: Option<Spanned<f64>>,
 }
-fn default_method() -> Method {
-    Method::Mvem
-}
-fn default_solver() -> LinearSolver {
-    LinearSolver::Auto
-}
-fn default_tol() -> f64 {
-    1e-9
-}
-impl Default for SolverSpec {
-    fn default() -> Self {
-        SolverSpec {
-            method: default_method(),
-            solver: default_solver(),
-            max_relative_residual: default_tol(),
-        }
+
+impl SolverSpec {
+    /// The discretization (default MVEM).
+    pub fn method(&self) -> Method {
+        self.method.unwrap_or(Method::Mvem)
     }
 }
 
 /// What a run wrote and measured (the JSON summary).
 #[derive(Debug, serde::Serialize)]
 pub struct RunSummary {
+    /// The scene file's name.
     pub scene: String,
+    /// Mesh dimension, cells and faces.
     pub dim: usize,
+    /// Number of cells.
     pub cells: usize,
+    /// Number of faces.
     pub faces: usize,
+    /// The discretization.
     pub method: Method,
+    /// The fluid the problem was solved with.
+    pub fluid: Fluid,
+    /// Where the viscosity came from: "fluid.viscosity", or the default
+    /// (water, `WATER_VISCOSITY`) when the scene does not give it.
+    pub viscosity_source: String,
+    /// The solver's report (residual, balance, warnings, times).
     pub solve: SolveInfo,
+    /// Warnings for people: what `solve.warnings` counts, in words.
+    pub warnings: Vec<String>,
+    /// Smallest and largest cell pressure [Pa].
     pub pressure_min: f64,
+    /// Largest cell pressure [Pa].
     pub pressure_max: f64,
+    /// Largest cell velocity magnitude [m/s].
     pub velocity_max: f64,
     /// Net outward flux [m^3/s] through each boundary tag.
     pub boundary_outflow: BTreeMap<String, f64>,
+    /// The VTU file written.
     pub vtu: String,
     /// The pore-network report when the tensors came from `[permeability.pnm]`.
     pub pnm: Option<crate::pnm::PnmReport>,
@@ -281,26 +303,73 @@ impl LoadedScene {
         })
     }
 
+    /// The cell counts, lower and upper corners of a box mesh, checked: 2 or
+    /// 3 positive counts, as many finite bounds, each upper above its lower.
+    /// Errors name the key and its line.
+    pub fn box_extents(&self) -> Result<(Vec<usize>, Vec<f64>, Vec<f64>)> {
+        let m = &self.scene.mesh;
+        let Some(cells) = &m.cells else {
+            return self.plain_err("mesh.cells", "required for generator = \"box\"");
+        };
+        let (counts, span) = (cells.get_ref(), cells.span());
+        let dim = counts.len();
+        if !(dim == 2 || dim == 3) {
+            return self.err(
+                span,
+                "mesh.cells",
+                format!("needs 2 or 3 counts (the dimension), got {dim}"),
+            );
+        }
+        if let Some(k) = counts.iter().position(|&n| n == 0) {
+            return self.err(
+                span,
+                "mesh.cells",
+                format!("counts must be positive, got {counts:?} (axis {k})"),
+            );
+        }
+        let corner = |c: &Option<Spanned<Vec<f64>>>, key: &str, default: f64| -> Result<Vec<f64>> {
+            let Some(c) = c else {
+                return Ok(vec![default; dim]);
+            };
+            let v = c.get_ref();
+            if v.len() != dim {
+                return self.err(
+                    c.span(),
+                    key,
+                    format!("needs {dim} values like mesh.cells, got {}", v.len()),
+                );
+            }
+            if let Some(k) = v.iter().position(|x| !x.is_finite()) {
+                return self.err(c.span(), key, format!("value {k} ({}) is not finite", v[k]));
+            }
+            Ok(v.clone())
+        };
+        let lower = corner(&m.lower, "mesh.lower", 0.0)?;
+        let upper = corner(&m.upper, "mesh.upper", 1.0)?;
+        if let Some(k) = (0..dim).find(|&k| !(upper[k] > lower[k])) {
+            let (key, span) = match (&m.upper, &m.lower) {
+                (Some(u), _) => ("mesh.upper", u.span()),
+                (None, Some(l)) => ("mesh.lower", l.span()),
+                (None, None) => ("mesh.cells", span),
+            };
+            return self.err(
+                span,
+                key,
+                format!(
+                    "upper[{k}] = {} is not above lower[{k}] = {}: the box is empty",
+                    upper[k], lower[k]
+                ),
+            );
+        }
+        Ok((counts.clone(), lower, upper))
+    }
+
     /// Builds the mesh the scene describes.
     pub fn build_mesh(&self) -> Result<Mesh> {
         let m = &self.scene.mesh;
         match m.generator.get_ref().as_str() {
             "box" => {
-                let cells = match &m.cells {
-                    Some(c) => c.clone(),
-                    None => {
-                        return self.plain_err("mesh.cells", "required for generator = \"box\"")
-                    }
-                };
-                let dim = cells.len();
-                let lower = m.lower.clone().unwrap_or(vec![0.0; dim]);
-                let upper = m.upper.clone().unwrap_or(vec![1.0; dim]);
-                if lower.len() != dim || upper.len() != dim {
-                    return self.plain_err(
-                        "mesh.lower/mesh.upper",
-                        format!("need {dim} values like mesh.cells"),
-                    );
-                }
+                let (cells, lower, upper) = self.box_extents()?;
                 let filling = match m
                     .cell_kind
                     .as_ref()
@@ -340,11 +409,18 @@ impl LoadedScene {
                 generate::structured(&cells, &lower, &upper, filling, distortion)
             }
             "polygon" => {
-                let (Some(poly), Some(a)) = (&m.polygon, m.max_area) else {
+                let (Some(poly), Some(a)) = (&m.polygon, &m.max_area) else {
                     return self
                         .plain_err("mesh", "generator = \"polygon\" needs polygon and max_area");
                 };
-                generate::unstructured_polygon(poly, a)
+                if !(*a.get_ref() > 0.0 && a.get_ref().is_finite()) {
+                    return self.err(
+                        a.span(),
+                        "mesh.max_area",
+                        format!("must be a positive number, got {}", a.get_ref()),
+                    );
+                }
+                generate::unstructured_polygon(poly, *a.get_ref())
             }
             "gmsh" => match &m.file {
                 Some(f) => gmsh::read(self.base.join(f.get_ref())),
@@ -359,45 +435,61 @@ impl LoadedScene {
     }
 
     fn tensor(&self, dim: usize, t: &TensorSpec, key: &str) -> Result<Permeability> {
+        // The span of the form given (for the line of a bad value).
         let forms = [
-            t.isotropic.is_some(),
-            t.diagonal.is_some(),
-            t.full.is_some(),
-            t.principal.is_some(),
+            t.isotropic.as_ref().map(|v| v.span()),
+            t.diagonal.as_ref().map(|v| v.span()),
+            t.full.as_ref().map(|v| v.span()),
+            t.principal.as_ref().map(|v| v.span()),
         ];
-        if forms.iter().filter(|&&b| b).count() != 1 {
-            return self.plain_err(
-                key,
-                "give exactly one of isotropic, diagonal, full, principal",
-            );
+        let given: Vec<_> = forms.iter().flatten().cloned().collect();
+        if given.len() != 1 {
+            let msg = "give exactly one of isotropic, diagonal, full, principal";
+            return match given.first() {
+                Some(span) => self.err(span.clone(), key, msg),
+                None => match &t.region {
+                    Some(r) => self.err(r.span(), key, msg),
+                    None => self.plain_err(key, msg),
+                },
+            };
         }
-        let r: std::result::Result<Permeability, TensorError> = if let Some(k) = t.isotropic {
-            Permeability::isotropic(dim, k)
+        let span = given[0].clone();
+        let count = |v: &Vec<f64>, form: &str, n: usize| -> Result<()> {
+            if v.len() != n {
+                return self.err(
+                    span.clone(),
+                    key,
+                    format!("{form} needs {n} values, got {}", v.len()),
+                );
+            }
+            Ok(())
+        };
+        let r: std::result::Result<Permeability, TensorError> = if let Some(k) = &t.isotropic {
+            Permeability::isotropic(dim, *k.get_ref())
         } else if let Some(d) = &t.diagonal {
-            if d.len() != dim {
-                return self.plain_err(key, format!("diagonal needs {dim} values"));
-            }
-            Permeability::diagonal(d)
+            count(d.get_ref(), "diagonal", dim)?;
+            Permeability::diagonal(d.get_ref())
         } else if let Some(f) = &t.full {
-            if f.len() != dim * dim {
-                return self.plain_err(key, format!("full needs {} values (row-major)", dim * dim));
-            }
-            Permeability::from_row_major(dim, f)
+            count(f.get_ref(), "full (row-major)", dim * dim)?;
+            Permeability::from_row_major(dim, f.get_ref())
         } else {
-            let p = t.principal.as_ref().expect("checked above");
-            if p.len() != dim {
-                return self.plain_err(key, format!("principal needs {dim} values"));
-            }
+            let p = t.principal.as_ref().expect("checked above").get_ref();
+            count(p, "principal", dim)?;
             if dim == 2 {
-                Permeability::principal_2d(p[0], p[1], t.angle_deg.unwrap_or(0.0).to_radians())
+                if let Some(a) = &t.angles_deg {
+                    return self.err(a.span(), key, "angles_deg is for 3D; use angle_deg in 2D");
+                }
+                let angle = t.angle_deg.as_ref().map_or(0.0, |a| *a.get_ref());
+                Permeability::principal_2d(p[0], p[1], angle.to_radians())
             } else {
-                Permeability::principal_3d_angles(
-                    [p[0], p[1], p[2]],
-                    t.angles_deg.unwrap_or([0.0; 3]),
-                )
+                if let Some(a) = &t.angle_deg {
+                    return self.err(a.span(), key, "angle_deg is for 2D; use angles_deg in 3D");
+                }
+                let angles = t.angles_deg.as_ref().map_or([0.0; 3], |a| *a.get_ref());
+                Permeability::principal_3d_angles([p[0], p[1], p[2]], angles)
             }
         };
-        r.or_else(|e| self.plain_err(key, e))
+        r.or_else(|e| self.err(span, key, e))
     }
 
     fn region_cells(&self, mesh: &Mesh, region: &Spanned<String>, key: &str) -> Result<Vec<usize>> {
@@ -427,6 +519,13 @@ impl LoadedScene {
         let spec = &self.scene.permeability;
         let mut k: Vec<Option<Permeability>> = vec![None; mesh.n_cells()];
         if let Some(t) = &spec.default {
+            if let Some(r) = &t.region {
+                return self.err(
+                    r.span(),
+                    "permeability.default.region",
+                    "the default tensor has no region (use [[permeability.regions]])",
+                );
+            }
             let kd = self.tensor(dim, t, "permeability.default")?;
             k.iter_mut().for_each(|x| *x = Some(kd));
         }
@@ -437,8 +536,11 @@ impl LoadedScene {
         }
         for (i, r) in spec.regions.iter().enumerate() {
             let key = format!("permeability.regions[{i}]");
-            let kr = self.tensor(dim, &r.tensor, &key)?;
-            for c in self.region_cells(mesh, &r.region, &key)? {
+            let Some(region) = &r.region else {
+                return self.plain_err(&key, "needs its region");
+            };
+            let kr = self.tensor(dim, r, &key)?;
+            for c in self.region_cells(mesh, region, &key)? {
                 k[c] = Some(kr);
             }
         }
@@ -512,7 +614,11 @@ impl LoadedScene {
             && m.distortion.as_ref().is_none_or(|d| d.get_ref() == "none");
         let dim = mesh.dim();
         let fluid = if is_grid {
-            let cells = m.cells.clone().unwrap_or_default();
+            let cells = m
+                .cells
+                .as_ref()
+                .map(|c| c.get_ref().clone())
+                .unwrap_or_default();
             let (lo, hi) = mesh.bounding_box();
             let mut n = [1usize; 3];
             n[..dim].copy_from_slice(&cells[..dim]);
@@ -561,25 +667,114 @@ impl LoadedScene {
         Ok(self.pnm_cache.get())
     }
 
+    /// The fluid of the scene, checked (errors name the key and its line),
+    /// and where its viscosity came from.
+    pub fn fluid(&self, dim: usize) -> Result<(Fluid, String)> {
+        let f = &self.scene.fluid;
+        let (viscosity, source) = match &f.viscosity {
+            Some(v) => {
+                if !(*v.get_ref() > 0.0 && v.get_ref().is_finite()) {
+                    return self.err(
+                        v.span(),
+                        "fluid.viscosity",
+                        format!("must be a positive number [Pa s], got {}", v.get_ref()),
+                    );
+                }
+                (*v.get_ref(), "fluid.viscosity".to_string())
+            }
+            None => (
+                WATER_VISCOSITY,
+                format!("default: water, {WATER_VISCOSITY:e} Pa s (fluid.viscosity not given)"),
+            ),
+        };
+        let density = match &f.density {
+            Some(d) if !(*d.get_ref() >= 0.0 && d.get_ref().is_finite()) => {
+                return self.err(
+                    d.span(),
+                    "fluid.density",
+                    format!(
+                        "must be a non-negative number [kg/m^3], got {}",
+                        d.get_ref()
+                    ),
+                );
+            }
+            Some(d) => *d.get_ref(),
+            None => 0.0,
+        };
+        let mut gravity = [0.0; 3];
+        if let Some(g) = &f.gravity {
+            let v = g.get_ref();
+            if v.len() != dim {
+                return self.err(
+                    g.span(),
+                    "fluid.gravity",
+                    format!("needs {dim} components, got {}", v.len()),
+                );
+            }
+            if v.iter().any(|x| !x.is_finite()) {
+                return self.err(g.span(), "fluid.gravity", format!("{v:?} is not finite"));
+            }
+            gravity[..dim].copy_from_slice(v);
+        }
+        Ok((
+            Fluid {
+                viscosity,
+                density,
+                gravity,
+            },
+            source,
+        ))
+    }
+
+    /// The solver parameters of `[solver]`, checked (a tolerance must lie in (0, 1)).
+    pub fn solver_params(&self) -> Result<SolverParams> {
+        let s = &self.scene.solver;
+        let mut params = SolverParams::default();
+        if let Some(solver) = s.solver {
+            params.solver = solver;
+        }
+        if let Some(t) = &s.max_relative_residual {
+            let v = *t.get_ref();
+            if !(v > 0.0 && v < 1.0) {
+                let what = if v < 0.0 {
+                    "is negative"
+                } else if v == 0.0 {
+                    "is zero (no solve is exact)"
+                } else {
+                    "is not a relative residual in (0, 1)"
+                };
+                return self.err(
+                    t.span(),
+                    "solver.max_relative_residual",
+                    format!("{v} {what}"),
+                );
+            }
+            params.max_relative_residual = v;
+        }
+        Ok(params)
+    }
+
     /// Builds the problem on `mesh`.
     pub fn problem<'m>(&self, mesh: &'m Mesh) -> Result<Problem<'m>> {
         let s = &self.scene;
-        let mut g = [0.0; 3];
-        if let Some(v) = &s.fluid.gravity {
-            if v.len() != mesh.dim() {
-                return self.plain_err("fluid.gravity", format!("needs {} components", mesh.dim()));
-            }
-            g[..v.len()].copy_from_slice(v);
-        }
-        let fluid = Fluid {
-            viscosity: s.fluid.viscosity,
-            density: s.fluid.density,
-            gravity: g,
-        };
+        let (fluid, _) = self.fluid(mesh.dim())?;
         let mut pb = Problem::new(mesh, self.permeability_field(mesh)?, fluid)
             .or_else(|e| self.plain_err("fluid", e))?;
+        let mut seen: BTreeMap<&str, usize> = BTreeMap::new();
         for (i, b) in s.boundary.iter().enumerate() {
             let key = format!("boundary[{i}]");
+            if let Some(&j) = seen.get(b.tag.get_ref().as_str()) {
+                let first = line_of(&self.text, s.boundary[j].tag.span().start);
+                return self.err(
+                    b.tag.span(),
+                    &format!("{key}.tag"),
+                    format!(
+                        "tag '{}' is given twice: first in boundary[{j}] at line {first}; one condition per tag",
+                        b.tag.get_ref()
+                    ),
+                );
+            }
+            seen.insert(b.tag.get_ref(), i);
             if mesh.faces_with_tag(b.tag.get_ref()).is_empty() {
                 return self.err(
                     b.tag.span(),
@@ -618,30 +813,47 @@ impl LoadedScene {
         }
         for (i, src) in s.source.iter().enumerate() {
             let key = format!("source[{i}]");
-            if !src.rate.is_finite() {
-                return self.plain_err(&key, "rate is not finite");
+            let rate = *src.rate.get_ref();
+            if !rate.is_finite() {
+                return self.err(
+                    src.rate.span(),
+                    &format!("{key}.rate"),
+                    format!("{rate} is not finite"),
+                );
             }
             let cells = match &src.region {
                 Some(r) => self.region_cells(mesh, r, &key)?,
                 None => (0..mesh.n_cells()).collect(),
             };
             for c in cells {
-                pb.cell_source[c] += src.rate * mesh.cell_volume(c);
+                pb.cell_source[c] += rate * mesh.cell_volume(c);
             }
         }
         Ok(pb)
     }
 
+    /// `medium.porosity`, checked to lie in (0, 1].
+    fn medium_porosity(&self) -> Result<Option<f64>> {
+        match &self.scene.medium.porosity {
+            Some(p) if !(*p.get_ref() > 0.0 && *p.get_ref() <= 1.0) => self.err(
+                p.span(),
+                "medium.porosity",
+                format!("must lie in (0, 1], got {}", p.get_ref()),
+            ),
+            Some(p) => Ok(Some(*p.get_ref())),
+            None => Ok(None),
+        }
+    }
+
     /// Solves the scene, writes `<dir>/<name>.vtu` and `<dir>/<name>.json`.
     pub fn run(&self, out_dir: Option<&Path>) -> Result<RunSummary> {
+        let params = self.solver_params()?;
+        let porosity = self.medium_porosity()?;
+        let method = self.scene.solver.method();
         let mesh = self.build_mesh()?;
         let pb = self.problem(&mesh)?;
-        let params = SolverParams {
-            solver: self.scene.solver.solver,
-            max_relative_residual: self.scene.solver.max_relative_residual,
-            ..Default::default()
-        };
-        let sol = solve(&pb, self.scene.solver.method, &params)?;
+        let (_, viscosity_source) = self.fluid(mesh.dim())?;
+        let sol = solve(&pb, method, &params)?;
         let vel = cell_velocities(&mesh, &sol.flux);
         let dir = self.scene.output.directory(out_dir)?;
         let stem = self.scene.output.stem(&dir, "solution");
@@ -652,7 +864,7 @@ impl LoadedScene {
         ];
         if let Some((_, phi, _)) = self.pnm(&mesh)? {
             // The pore-network porosity per cell, unless medium.porosity overrides it.
-            let phi = match self.scene.medium.porosity {
+            let phi = match porosity {
                 Some(p) => vec![p; mesh.n_cells()],
                 None => phi.clone(),
             };
@@ -660,7 +872,7 @@ impl LoadedScene {
                 .or_else(|e| self.plain_err("medium.porosity", e))?;
             fields.push(CellField::scalar("porosity", phi));
             fields.push(CellField::vector("interstitial_velocity", &iv));
-        } else if let Some(phi) = self.scene.medium.porosity {
+        } else if let Some(phi) = porosity {
             let iv = interstitial_velocities(&vel, &vec![phi; mesh.n_cells()])
                 .or_else(|e| self.plain_err("medium.porosity", e))?;
             fields.push(CellField::vector("interstitial_velocity", &iv));
@@ -677,7 +889,10 @@ impl LoadedScene {
             dim: mesh.dim(),
             cells: mesh.n_cells(),
             faces: mesh.n_faces(),
-            method: self.scene.solver.method,
+            method,
+            fluid: pb.fluid,
+            viscosity_source,
+            warnings: sol.info.warnings.messages(),
             pressure_min: sol.pressure.iter().copied().fold(f64::INFINITY, f64::min),
             pressure_max: sol
                 .pressure

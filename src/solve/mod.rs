@@ -18,17 +18,21 @@ use crate::problem::Problem;
 use rayon::prelude::*;
 pub use session::{Session, SessionOptions};
 
-/// Available linear solvers.
+/// Available linear solvers. Each has one name, the same in scenes, on the
+/// command line and in the JSON summaries (`name`): `sparse-lu`,
+/// `hybrid-cholesky`, `amg-cg`, `auto`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum LinearSolver {
-    /// faer's sparse LU with partial pivoting on the saddle-point system.
+    /// `sparse-lu`: faer's sparse LU with partial pivoting on the saddle-point system.
     SparseLu,
-    /// Hybridization to an SPD face-pressure system and faer's sparse Cholesky [S1].
+    /// `hybrid-cholesky`: hybridization to an SPD face-pressure system and
+    /// faer's sparse Cholesky [S1].
     HybridCholesky,
-    /// Hybridization and AMG-preconditioned conjugate gradients [S1]-[S3].
+    /// `amg-cg`: hybridization and AMG-preconditioned conjugate gradients [S1]-[S3].
+    #[serde(rename = "amg-cg")]
     HybridAmgCg,
-    /// Hybridized; Cholesky in 2D and for small 3D systems, AMG-CG for larger
+    /// `auto`: hybridized; Cholesky in 2D and for small 3D systems, AMG-CG for larger
     /// 3D ones, falling back to Cholesky up to `AUTO_DIRECT_MAX_3D` faces when
     /// CG does not converge (strong anisotropy).
     Auto,
@@ -47,18 +51,44 @@ pub const AUTO_AMG_MIN_3D: usize = 30_000;
 /// CG iterations an `Auto` AMG-CG attempt may take before the Cholesky fallback.
 const AUTO_CG_MAX_ITER: usize = 300;
 
+impl LinearSolver {
+    /// Every solver, in the order the error messages list them.
+    pub const ALL: [LinearSolver; 4] = [
+        LinearSolver::Auto,
+        LinearSolver::HybridCholesky,
+        LinearSolver::HybridAmgCg,
+        LinearSolver::SparseLu,
+    ];
+
+    /// The solver's one name (scenes, CLI, JSON).
+    pub fn name(self) -> &'static str {
+        match self {
+            LinearSolver::SparseLu => "sparse-lu",
+            LinearSolver::HybridCholesky => "hybrid-cholesky",
+            LinearSolver::HybridAmgCg => "amg-cg",
+            LinearSolver::Auto => "auto",
+        }
+    }
+}
+
+impl std::fmt::Display for LinearSolver {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
 impl std::str::FromStr for LinearSolver {
     type Err = Error;
+    /// The solver of this name; no other spellings.
     fn from_str(s: &str) -> Result<Self> {
-        match s {
-            "sparse-lu" => Ok(LinearSolver::SparseLu),
-            "hybrid-cholesky" => Ok(LinearSolver::HybridCholesky),
-            "amg-cg" | "hybrid-amg-cg" => Ok(LinearSolver::HybridAmgCg),
-            "auto" => Ok(LinearSolver::Auto),
-            other => Err(Error::problem(format!(
-                "unknown solver '{other}' (auto, hybrid-cholesky, amg-cg, sparse-lu)"
-            ))),
-        }
+        LinearSolver::ALL
+            .into_iter()
+            .find(|l| l.name() == s)
+            .ok_or_else(|| {
+                Error::problem(format!(
+                    "unknown solver '{s}' (auto, hybrid-cholesky, amg-cg, sparse-lu)"
+                ))
+            })
     }
 }
 
