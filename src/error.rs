@@ -44,6 +44,11 @@ pub enum Error {
     /// `tensor`; the `From` impl is in lib.rs.
     #[error("invalid permeability tensor: {0}")]
     Tensor(#[source] Box<dyn std::error::Error + Send + Sync>),
+    /// A run would need more memory than the machine has (the estimate
+    /// and the memory available are in the message); refused before
+    /// allocating.
+    #[error("too large for this machine: {0}")]
+    TooLarge(String),
     /// A requested feature is not implemented yet.
     #[error("not implemented: {0}")]
     NotImplemented(String),

@@ -935,6 +935,71 @@ fn pnm_refuses_an_empty_box_and_reports_particles_outside() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// Sizes beyond any machine are refused before allocating: exit status 1
+/// (not an abort) with the estimate and the memory available.
+#[test]
+fn sizes_beyond_the_machine_are_refused_before_allocating() {
+    let dir = tmpdir("too-large");
+    std::fs::write(dir.join("p.xyzr"), "0.5 0.5 0.5 0.1\n").unwrap();
+    let scene = dir.join("huge.toml");
+    std::fs::write(
+        &scene,
+        "[mesh]\ngenerator = \"box\"\ncells = [3000, 3000, 3000]\n\n[permeability.default]\nisotropic = 1.0\n",
+    )
+    .unwrap();
+    let runs: Vec<(Vec<String>, &str)> = vec![
+        (
+            [
+                "bench", "darcy", "--case", "fvca6-1", "--mesh", "hex", "--n", "2000",
+            ]
+            .map(String::from)
+            .to_vec(),
+            "8.000e9 hexahedra",
+        ),
+        (
+            ["bench", "delaunay", "--points", "100000000000"]
+                .map(String::from)
+                .to_vec(),
+            "Delaunay tetrahedralization of 1.000e11 points",
+        ),
+        (
+            vec![
+                "pnm".into(),
+                "--particles".into(),
+                dir.join("p.xyzr").display().to_string(),
+                "--box".into(),
+                "0,0,0,1,1,1".into(),
+                "--cells".into(),
+                "1600,1600,1600".into(),
+                "--out".into(),
+                dir.join("out").display().to_string(),
+            ],
+            "4.096e9 cells",
+        ),
+        (
+            vec![
+                "run".into(),
+                scene.display().to_string(),
+                "--out".into(),
+                dir.display().to_string(),
+            ],
+            "2.700e10 hexahedra",
+        ),
+    ];
+    for (args, what) in runs {
+        let out = bin().args(&args).output().unwrap();
+        let e = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{args:?}: {e}");
+        assert!(
+            e.contains("too large for this machine")
+                && e.contains(what)
+                && e.contains("are available (MemAvailable)"),
+            "{args:?}: {e}"
+        );
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
 /// `settle` errors speak of the scene's values, not of Rust structures.
 #[test]
 fn settle_errors_are_written_for_people() {

@@ -1,5 +1,6 @@
 //! One benchmark run of a catalogue case: mesh, solve, errors, timings.
 
+use super::memory;
 use crate::cases::Case;
 use crate::discretization::Method;
 use crate::error::Result;
@@ -105,12 +106,20 @@ pub fn darcy_case(
     if let Some(c) = contrast {
         case = case.with_contrast(c)?;
     }
+    if mesh_file.is_none() {
+        if let Some((cells, shape)) = memory::named_mesh_cells(mesh_kind, case.dim(), n) {
+            memory::check(&memory::darcy(cells, shape, params.solver))?;
+        }
+    }
     let t0 = Instant::now();
     let mesh = match mesh_file {
         Some(f) => gmsh::read(f)?,
         None => generate::named(mesh_kind, case.dim(), n)?,
     };
     let t_mesh_s = t0.elapsed().as_secs_f64();
+    if mesh_file.is_some() {
+        memory::check(&memory::darcy_on(&mesh, params.solver))?;
+    }
     let (e, info, times) = run_on_mesh(case, &mesh, method, params)?;
     let t_total_s = t0.elapsed().as_secs_f64();
     Ok(DarcyBench {
@@ -190,6 +199,7 @@ pub fn delaunay_points(n: usize, lattice: bool, spacing: Option<f64>) -> Vec<[f6
 
 /// Times `delaunay::tetrahedralize` on `delaunay_points(n, lattice, spacing)`.
 pub fn delaunay_bench(n: usize, lattice: bool, spacing: Option<f64>) -> Result<DelaunayBench> {
+    memory::check(&memory::delaunay(n as f64))?;
     let pts = delaunay_points(n, lattice, spacing);
     let (c0, w0) = (process_cpu_seconds(), Instant::now());
     let t = crate::delaunay::tetrahedralize(&pts)?;

@@ -4,6 +4,7 @@
 //! report with the optional network-flow tensor). Scenes with
 //! `[permeability.pnm]` and the CLI both come through here.
 
+use super::memory;
 use crate::error::{Error, Result};
 use crate::mesh::generate::{structured, Distortion, Filling};
 use crate::pnm::{build, files, walls, FluidCells, Packing, PnmParams, PnmResult};
@@ -108,6 +109,8 @@ impl PnmJob {
             }
             n[k] = self.cells[k];
         }
+        let cells: f64 = n.iter().map(|&k| k as f64).product();
+        memory::check(&memory::pnm(cells, 0.0, self.network_flow))?;
         let grid = FluidCells::Grid { lo, hi, n };
         if dim == 3 {
             self.run_in::<3>(&grid)
@@ -120,6 +123,9 @@ impl PnmJob {
         let t0 = std::time::Instant::now();
         let (packing, extra) = read_inputs::<D>(&self.inputs)?;
         let t_read = t0.elapsed().as_secs_f64();
+        let cells: f64 = self.cells.iter().map(|&k| k as f64).product();
+        let points = (packing.centers.len() + extra.len()) as f64;
+        memory::check(&memory::pnm(cells, points, self.network_flow))?;
         let res = build_on(&self.inputs, &packing, &extra, grid, &self.params)?;
         // The tensors written are the ones a Darcy problem would accept.
         res.permeabilities()?;

@@ -2,6 +2,7 @@
 //! method and outputs. Unknown keys are rejected; errors name the key and the
 //! line. See README.md and `scenes/` for examples.
 
+use super::memory;
 use super::output::OutputSpec;
 use super::pnm_job::{build_from_files, PnmInputs};
 use crate::discretization::Method;
@@ -386,6 +387,9 @@ impl LoadedScene {
                         )
                     }
                 };
+                // Refused before anything is allocated if it cannot fit.
+                let (n, shape) = memory::box_cells(&cells, matches!(filling, Filling::Simplices));
+                memory::check(&memory::darcy(n, shape, self.solver_params()?.solver))?;
                 let distortion = match m
                     .distortion
                     .as_ref()
@@ -851,6 +855,7 @@ impl LoadedScene {
         let porosity = self.medium_porosity()?;
         let method = self.scene.solver.method();
         let mesh = self.build_mesh()?;
+        memory::check(&memory::darcy_on(&mesh, params.solver))?;
         let pb = self.problem(&mesh)?;
         let (_, viscosity_source) = self.fluid(mesh.dim())?;
         let sol = solve(&pb, method, &params)?;
