@@ -936,7 +936,8 @@ fn pnm_refuses_an_empty_box_and_reports_particles_outside() {
 }
 
 /// Sizes beyond any machine are refused before allocating: exit status 1
-/// (not an abort) with the estimate and the memory available.
+/// (not an abort) with the estimate and the memory available; a polygon
+/// scene by its area over max_area.
 #[test]
 fn sizes_beyond_the_machine_are_refused_before_allocating() {
     let dir = tmpdir("too-large");
@@ -947,7 +948,22 @@ fn sizes_beyond_the_machine_are_refused_before_allocating() {
         "[mesh]\ngenerator = \"box\"\ncells = [3000, 3000, 3000]\n\n[permeability.default]\nisotropic = 1.0\n",
     )
     .unwrap();
+    let polygon = dir.join("fine.toml");
+    std::fs::write(
+        &polygon,
+        "[mesh]\ngenerator = \"polygon\"\npolygon = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]\nmax_area = 1e-15\n\n[permeability.default]\nisotropic = 1.0\n",
+    )
+    .unwrap();
     let runs: Vec<(Vec<String>, &str)> = vec![
+        (
+            vec![
+                "run".into(),
+                polygon.display().to_string(),
+                "--out".into(),
+                dir.display().to_string(),
+            ],
+            "1.000e15 triangles",
+        ),
         (
             [
                 "bench", "darcy", "--case", "fvca6-1", "--mesh", "hex", "--n", "2000",

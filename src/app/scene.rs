@@ -424,6 +424,19 @@ impl LoadedScene {
                         format!("must be a positive number, got {}", a.get_ref()),
                     );
                 }
+                // At least area / max_area triangles, refused before meshing
+                // if they cannot fit.
+                let area = 0.5
+                    * (0..poly.len())
+                        .map(|i| {
+                            let (p, q) = (poly[i], poly[(i + 1) % poly.len()]);
+                            p[0] * q[1] - q[0] * p[1]
+                        })
+                        .sum::<f64>()
+                        .abs();
+                let triangles = area / *a.get_ref();
+                let solver = self.solver_params()?.solver;
+                memory::check(&memory::darcy(triangles, memory::Shape::Triangle, solver))?;
                 generate::unstructured_polygon(poly, *a.get_ref())
             }
             "gmsh" => match &m.file {
