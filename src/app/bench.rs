@@ -1,5 +1,6 @@
 //! One benchmark run of a catalogue case: mesh, solve, errors, timings.
 
+use super::memory;
 use crate::cases::Case;
 use crate::discretization::Method;
 use crate::error::Result;
@@ -37,6 +38,8 @@ pub struct DarcyBench {
     pub t_total_s: f64,
     pub residual: f64,
     pub mass_balance_max: f64,
+    /// `info.warnings` in words (e.g. TPFA on faces that are not K-orthogonal).
+    pub warnings: Vec<String>,
     pub info: SolveInfo,
 }
 
@@ -103,19 +106,27 @@ pub fn darcy_case(
     if let Some(c) = contrast {
         case = case.with_contrast(c)?;
     }
+    if mesh_file.is_none() {
+        if let Some((cells, shape)) = memory::named_mesh_cells(mesh_kind, case.dim(), n) {
+            memory::check(&memory::darcy(cells, shape, params.solver))?;
+        }
+    }
     let t0 = Instant::now();
     let mesh = match mesh_file {
         Some(f) => gmsh::read(f)?,
         None => generate::named(mesh_kind, case.dim(), n)?,
     };
     let t_mesh_s = t0.elapsed().as_secs_f64();
+    if mesh_file.is_some() {
+        memory::check(&memory::darcy_on(&mesh, params.solver))?;
+    }
     let (e, info, times) = run_on_mesh(case, &mesh, method, params)?;
     let t_total_s = t0.elapsed().as_secs_f64();
     Ok(DarcyBench {
         case: case.name().into(),
         contrast,
         method: method.name().into(),
-        solver: format!("{:?}", info.solver),
+        solver: info.solver.name().into(),
         mesh: mesh_file
             .map(|s| s.to_string())
             .unwrap_or_else(|| mesh_kind.into()),
@@ -137,6 +148,7 @@ pub fn darcy_case(
         t_total_s,
         residual: info.relative_residual,
         mass_balance_max: info.mass_balance_max,
+        warnings: info.warnings.messages(),
         info,
     })
 }
@@ -187,6 +199,7 @@ pub fn delaunay_points(n: usize, lattice: bool, spacing: Option<f64>) -> Vec<[f6
 
 /// Times `delaunay::tetrahedralize` on `delaunay_points(n, lattice, spacing)`.
 pub fn delaunay_bench(n: usize, lattice: bool, spacing: Option<f64>) -> Result<DelaunayBench> {
+    memory::check(&memory::delaunay(n as f64))?;
     let pts = delaunay_points(n, lattice, spacing);
     let (c0, w0) = (process_cpu_seconds(), Instant::now());
     let t = crate::delaunay::tetrahedralize(&pts)?;

@@ -71,6 +71,11 @@ pub(super) fn solve_lu(
         rel = relt;
         mb = mbt;
     }
+    if sys.pinned_cell.is_some() {
+        // [E3] Zero mean pressure; the session judges the residual of [E2]
+        // itself, the balance row of the pinned cell included.
+        problem.shift_to_zero_mean(&mut x[nf..]);
+    }
     Ok(LuOutput {
         x,
         unknowns: n,
