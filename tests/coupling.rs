@@ -427,3 +427,36 @@ fn darcy_consistent_forces_through_the_coupler_sum_to_the_pressure_drop() {
     assert!((total[1] - want).abs() <= 1e-10 * want, "{total:?}");
     assert!(total[0].abs() <= 1e-10 * want && total[2].abs() <= 1e-10 * want);
 }
+
+/// A coupled run gives the same bits on 1 and 2 threads (cell porosities are
+/// summed in particle order, the engine and the solvers are deterministic).
+#[test]
+fn coupled_runs_do_not_depend_on_the_thread_count() {
+    let run = |threads: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| {
+                let mesh = pfc_mesh();
+                let mut balls = pfc_balls();
+                let mut coupler = Coupler::new(
+                    pfc_problem(&mesh),
+                    Method::Mvem,
+                    SessionOptions::default(),
+                    grid(),
+                    CouplingParams {
+                        interval: 100.0 * 2.6e-5,
+                        ..params()
+                    },
+                    &balls,
+                )
+                .unwrap();
+                coupler.advance(&mut balls, 2).unwrap();
+                (balls.positions().to_vec(), coupler.state().pressure.clone())
+            })
+    };
+    let (a, b) = (run(1), run(2));
+    assert!(a.0 == b.0, "positions differ between 1 and 2 threads");
+    assert!(a.1 == b.1, "pressures differ between 1 and 2 threads");
+}

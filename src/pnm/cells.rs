@@ -348,25 +348,15 @@ pub(crate) fn cell_solids<const D: usize>(
             "overlap porosity on a general mesh; use porosity = \"centroid\" or a Cartesian cell grid".into(),
         ));
     }
-    let zero = || CellSolids {
-        solid: vec![0.0; nc],
-        radius_sum: vec![0.0; nc],
-        count: vec![0; nc],
-        r_max: vec![0.0; nc],
-    };
-    let acc = (0..x.len())
+    // Each particle's contributions in parallel, then summed in particle
+    // order: the sums (and every porosity) do not depend on the thread count.
+    let contributions: Vec<(Located, Vec<(u32, f64)>)> = (0..x.len())
         .into_par_iter()
-        .fold(zero, |mut acc, p| {
+        .with_min_len(256)
+        .map(|p| {
             let xp = x[p].as_slice();
-            // The centre's cell(s): radius statistics and centroid porosity.
-            for (c, w) in locate(cells, loc, D, xp).iter() {
-                acc.radius_sum[c] += w * r[p];
-                acc.count[c] += 1;
-                acc.r_max[c] = acc.r_max[c].max(r[p]);
-                if porosity == PorosityMethod::Centroid {
-                    acc.solid[c] += w * ball_volume(r[p]);
-                }
-            }
+            let at = locate(cells, loc, D, xp);
+            let mut overlaps = Vec::new();
             if porosity == PorosityMethod::Overlap {
                 if let FluidCells::Grid { lo, hi, n } = cells {
                     let mut a = [0usize; 3];
@@ -385,7 +375,7 @@ pub(crate) fn cell_solids<const D: usize>(
                             for i in a[0]..=b[0] {
                                 let c = i + n[0] * (j + n[1] * kk);
                                 let (bl, bh) = FluidCells::grid_box(lo, hi, n, D, c);
-                                acc.solid[c] += if D == 3 {
+                                let v = if D == 3 {
                                     ball_box([xp[0], xp[1], xp[2]], r[p], bl, bh)
                                 } else {
                                     disk_rectangle(
@@ -395,22 +385,35 @@ pub(crate) fn cell_solids<const D: usize>(
                                         [bh[0], bh[1]],
                                     )
                                 };
+                                overlaps.push((c as u32, v));
                             }
                         }
                     }
                 }
             }
-            acc
+            (at, overlaps)
         })
-        .reduce(zero, |mut a, b| {
-            for c in 0..nc {
-                a.solid[c] += b.solid[c];
-                a.radius_sum[c] += b.radius_sum[c];
-                a.count[c] += b.count[c];
-                a.r_max[c] = a.r_max[c].max(b.r_max[c]);
+        .collect();
+    let mut acc = CellSolids {
+        solid: vec![0.0; nc],
+        radius_sum: vec![0.0; nc],
+        count: vec![0; nc],
+        r_max: vec![0.0; nc],
+    };
+    for (p, (at, overlaps)) in contributions.iter().enumerate() {
+        // The centre's cell(s): radius statistics and centroid porosity.
+        for (c, w) in at.iter() {
+            acc.radius_sum[c] += w * r[p];
+            acc.count[c] += 1;
+            acc.r_max[c] = acc.r_max[c].max(r[p]);
+            if porosity == PorosityMethod::Centroid {
+                acc.solid[c] += w * ball_volume(r[p]);
             }
-            a
-        });
+        }
+        for &(c, v) in overlaps {
+            acc.solid[c as usize] += v;
+        }
+    }
     Ok(acc)
 }
 
