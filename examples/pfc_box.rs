@@ -76,12 +76,7 @@ fn balls() -> Engine {
         friction: 0.0,
         rolling: 0.0,
     };
-    let mut cfg = EngineConfig::new(ContactModel {
-        particle_particle: p,
-        particle_wall: p,
-        pair_overrides: Vec::new(),
-        wall_overrides: Vec::new(),
-    });
+    let mut cfg = EngineConfig::new(ContactModel::uniform(p));
     cfg.gravity = [0.0; 3];
     cfg.walls = walls();
     Engine::new(&balls, cfg).expect("the PFC balls")

@@ -52,12 +52,7 @@ fn pfc_balls() -> Engine {
         friction: 0.0,
         rolling: 0.0,
     };
-    let mut cfg = EngineConfig::new(ContactModel {
-        particle_particle: p,
-        particle_wall: p,
-        pair_overrides: Vec::new(),
-        wall_overrides: Vec::new(),
-    });
+    let mut cfg = EngineConfig::new(ContactModel::uniform(p));
     cfg.gravity = [0.0; 3];
     Engine::new(&balls, cfg).unwrap()
 }
@@ -255,12 +250,7 @@ fn a_fine_ball_is_eroded_through_a_perforated_plate() {
         friction: 0.3,
         rolling: 0.0,
     };
-    let mut cfg = EngineConfig::new(ContactModel {
-        particle_particle: p,
-        particle_wall: p,
-        pair_overrides: Vec::new(),
-        wall_overrides: Vec::new(),
-    });
+    let mut cfg = EngineConfig::new(ContactModel::uniform(p));
     cfg.gravity = fluid.gravity;
     let side = |normal: [f64; 3], point: [f64; 3]| Wall::Plane {
         point,

@@ -100,12 +100,7 @@ fn a_settling_sphere_reaches_its_terminal_velocity() {
         // Relaxation time of the approach; the fluid force is refreshed
         // every tau / 200 from the particle's velocity (explicit coupling).
         let tau = vt / (9.81 * (1.0 - f.density / rho_s));
-        let mut cfg = EngineConfig::new(ContactModel {
-            particle_particle: p,
-            particle_wall: p,
-            pair_overrides: Vec::new(),
-            wall_overrides: Vec::new(),
-        });
+        let mut cfg = EngineConfig::new(ContactModel::uniform(p));
         cfg.gravity = f.gravity;
         let mut e = Engine::new(
             &[ParticleInit {

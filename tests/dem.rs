@@ -22,12 +22,7 @@ fn params(kn: f64, beta: f64, mu: f64, mu_r: f64) -> ContactParams {
 }
 
 fn model(p: ContactParams) -> ContactModel {
-    ContactModel {
-        particle_particle: p,
-        particle_wall: p,
-        pair_overrides: Vec::new(),
-        wall_overrides: Vec::new(),
-    }
+    ContactModel::uniform(p)
 }
 
 fn ball(id: u64, x: [f64; 3], r: f64, v: [f64; 3]) -> ParticleInit {

@@ -252,12 +252,7 @@ pub fn reference_bed_config() -> crate::particles::EngineConfig {
         friction: 0.5,
         rolling: 0.0,
     };
-    let mut cfg = EngineConfig::new(ContactModel {
-        particle_particle: p,
-        particle_wall: p,
-        pair_overrides: Vec::new(),
-        wall_overrides: Vec::new(),
-    });
+    let mut cfg = EngineConfig::new(ContactModel::uniform(p));
     cfg.walls = Wall::boxed([0.0; 3], [0.23, 0.23, 1.0], true);
     cfg.dt = Some(2e-5);
     cfg

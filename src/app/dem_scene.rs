@@ -274,12 +274,7 @@ impl SpecimenScene {
             .wall_contact
             .unwrap_or(self.contact)
             .params("wall_contact")?;
-        let mut cfg = EngineConfig::new(ContactModel {
-            particle_particle: pp,
-            particle_wall: pw,
-            pair_overrides: Vec::new(),
-            wall_overrides: Vec::new(),
-        });
+        let mut cfg = EngineConfig::new(ContactModel::new(pp, pw));
         cfg.walls = walls;
         cfg.gravity = self.run.gravity;
         cfg.dt = self.run.dt;

@@ -33,6 +33,21 @@ pub struct ContactModel {
 }
 
 impl ContactModel {
+    /// Particle-particle and particle-wall parameters, no overrides.
+    pub fn new(particle_particle: ContactParams, particle_wall: ContactParams) -> Self {
+        ContactModel {
+            particle_particle,
+            particle_wall,
+            pair_overrides: Vec::new(),
+            wall_overrides: Vec::new(),
+        }
+    }
+
+    /// The same parameters for every contact, walls included.
+    pub fn uniform(p: ContactParams) -> Self {
+        Self::new(p, p)
+    }
+
     /// The seed paper's Table 2 (Cao et al., after Cao et al. 2022), PFC3D
     /// rolling-resistance linear model: particles E* = 1.5e8 Pa, kappa* = 1,
     /// friction 0.5, damping ratios 0.2, rolling 0.1; walls E* = 1e9 Pa,
@@ -49,12 +64,7 @@ impl ContactModel {
             friction,
             rolling: 0.1,
         };
-        ContactModel {
-            particle_particle: p(1.5e8, 0.5),
-            particle_wall: p(1.0e9, 0.01),
-            pair_overrides: Vec::new(),
-            wall_overrides: Vec::new(),
-        }
+        ContactModel::new(p(1.5e8, 0.5), p(1.0e9, 0.01))
     }
 
     fn pp(&self, a: u16, b: u16) -> &ContactParams {
