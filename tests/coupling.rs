@@ -140,7 +140,7 @@ fn the_pfc_box_at_t0() {
                 (phi - (1.0 - PI / 6.0)).abs() < 1e-12,
                 "cell {c}: phi {phi}"
             );
-            let k = s.permeability[c].matrix()[(0, 0)];
+            let k = coupler.session().problem().permeability[c].matrix()[(0, 0)];
             assert!((k - 5.478e-8).abs() < 0.001e-8, "cell {c}: K {k:e}");
         }
         // Inflow = outflow.
@@ -350,8 +350,8 @@ fn the_pfc_box_in_pore_network_mode_at_t0() {
         )
         .unwrap();
         let s = coupler.state().clone();
-        let f = coupler.forces(&balls);
-        fields.push((s, f));
+        let k = coupler.session().problem().permeability.clone();
+        fields.push((s, k));
     }
     let (conv, net) = (&fields[0], &fields[1]);
     let max = |v: &[f64]| v.iter().fold(0.0f64, |m, x| m.max(x.abs()));
@@ -364,10 +364,7 @@ fn the_pfc_box_in_pore_network_mode_at_t0() {
     for c in 0..mesh.n_cells() {
         let x = mesh.cell_centroid(c);
         if x.x > 0.01 && x.x < 0.09 && x.y > 0.01 && x.y < 0.19 && x.z > 0.01 && x.z < 0.09 {
-            let (a, b) = (
-                conv.0.permeability[c].matrix(),
-                net.0.permeability[c].matrix(),
-            );
+            let (a, b) = (conv.1[c].matrix(), net.1[c].matrix());
             interior_dev = interior_dev.max((a - b).abs().max() / a[(0, 0)]);
         }
     }

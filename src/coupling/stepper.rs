@@ -72,11 +72,11 @@ impl Default for CouplingParams {
     }
 }
 
-/// The fluid fields per cell at the last re-solve.
+/// The fluid fields per cell at the last re-solve (the tensors are the
+/// session's: `Coupler::session().problem().permeability`).
 #[derive(Debug, Clone)]
 pub struct FluidState {
     pub porosity: Vec<f64>,
-    pub permeability: Vec<Permeability>,
     /// Darcy flux (superficial velocity) per cell.
     pub flux: Vec<Vec3>,
     /// Total pressure gradient per cell (hydrostatic part included).
@@ -96,12 +96,11 @@ pub struct Coupler<'m> {
     params: CouplingParams,
     /// `None` only inside `new`, before the first re-solve.
     state: Option<FluidState>,
+    /// K^-1 of each cell, for the forces (updated with the tensors).
     inverse: Vec<InversePermeability>,
     /// Coupling intervals done, and re-solves done.
     intervals: usize,
     solves: usize,
-    /// The last pore-network tensors (rebuilt every `pnm_every` re-solves).
-    network_k: Option<Vec<Permeability>>,
     /// Particles eroded: removed by the back end (its own domain) or by the
     /// coupler (their centre left every fluid cell: an outlet, a hole of a
     /// perforated plate), in the order of removal.
@@ -158,7 +157,6 @@ impl<'m> Coupler<'m> {
             inverse: Vec::new(),
             intervals: 0,
             solves: 0,
-            network_k: None,
             eroded: Vec::new(),
         };
         coupler.resolve(backend)?;
@@ -183,7 +181,7 @@ impl<'m> Coupler<'m> {
             .collect();
         let r = backend.radii();
         let (porosity, _) = cell_porosity::<3>(&self.cells, &x, r, self.params.porosity)?;
-        let permeability = match &self.params.permeability {
+        let permeability: Option<Vec<Permeability>> = match &self.params.permeability {
             PermeabilityModel::Conventional => {
                 // [N7] with the mean radius of all particles (a cell without
                 // particles takes the capped value).
@@ -202,35 +200,39 @@ impl<'m> Coupler<'m> {
                                 reason: format!("Kozeny-Carman at phi = {phi}: {e}"),
                             })
                     })
-                    .collect::<Result<Vec<_>>>()?
+                    .collect::<Result<Vec<_>>>()
+                    .map(Some)?
             }
             PermeabilityModel::PoreNetwork { params, walls } => {
-                if self.network_k.is_none() || self.solves.is_multiple_of(self.params.pnm_every) {
+                // Rebuilt every `pnm_every` re-solves; in between the session
+                // keeps the last network's tensors.
+                if !self.solves.is_multiple_of(self.params.pnm_every) {
+                    None
+                } else {
                     let packing = crate::pnm::Packing {
                         centers: x.clone(),
                         radii: r.to_vec(),
                     };
                     let built = crate::pnm::build(&packing, &[], walls, &self.cells, params)?;
-                    self.network_k = Some(built.permeabilities()?);
+                    Some(built.permeabilities()?)
                 }
-                self.network_k.clone().expect("built above")
             }
         };
-        self.session.set_permeability(permeability.clone())?;
+        if let Some(k) = permeability {
+            self.inverse = k.iter().map(|k| k.inverse()).collect();
+            self.session.set_permeability(k)?;
+        }
         let sol = self.session.solve()?;
         let mesh = self.session.problem().mesh;
         let fluid = self.session.problem().fluid;
         let flux = cell_velocities(mesh, &sol.flux);
-        let inverse: Vec<InversePermeability> = permeability.iter().map(|k| k.inverse()).collect();
         let pressure_gradient = flux
             .iter()
-            .zip(&inverse)
+            .zip(&self.inverse)
             .map(|(q, ki)| pressure_gradient(q, ki, &fluid))
             .collect();
-        self.inverse = inverse;
         self.state = Some(FluidState {
             porosity,
-            permeability,
             flux,
             pressure_gradient,
             pressure: sol.pressure,
