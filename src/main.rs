@@ -160,6 +160,30 @@ enum Command {
         #[arg(long)]
         resume: bool,
     },
+    /// Run a coupled fluid-particle scene (TOML; see scenes/pfc_box.toml):
+    /// the Darcy re-solves, fluid forces and DEM steps of the coupled loop,
+    /// writing a time series, the eroded particles, a ParaView series and a
+    /// checkpoint as it goes.
+    #[command(allow_negative_numbers = true)]
+    Couple {
+        /// Coupled scene file (TOML).
+        scene: PathBuf,
+        /// DEM steps (overrides run.steps); 0 evaluates the state at t = 0.
+        #[arg(long)]
+        steps: Option<u64>,
+        /// Permeability model (overrides coupling.mode).
+        #[arg(long, value_enum)]
+        mode: Option<seepage::app::couple::Mode>,
+        /// Output directory (overrides output.dir of the scene).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Continue from OUT/NAME.ckpt if it exists.
+        #[arg(long)]
+        resume: bool,
+        /// Print the summary as one JSON line (last line of stdout).
+        #[arg(long)]
+        json: bool,
+    },
     /// Print the embedded default scene.
     DefaultScene,
 }
@@ -425,6 +449,47 @@ fn main() -> ExitCode {
                 s.coordination_number
             );
             println!("wrote {}", s.vtu);
+            Ok(())
+        }
+        Command::Couple {
+            scene,
+            steps,
+            mode,
+            out,
+            resume,
+            json,
+        } => {
+            let sc = seepage::app::couple::CoupledScene::from_file(&scene)?;
+            let opts = seepage::app::couple::CoupleOptions {
+                steps,
+                mode,
+                out,
+                resume,
+                progress: !json,
+            };
+            let s = sc.run(&opts)?;
+            if json {
+                println!(
+                    "{}",
+                    serde_json::to_string(&s)
+                        .map_err(|e| seepage::Error::problem(e.to_string()))?
+                );
+            } else {
+                println!(
+                    "{}: {:?} mode, {} steps to t = {:.4e} s: {} particles, {} eroded; max displacement {:.3e} m, max flux {:.3e} m/s, max pressure {:.4} Pa; {:.1} s",
+                    scene.display(),
+                    s.mode,
+                    s.row.steps,
+                    s.row.t,
+                    s.row.particles,
+                    s.row.eroded_count,
+                    s.row.max_displacement,
+                    s.row.max_velocity,
+                    s.row.max_pressure,
+                    s.t_wall_s
+                );
+                println!("wrote {}, {} and {}", s.series, s.pvd, s.checkpoint);
+            }
             Ok(())
         }
         Command::DefaultScene => {

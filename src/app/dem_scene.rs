@@ -89,7 +89,7 @@ fn damping() -> f64 {
 }
 
 impl ContactSpec {
-    fn params(&self, key: &str) -> Result<ContactParams> {
+    pub(crate) fn params(&self, key: &str) -> Result<ContactParams> {
         let stiffness = match (self.kn, self.ks, self.emod, self.kratio) {
             (Some(kn), Some(ks), None, None) => Stiffness::Direct { kn, ks },
             (None, None, Some(emod), Some(kratio)) => Stiffness::Deformability { emod, kratio },
@@ -193,18 +193,10 @@ fn walls_for(c: &Container, height: f64) -> Vec<Wall> {
     }
 }
 
-impl SpecimenScene {
-    pub fn from_file(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-        toml::from_str(&text).map_err(|e| Error::Scene {
-            file: path.display().to_string(),
-            message: e.to_string(),
-        })
-    }
-
+impl SpecimenSpec {
     /// Particles and walls of the specimen.
-    fn build(&self, base: &Path) -> Result<(Vec<ParticleInit>, Vec<Wall>)> {
-        Ok(match &self.specimen {
+    pub(crate) fn build(&self, base: &Path) -> Result<(Vec<ParticleInit>, Vec<Wall>)> {
+        Ok(match self {
             SpecimenSpec::Lattice {
                 n,
                 spacing,
@@ -262,13 +254,23 @@ impl SpecimenScene {
             }
         })
     }
+}
+
+impl SpecimenScene {
+    pub fn from_file(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        toml::from_str(&text).map_err(|e| Error::Scene {
+            file: path.display().to_string(),
+            message: e.to_string(),
+        })
+    }
 
     /// Runs (or resumes) the settling and writes the outputs.
     pub fn run(&self, base: &Path, out: Option<&Path>, resume: bool) -> Result<SettleSummary> {
         let dir = self.output.directory(out)?;
         let stem = self.output.stem(&dir, "specimen");
         let ckpt = stem.with_extension("ckpt");
-        let (particles, walls) = self.build(base)?;
+        let (particles, walls) = self.specimen.build(base)?;
         let pp = self.contact.params("contact")?;
         let pw = self
             .wall_contact

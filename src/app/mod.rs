@@ -1,11 +1,12 @@
 //! The application layer: what a user runs. Darcy scenes (`scene`),
-//! specimen scenes (`dem_scene`), the pore-network job (`pnm_job`) and the
+//! specimen scenes (`dem_scene`), coupled scenes (`couple`), the pore-network job (`pnm_job`) and the
 //! benchmark runners (`bench`), with one output specification (`output`)
 //! and the memory estimates that refuse sizes beyond the machine (`memory`).
 //! Everything here composes the library below it; the CLI (`main.rs`) only
 //! parses arguments and calls into this layer.
 
 pub mod bench;
+pub mod couple;
 pub mod dem_scene;
 pub mod memory;
 pub mod output;

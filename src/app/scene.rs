@@ -177,6 +177,10 @@ pub struct BoundarySpec {
     /// Hydraulic head h [m]: p(x) = rho (|g| h + g . x), i.e. rho |g| (h - z)
     /// for gravity along -z [E1]. Needs fluid.density and fluid.gravity.
     pub head: Option<f64>,
+    /// `[[lower], [upper]]`: only the faces of the tag whose centroid lies
+    /// in this box get the condition (e.g. an outlet hole); the others stay
+    /// no-flow.
+    pub within: Option<Spanned<Vec<Vec<f64>>>>,
 }
 
 /// `[[source]]`.
@@ -273,6 +277,18 @@ impl LoadedScene {
         let base = path.parent().map(Path::to_path_buf).unwrap_or_default();
         Self::from_str(&text, &path.display().to_string(), base)
     }
+    /// A scene parsed elsewhere from `text` (a coupled scene's Darcy tables):
+    /// the spans of `scene` point into `text`, so errors keep their lines.
+    pub(crate) fn from_parts(scene: Scene, text: &str, name: &str, base: PathBuf) -> Self {
+        LoadedScene {
+            scene,
+            name: name.into(),
+            text: text.into(),
+            base,
+            pnm_cache: std::cell::OnceCell::new(),
+        }
+    }
+
     pub fn from_str(text: &str, name: &str, base: PathBuf) -> Result<Self> {
         let scene: Scene = toml::from_str(text).map_err(|e| Error::Scene {
             file: name.into(),
@@ -827,6 +843,9 @@ impl LoadedScene {
                 }
             };
             r.or_else(|e| self.err(b.tag.span(), &key, e))?;
+            if let Some(w) = &b.within {
+                self.restrict_within(&mut pb, b.tag.get_ref(), w, &format!("{key}.within"))?;
+            }
         }
         for (i, src) in s.source.iter().enumerate() {
             let key = format!("source[{i}]");
@@ -847,6 +866,50 @@ impl LoadedScene {
             }
         }
         Ok(pb)
+    }
+
+    /// Back to no-flow: the faces of `tag` whose centroid is outside `within`.
+    fn restrict_within(
+        &self,
+        pb: &mut Problem,
+        tag: &str,
+        within: &Spanned<Vec<Vec<f64>>>,
+        key: &str,
+    ) -> Result<()> {
+        let dim = pb.mesh.dim();
+        let corners = within.get_ref();
+        if corners.len() != 2 || corners.iter().any(|c| c.len() != dim) {
+            return self.err(
+                within.span(),
+                key,
+                format!("needs two corners [[lower], [upper]] of {dim} coordinates"),
+            );
+        }
+        let (lo, hi) = (&corners[0], &corners[1]);
+        if let Some(k) = (0..dim).find(|&k| !(lo[k] <= hi[k])) {
+            return self.err(
+                within.span(),
+                key,
+                format!("lower[{k}] = {} is not below upper[{k}] = {}", lo[k], hi[k]),
+            );
+        }
+        let mut inside = 0;
+        for f in pb.mesh.faces_with_tag(tag) {
+            let c = pb.mesh.face_centroid(f);
+            if (0..dim).all(|k| lo[k] <= c[k] && c[k] <= hi[k]) {
+                inside += 1;
+            } else {
+                pb.face_condition[f] = None;
+            }
+        }
+        if inside == 0 {
+            return self.err(
+                within.span(),
+                key,
+                format!("no face of tag '{tag}' has its centroid in this box"),
+            );
+        }
+        Ok(())
     }
 
     /// `medium.porosity`, checked to lie in (0, 1].

@@ -17,6 +17,8 @@ use crate::problem::Problem;
 use crate::solve::{Session, SessionOptions, SolveInfo};
 use crate::tensor::{InversePermeability, Permeability, Vec3};
 use nalgebra::SVector;
+use std::collections::HashMap;
+use std::time::Instant;
 
 /// Where the cell permeability comes from.
 #[derive(Debug, Clone)]
@@ -55,6 +57,11 @@ pub struct CouplingParams {
     pub solve_every: usize,
     /// Rebuild the pore network every this many re-solves (pore-network model).
     pub pnm_every: usize,
+    /// Between two rebuilds of the pore network, a re-solve at which a
+    /// network particle has moved more than this fraction of the smallest
+    /// particle diameter since the last rebuild is counted in `drift()`:
+    /// the network no longer describes the packing (rebuild more often).
+    pub drift_fraction: f64,
 }
 
 impl Default for CouplingParams {
@@ -68,6 +75,7 @@ impl Default for CouplingParams {
             interval: 1e-3,
             solve_every: 1,
             pnm_every: 1,
+            drift_fraction: 0.25,
         }
     }
 }
@@ -85,6 +93,36 @@ pub struct FluidState {
     /// Face fluxes of the last solve (along face normals).
     pub face_flux: Vec<f64>,
     pub solve: SolveInfo,
+}
+
+/// Wall-clock seconds spent in each part of the loop since the start of the
+/// run (restored with a checkpoint).
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Costs {
+    /// The back end's `advance` and the erosion removals.
+    pub dem_s: f64,
+    /// Cell porosities from the particles [N8].
+    pub porosity_s: f64,
+    /// Cell tensors: Kozeny-Carman [N7] or the pore network [N9]-[N12].
+    pub permeability_s: f64,
+    /// The Darcy re-solve and the per-cell fields.
+    pub solve_s: f64,
+    /// The fluid forces [F1]-[F4].
+    pub forces_s: f64,
+}
+
+/// How far the packing drifted from the last pore network (see
+/// `CouplingParams::drift_fraction`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Drift {
+    /// Re-solves between rebuilds at which the drift exceeded the threshold.
+    pub resolves_exceeded: usize,
+    /// The largest displacement of a network particle since its rebuild [m] ...
+    pub worst: f64,
+    /// ... at this time [s].
+    pub worst_time: f64,
+    /// The threshold: `drift_fraction` x the smallest diameter [m].
+    pub threshold: f64,
 }
 
 /// The coupled stepper: a Darcy session on a fixed mesh and the cells the
@@ -105,6 +143,13 @@ pub struct Coupler<'m> {
     /// coupler (their centre left every fluid cell: an outlet, a hole of a
     /// perforated plate), in the order of removal.
     eroded: Vec<Removed>,
+    /// (id, |drag|) of each particle inside the cells at the last force
+    /// refresh [N].
+    drag: Vec<(u64, f64)>,
+    costs: Costs,
+    drift: Drift,
+    /// Centres of the network particles at the last rebuild, by id.
+    network_at_rebuild: Vec<(u64, [f64; 3])>,
 }
 
 impl<'m> Coupler<'m> {
@@ -120,6 +165,34 @@ impl<'m> Coupler<'m> {
         params: CouplingParams,
         backend: &dyn ParticleBackend,
     ) -> Result<Self> {
+        let locator = Self::checked(&problem, &cells, &params)?;
+        let session = Session::new(problem, method, options)?;
+        let mut coupler = Coupler {
+            session,
+            cells,
+            locator,
+            params,
+            state: None,
+            inverse: Vec::new(),
+            intervals: 0,
+            solves: 0,
+            eroded: Vec::new(),
+            drag: Vec::new(),
+            costs: Costs::default(),
+            drift: Drift::default(),
+            network_at_rebuild: Vec::new(),
+        };
+        coupler.resolve(backend)?;
+        coupler.drag = coupler.forces_and_drag(backend).1;
+        Ok(coupler)
+    }
+
+    /// The checks of `new` and `restore`, the point locator of a mesh.
+    fn checked(
+        problem: &Problem<'m>,
+        cells: &FluidCells<'m>,
+        params: &CouplingParams,
+    ) -> Result<Option<MeshLocator>> {
         let mesh = problem.mesh;
         if mesh.dim() != 3 {
             return Err(Error::NotImplemented(
@@ -133,34 +206,22 @@ impl<'m> Coupler<'m> {
                 mesh.n_cells()
             )));
         }
-        if !(params.interval > 0.0 && params.interval.is_finite())
-            || params.solve_every == 0
-            || params.pnm_every == 0
-            || !(params.phi_cap > 0.0 && params.phi_cap < 1.0)
+        let p = params;
+        if !(p.interval > 0.0 && p.interval.is_finite())
+            || p.solve_every == 0
+            || p.pnm_every == 0
+            || !(p.phi_cap > 0.0 && p.phi_cap < 1.0)
+            || !(p.drift_fraction > 0.0 && p.drift_fraction.is_finite())
         {
             return Err(Error::problem(format!(
-                "coupling: interval {} must be positive, solve_every {} and pnm_every {} at least 1, phi_cap {} in (0, 1)",
-                params.interval, params.solve_every, params.pnm_every, params.phi_cap
+                "coupling: interval {} must be positive, solve_every {} and pnm_every {} at least 1, phi_cap {} in (0, 1), drift_fraction {} positive",
+                p.interval, p.solve_every, p.pnm_every, p.phi_cap, p.drift_fraction
             )));
         }
-        let locator = match &cells {
+        Ok(match cells {
             FluidCells::Mesh(m) => Some(MeshLocator::new(m)),
             FluidCells::Grid { .. } => None,
-        };
-        let session = Session::new(problem, method, options)?;
-        let mut coupler = Coupler {
-            session,
-            cells,
-            locator,
-            params,
-            state: None,
-            inverse: Vec::new(),
-            intervals: 0,
-            solves: 0,
-            eroded: Vec::new(),
-        };
-        coupler.resolve(backend)?;
-        Ok(coupler)
+        })
     }
 
     pub fn state(&self) -> &FluidState {
@@ -174,22 +235,24 @@ impl<'m> Coupler<'m> {
     /// Porosity and permeability from the particles, then the Darcy
     /// re-solve and the per-cell fields.
     pub fn resolve(&mut self, backend: &dyn ParticleBackend) -> Result<()> {
+        let t0 = Instant::now();
         let x: Vec<SVector<f64, 3>> = backend
             .positions()
             .iter()
             .map(|p| SVector::<f64, 3>::from(*p))
             .collect();
         let r = backend.radii();
+        if r.is_empty() {
+            return Err(Error::Particles("the coupled loop has no particles".into()));
+        }
         let (porosity, _) = cell_porosity::<3>(&self.cells, &x, r, self.params.porosity)?;
+        let t1 = Instant::now();
+        self.costs.porosity_s += (t1 - t0).as_secs_f64();
         let permeability: Option<Vec<Permeability>> = match &self.params.permeability {
             PermeabilityModel::Conventional => {
                 // [N7] with the mean radius of all particles (a cell without
                 // particles takes the capped value).
-                let r_mean = if r.is_empty() {
-                    return Err(Error::Particles("the coupled loop has no particles".into()));
-                } else {
-                    r.iter().sum::<f64>() / r.len() as f64
-                };
+                let r_mean = r.iter().sum::<f64>() / r.len() as f64;
                 porosity
                     .iter()
                     .enumerate()
@@ -204,17 +267,28 @@ impl<'m> Coupler<'m> {
                     .map(Some)?
             }
             PermeabilityModel::PoreNetwork { params, walls } => {
-                // Rebuilt every `pnm_every` re-solves; in between the session
-                // keeps the last network's tensors.
-                if !self.solves.is_multiple_of(self.params.pnm_every) {
-                    None
-                } else {
+                let rmin = params.network_radius_min.unwrap_or(0.0);
+                if self.solves.is_multiple_of(self.params.pnm_every) {
+                    // Rebuilt every `pnm_every` re-solves.
                     let packing = crate::pnm::Packing {
                         centers: x.clone(),
                         radii: r.to_vec(),
                     };
                     let built = crate::pnm::build(&packing, &[], walls, &self.cells, params)?;
+                    self.network_at_rebuild = backend
+                        .ids()
+                        .iter()
+                        .zip(backend.positions())
+                        .zip(r)
+                        .filter(|(_, &ri)| ri >= rmin)
+                        .map(|((&id, &p), _)| (id, p))
+                        .collect();
                     Some(built.permeabilities()?)
+                } else {
+                    // In between the session keeps the last network's
+                    // tensors; measure how far the skeleton has moved.
+                    self.record_drift(backend);
+                    None
                 }
             }
         };
@@ -222,6 +296,8 @@ impl<'m> Coupler<'m> {
             self.inverse = k.iter().map(|k| k.inverse()).collect();
             self.session.set_permeability(k)?;
         }
+        let t2 = Instant::now();
+        self.costs.permeability_s += (t2 - t1).as_secs_f64();
         let sol = self.session.solve()?;
         let mesh = self.session.problem().mesh;
         let fluid = self.session.problem().fluid;
@@ -240,20 +316,63 @@ impl<'m> Coupler<'m> {
             solve: sol.info,
         });
         self.solves += 1;
+        self.costs.solve_s += t2.elapsed().as_secs_f64();
         Ok(())
+    }
+
+    /// The largest displacement of a network particle since the last
+    /// rebuild, counted in `drift` when above the threshold.
+    fn record_drift(&mut self, backend: &dyn ParticleBackend) {
+        let d_min = 2.0
+            * backend
+                .radii()
+                .iter()
+                .copied()
+                .fold(f64::INFINITY, f64::min);
+        self.drift.threshold = self.params.drift_fraction * d_min;
+        let now: HashMap<u64, [f64; 3]> = backend
+            .ids()
+            .iter()
+            .copied()
+            .zip(backend.positions().iter().copied())
+            .collect();
+        // A network particle eroded since the rebuild has left for good: it
+        // is not drift of the skeleton that remains.
+        let moved = self
+            .network_at_rebuild
+            .iter()
+            .filter_map(|(id, a)| {
+                now.get(id)
+                    .map(|b| (Vec3::from(*b) - Vec3::from(*a)).norm())
+            })
+            .fold(0.0, f64::max);
+        if moved > self.drift.threshold {
+            self.drift.resolves_exceeded += 1;
+        }
+        if moved > self.drift.worst {
+            self.drift.worst = moved;
+            self.drift.worst_time = backend.time();
+        }
     }
 
     /// The fluid force on every particle of `backend` (in its order) from
     /// the current fields [F4]; particles outside the cells feel none.
     pub fn forces(&self, backend: &dyn ParticleBackend) -> Vec<[f64; 3]> {
+        self.forces_and_drag(backend).0
+    }
+
+    /// The forces of `forces` and (id, |drag|) of the particles inside the cells.
+    fn forces_and_drag(&self, backend: &dyn ParticleBackend) -> (Vec<[f64; 3]>, Vec<(u64, f64)>) {
         let fluid = self.session.problem().fluid;
         let s = self.state();
-        backend
+        let mut drags = Vec::with_capacity(backend.len());
+        let forces = backend
             .positions()
             .iter()
             .zip(backend.radii())
             .zip(backend.velocities())
-            .map(|((x, &r), v)| {
+            .zip(backend.ids())
+            .map(|(((x, &r), v), &id)| {
                 let at = locate(&self.cells, self.locator.as_ref(), 3, x);
                 if at.n == 0 {
                     return [0.0; 3];
@@ -261,6 +380,7 @@ impl<'m> Coupler<'m> {
                 // On a shared face, the mean of the forces each cell gives.
                 let v = Vec3::from(*v);
                 let mut f = Vec3::zeros();
+                let mut fd = Vec3::zeros();
                 for (c, w) in at.iter() {
                     let (q, n) = (&s.flux[c], s.porosity[c]);
                     let drag = match self.params.drag {
@@ -277,10 +397,13 @@ impl<'m> Coupler<'m> {
                         }
                     };
                     f += fluid_force(&drag, r, &s.pressure_gradient[c]) * w;
+                    fd += drag * w;
                 }
+                drags.push((id, fd.norm()));
                 f.into()
             })
-            .collect()
+            .collect();
+        (forces, drags)
     }
 
     /// `intervals` coupling intervals: forces set, the back end advanced by
@@ -288,8 +411,12 @@ impl<'m> Coupler<'m> {
     /// the trait (erosion), the Darcy problem re-solved every `solve_every`.
     pub fn advance(&mut self, backend: &mut dyn ParticleBackend, intervals: usize) -> Result<()> {
         for _ in 0..intervals {
-            let f = self.forces(backend);
+            let t0 = Instant::now();
+            let (f, drag) = self.forces_and_drag(backend);
+            self.drag = drag;
             backend.set_fluid_forces(&f, None)?;
+            let t1 = Instant::now();
+            self.costs.forces_s += (t1 - t0).as_secs_f64();
             let report = backend.advance(self.params.interval)?;
             self.eroded.extend(report.removed);
             let gone: Vec<u64> = backend
@@ -302,6 +429,7 @@ impl<'m> Coupler<'m> {
             if !gone.is_empty() {
                 self.eroded.extend(backend.remove(&gone)?);
             }
+            self.costs.dem_s += t1.elapsed().as_secs_f64();
             self.intervals += 1;
             if self.intervals.is_multiple_of(self.params.solve_every) {
                 self.resolve(backend)?;
@@ -319,4 +447,191 @@ impl<'m> Coupler<'m> {
     pub fn eroded(&self) -> &[Removed] {
         &self.eroded
     }
+
+    /// (id, |drag| [N]) of every particle inside the cells at the last force
+    /// refresh (at the start: the forces of the first solve).
+    pub fn drag(&self) -> &[(u64, f64)] {
+        &self.drag
+    }
+
+    /// Where the time went (see `Costs`).
+    pub fn costs(&self) -> &Costs {
+        &self.costs
+    }
+
+    /// How far the packing drifted from the pore networks (zero in the
+    /// conventional model, and with `pnm_every` = 1).
+    pub fn drift(&self) -> &Drift {
+        &self.drift
+    }
+
+    /// The coupler's state with the back end's: `restore` continues from it
+    /// bit-identically. The session's warm start and reused preconditioner
+    /// are dropped here, so that the next solve starts cold in this run as
+    /// in a restored one.
+    pub fn checkpoint(&mut self, backend: &dyn ParticleBackend) -> Result<Vec<u8>> {
+        self.session.forget_history();
+        let s = self.state();
+        let image = Image {
+            intervals: self.intervals,
+            solves: self.solves,
+            eroded: self.eroded.clone(),
+            drag: self.drag.clone(),
+            costs: self.costs,
+            drift: self.drift,
+            network_at_rebuild: self.network_at_rebuild.clone(),
+            permeability: self
+                .session
+                .problem()
+                .permeability
+                .iter()
+                .map(|k| {
+                    let m = k.matrix();
+                    std::array::from_fn(|i| m[(i / 3, i % 3)])
+                })
+                .collect(),
+            porosity: s.porosity.clone(),
+            flux: s.flux.iter().map(|v| (*v).into()).collect(),
+            pressure_gradient: s.pressure_gradient.iter().map(|v| (*v).into()).collect(),
+            pressure: s.pressure.clone(),
+            face_flux: s.face_flux.clone(),
+            solve: s.solve.clone(),
+        };
+        let json = serde_json::to_vec(&image)
+            .map_err(|e| Error::Particles(format!("coupler checkpoint: {e}")))?;
+        let engine = backend.checkpoint()?;
+        let mut out = Vec::with_capacity(CHECKPOINT_MAGIC.len() + 16 + json.len() + engine.len());
+        out.extend_from_slice(CHECKPOINT_MAGIC);
+        for part in [&json, &engine] {
+            out.extend_from_slice(&(part.len() as u64).to_le_bytes());
+            out.extend_from_slice(part);
+        }
+        Ok(out)
+    }
+
+    /// A coupler and back end continued from `checkpoint` bytes: `problem`,
+    /// `cells` and `params` must be those of the checkpointed run (the
+    /// tensors come from the checkpoint). Truncated or foreign bytes are an
+    /// error and leave `backend` unchanged.
+    #[allow(clippy::too_many_arguments)]
+    pub fn restore(
+        problem: Problem<'m>,
+        method: Method,
+        options: SessionOptions,
+        cells: FluidCells<'m>,
+        params: CouplingParams,
+        backend: &mut dyn ParticleBackend,
+        bytes: &[u8],
+    ) -> Result<Self> {
+        let bad = |what: &str| Error::Particles(format!("coupler checkpoint: {what}"));
+        let rest = bytes
+            .strip_prefix(CHECKPOINT_MAGIC.as_slice())
+            .ok_or_else(|| bad("not a coupler checkpoint (wrong magic)"))?;
+        let mut parts = Vec::new();
+        let mut rest = rest;
+        for _ in 0..2 {
+            let (len, tail) = rest
+                .split_first_chunk::<8>()
+                .ok_or_else(|| bad("truncated"))?;
+            let len = u64::from_le_bytes(*len) as usize;
+            if tail.len() < len {
+                return Err(bad("truncated"));
+            }
+            parts.push(&tail[..len]);
+            rest = &tail[len..];
+        }
+        if !rest.is_empty() {
+            return Err(bad("trailing bytes"));
+        }
+        let image: Image = serde_json::from_slice(parts[0]).map_err(|e| bad(&e.to_string()))?;
+        let n = problem.mesh.n_cells();
+        let nf = problem.mesh.n_faces();
+        if [
+            image.permeability.len(),
+            image.porosity.len(),
+            image.flux.len(),
+            image.pressure_gradient.len(),
+            image.pressure.len(),
+        ]
+        .iter()
+        .any(|&l| l != n)
+            || image.face_flux.len() != nf
+        {
+            return Err(bad(&format!(
+                "its fields do not match this mesh's {n} cells and {nf} faces"
+            )));
+        }
+        let permeability = image
+            .permeability
+            .iter()
+            .enumerate()
+            .map(|(c, e)| {
+                Permeability::from_row_major(3, e).map_err(|err| Error::Permeability {
+                    cell: c,
+                    reason: format!("in the coupler checkpoint: {err}"),
+                })
+            })
+            .collect::<Result<Vec<_>>>()?;
+        let mut problem = problem;
+        problem.permeability = permeability;
+        let locator = Self::checked(&problem, &cells, &params)?;
+        let mut session = Session::new(problem, method, options)?;
+        backend.restore(parts[1])?;
+        let inverse = session
+            .problem()
+            .permeability
+            .iter()
+            .map(|k| k.inverse())
+            .collect();
+        session.forget_history();
+        Ok(Coupler {
+            session,
+            cells,
+            locator,
+            params,
+            state: Some(FluidState {
+                porosity: image.porosity,
+                flux: image.flux.into_iter().map(Vec3::from).collect(),
+                pressure_gradient: image
+                    .pressure_gradient
+                    .into_iter()
+                    .map(Vec3::from)
+                    .collect(),
+                pressure: image.pressure,
+                face_flux: image.face_flux,
+                solve: image.solve,
+            }),
+            inverse,
+            intervals: image.intervals,
+            solves: image.solves,
+            eroded: image.eroded,
+            drag: image.drag,
+            costs: image.costs,
+            drift: image.drift,
+            network_at_rebuild: image.network_at_rebuild,
+        })
+    }
+}
+
+const CHECKPOINT_MAGIC: &[u8; 8] = b"SEEPCPL1";
+
+/// The coupler's part of a checkpoint (JSON: `serde_json` writes every f64
+/// so that it reads back to the same bits).
+#[derive(serde::Serialize, serde::Deserialize)]
+struct Image {
+    intervals: usize,
+    solves: usize,
+    eroded: Vec<Removed>,
+    drag: Vec<(u64, f64)>,
+    costs: Costs,
+    drift: Drift,
+    network_at_rebuild: Vec<(u64, [f64; 3])>,
+    /// Row-major tensors of the session's problem.
+    permeability: Vec<[f64; 9]>,
+    porosity: Vec<f64>,
+    flux: Vec<[f64; 3]>,
+    pressure_gradient: Vec<[f64; 3]>,
+    pressure: Vec<f64>,
+    face_flux: Vec<f64>,
+    solve: SolveInfo,
 }

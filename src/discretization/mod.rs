@@ -51,7 +51,7 @@ impl std::str::FromStr for Method {
 }
 
 /// Diagnostics gathered while building local matrices.
-#[derive(Debug, Clone, Default, serde::Serialize)]
+#[derive(Debug, Clone, Default, serde::Serialize, serde::Deserialize)]
 pub struct LocalWarnings {
     /// TPFA half transmissibilities that were not positive (K-orthogonality badly
     /// violated); their absolute value is used, as in MRST.

@@ -28,7 +28,7 @@ use vec3::V3;
 /// A particle taken out of the back end: it left the domain during
 /// `advance`, or the coupler removed it with `ParticleBackend::remove`
 /// (eroded). Its state is the one at the moment of removal.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Removed {
     /// The particle's id.
     pub id: u64,

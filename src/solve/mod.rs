@@ -118,7 +118,7 @@ impl Default for SolverParams {
 }
 
 /// What the solve did and how good the result is.
-#[derive(Debug, Clone, serde::Serialize)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct SolveInfo {
     pub method: Method,
     pub solver: LinearSolver,

@@ -161,6 +161,20 @@ impl<'a> Session<'a> {
         })
     }
 
+    /// Forgets what earlier solves left for later ones (the factorization or
+    /// hierarchy and the warm start): the next solve is the one a fresh
+    /// session on the current problem would do, bit for bit. Checkpoints
+    /// call this so that a resumed run and an uninterrupted one agree.
+    pub fn forget_history(&mut self) {
+        self.hybrid = None;
+        self.face_pressure = None;
+        self.tensors_changed = false;
+        self.stale_preconditioner = false;
+        // `Auto` tries AMG-CG again, as a fresh session would.
+        self.solver = resolve(self.options.params.solver, &self.problem);
+        self.auto_fallback = None;
+    }
+
     /// Solves the current problem.
     pub fn solve(&mut self) -> Result<Solution> {
         let t0 = Instant::now();

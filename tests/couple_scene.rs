@@ -1,0 +1,153 @@
+//! `seepage couple` scenes (src/app/couple.rs): the PFC box scene at t = 0
+//! against numbers computed here, a resumed run against an uninterrupted
+//! one (bit for bit), and errors that name the key.
+
+use seepage::app::couple::{CoupleOptions, CoupledScene, Mode};
+use std::f64::consts::PI;
+use std::path::{Path, PathBuf};
+
+const PFC_BOX: &str = include_str!("../scenes/pfc_box.toml");
+
+fn scene(text: &str) -> CoupledScene {
+    CoupledScene::from_str(text, "test.toml", PathBuf::from("scenes")).unwrap()
+}
+
+fn out_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("seepage-couple-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn opts(steps: u64, out: &Path, resume: bool) -> CoupleOptions {
+    CoupleOptions {
+        steps: Some(steps),
+        mode: None,
+        out: Some(out.to_path_buf()),
+        resume,
+        progress: false,
+    }
+}
+
+#[test]
+fn the_pfc_box_scene_at_t0_gives_the_example_numbers() {
+    let out = out_dir("t0");
+    let s = scene(PFC_BOX).run(&opts(0, &out, false)).unwrap();
+    let r = &s.row;
+    assert_eq!((r.steps, r.particles, s.cells), (0, 16_000, 2000));
+    // Kozeny-Carman with 1/180, d = 5 mm, phi = 1 - pi/6 in every cell.
+    let phi = 1.0 - PI / 6.0;
+    let k = 0.005f64.powi(2) * phi.powi(3) / (180.0 * (1.0 - phi).powi(2));
+    assert!((k - 5.478e-8).abs() < 0.001e-8);
+    assert!((r.k_mean - k).abs() < 1e-12 * k, "{:e} vs {k:e}", r.k_mean);
+    assert!((r.porosity_min - phi).abs() < 1e-12 && (r.porosity_max - phi).abs() < 1e-12);
+    // 1e-5 m^3/s in through y = 0 and out through the hole.
+    assert!((r.inflow - 1e-5).abs() < 1e-10 * 1e-5, "{:e}", r.inflow);
+    assert!((r.outflow - 1e-5).abs() < 1e-10 * 1e-5, "{:e}", r.outflow);
+    assert!((s.boundary_outflow["ymax"] - 1e-5).abs() < 1e-10 * 1e-5);
+    // PFC's example: 8.0 Pa in the inlet row of cells (TPFA, as FiPy).
+    assert!(
+        (r.inlet_pressure_mean - 8.0).abs() < 0.01,
+        "{}",
+        r.inlet_pressure_mean
+    );
+    // Balls at rest: the inlet-row balls feel Di Felice's 8.29e-7 N; the
+    // flow converges on the hole, so the mean over all balls is larger.
+    assert!(
+        r.drag_mean > 8.2e-7 && r.drag_mean < 2.0 * 8.29e-7,
+        "{:e}",
+        r.drag_mean
+    );
+    // The outputs exist and say the same.
+    let series = std::fs::read_to_string(out.join("pfc_box_series.csv")).unwrap();
+    assert!(series.starts_with("steps,t,particles,eroded_count"));
+    assert_eq!(series.lines().count(), 2);
+    let pvd = std::fs::read_to_string(out.join("pfc_box.pvd")).unwrap();
+    assert!(pvd.contains("pfc_box_particles_0000.vtu") && pvd.contains("pfc_box_fluid_0000.vtu"));
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+/// The PFC box with warm starts and a reused preconditioner (so that the
+/// solves depend on the history a checkpoint must carry), a checkpoint every
+/// 2 intervals and balls pushed out fast by a 50-fold inflow.
+fn resumable() -> String {
+    PFC_BOX
+        .replace("flux = -1.0e-3", "flux = -5.0e-2")
+        .replace(
+            "steps_per_interval = 100",
+            "steps_per_interval = 100\nwarm_start = true\nreuse_preconditioner = true",
+        )
+        .replace("checkpoint_every = 50", "checkpoint_every = 2")
+        .replace("output_every = 10", "output_every = 1")
+        .replace("vtu_every = 50", "vtu_every = 2")
+}
+
+#[test]
+fn a_resumed_run_continues_bit_identically() {
+    let text = resumable();
+    let (a, b) = (out_dir("whole"), out_dir("split"));
+    let whole = scene(&text).run(&opts(800, &a, false)).unwrap();
+    let first = scene(&text).run(&opts(400, &b, false)).unwrap();
+    assert_eq!(first.row.steps, 400);
+    let resumed = scene(&text).run(&opts(800, &b, true)).unwrap();
+    assert_eq!(resumed.resumed_from, Some(first.row.t));
+    assert_eq!(resumed.row, whole.row);
+    assert!(whole.row.max_displacement > 1e-4, "the balls moved");
+    for file in [
+        "pfc_box_series.csv",
+        "pfc_box_eroded.csv",
+        "pfc_box.pvd",
+        "pfc_box_particles_0004.vtu",
+        "pfc_box_fluid_0004.vtu",
+    ] {
+        let (x, y) = (
+            std::fs::read(a.join(file)).unwrap(),
+            std::fs::read(b.join(file)).unwrap(),
+        );
+        assert!(x == y, "{file} differs");
+    }
+    // Resuming under the other mode is refused, naming the option.
+    let mut o = opts(1200, &b, true);
+    o.mode = Some(Mode::Pnm);
+    let e = scene(&text).run(&o).unwrap_err().to_string();
+    assert!(e.contains("--mode") && e.contains("Conventional"), "{e}");
+    let _ = std::fs::remove_dir_all(&a);
+    let _ = std::fs::remove_dir_all(&b);
+}
+
+#[test]
+fn bad_coupled_scenes_are_refused_naming_the_key() {
+    let out = out_dir("bad");
+    let e = |text: &str, steps: u64| match CoupledScene::from_str(text, "t.toml", ".".into()) {
+        Err(e) => e.to_string(),
+        Ok(s) => s.run(&opts(steps, &out, false)).unwrap_err().to_string(),
+    };
+    let m = e(PFC_BOX, 150);
+    assert!(m.contains("run.steps") && m.contains("150"), "{m}");
+    let m = e(
+        &PFC_BOX.replace("slip = \"pfc\"", "slip = \"pfc\"\nsolve_evry = 2"),
+        0,
+    );
+    assert!(m.contains("solve_evry") && m.contains("line"), "{m}");
+    let m = e(
+        &PFC_BOX.replace(
+            "[[0.04, 0.19, 0.04], [0.06, 0.21, 0.06]]",
+            "[[0.5, 0.19, 0.5], [0.6, 0.21, 0.6]]",
+        ),
+        0,
+    );
+    assert!(
+        m.contains("boundary[1].within") && m.contains("line 29"),
+        "{m}"
+    );
+    let m = e(
+        &PFC_BOX.replace("gravity = [0.0, 0.0, 0.0]\n\n# The box", "\n# The box"),
+        0,
+    );
+    assert!(m.contains("gravity"), "{m}");
+    let m = e(
+        &PFC_BOX.replace("steps_per_interval = 100", "steps_per_interval = 0"),
+        0,
+    );
+    assert!(m.contains("coupling.steps_per_interval"), "{m}");
+    let _ = std::fs::remove_dir_all(&out);
+}
