@@ -1,6 +1,7 @@
 //! Mesh generators: Cartesian boxes, their simplex splits, randomly perturbed
-//! and smoothly or Kershaw-type distorted versions, and 2D unstructured
-//! triangulations of polygons (spade's constrained Delaunay with refinement).
+//! and smoothly or Kershaw-type distorted versions, 2D unstructured
+//! triangulations of polygons (spade's constrained Delaunay with refinement),
+//! and tetrahedral cylinders (the fluid mesh of a suffusion specimen).
 //!
 //! Structured meshes tag their boundary faces `xmin`, `xmax`, `ymin`, `ymax`
 //! (and `zmin`, `zmax` in 3D); distortions keep boundary nodes on the box planes.
@@ -323,6 +324,138 @@ pub fn unstructured_polygon(polygon: &[[f64; 2]], max_area: f64) -> Result<Mesh>
             (-1e-9..=1.0 + 1e-9).contains(&t) && d <= 1e-9 * len
         })?;
     }
+    Ok(mesh)
+}
+
+/// Tetrahedral mesh of the cylinder x^2 + y^2 <= radius^2, 0 <= z <= height
+/// (axis z, base centred on the origin), tagged `bottom` (z = 0), `top`
+/// (z = height) and `side`.
+///
+/// Cross-section: a centre node and `rings` concentric rings, ring k (k = 1
+/// ..= rings) holding 6k nodes at radius k h and angles 2 pi j / (6k), with
+/// h = radius / rings. Consecutive rings are joined by a strip of triangles,
+/// walking both rings by angle (ring k-1 advances first on a tie, so the six
+/// sextants are triangulated alike). That makes
+/// 1 + 3 rings (rings + 1) nodes and 6 rings^2 triangles whose edges are all
+/// close to h (radial steps h, arcs 2 pi k h / (6k) = (pi/3) h).
+///
+/// The mesh is inscribed: the boundary nodes lie on the circle (to round-off), so
+/// the cross-section is the regular polygon of n = 6 rings sides, of area
+/// (n/2) radius^2 sin(2 pi / n), short of pi radius^2 by the relative amount
+/// 1 - sin(x)/x <= x^2/6 with x = 2 pi / n (Taylor).
+///
+/// The disk is extruded into `layers` equal layers of prisms and each prism
+/// is split into 3 tetrahedra: with its bottom nodes a < b < c (global
+/// numbers, the top node over i being i', numbered higher than every bottom
+/// node), (a, b, c, c'), (a, b, b', c') and (a, a', b', c'). Each quad face
+/// is then cut along the diagonal from its lowest node (Dompierre et al.,
+/// "How to subdivide pyramids, prisms and hexahedra into tetrahedra", 1999),
+/// a rule that depends on the face alone, so neighbouring prisms cut a shared
+/// face alike and the mesh is conforming. Cells of aspect near 1 need
+/// height / layers close to h: layers ~ height rings / radius, for which the
+/// smallest 6 sqrt(2) V / L_max^3 (1 for the regular tetrahedron) measured
+/// 0.29 and the smallest dihedral angle 34.9 degrees over rings <= 8
+/// (tests/cylinder_mesh.rs).
+///
+/// Tetrahedra, not prisms, so that RT0 [D1] and MVEM [D2] apply and are
+/// exact for linear pressures with a full tensor; TPFA [D3] is not
+/// consistent on them (their faces are not K-orthogonal in general).
+pub fn cylinder(radius: f64, height: f64, rings: usize, layers: usize) -> Result<Mesh> {
+    for (name, v) in [("radius", radius), ("height", height)] {
+        if !(v > 0.0 && v.is_finite()) {
+            return Err(Error::mesh(format!(
+                "cylinder {name} must be positive and finite, got {v}"
+            )));
+        }
+    }
+    for (name, v) in [("rings", rings), ("layers", layers)] {
+        if v == 0 {
+            return Err(Error::mesh(format!(
+                "cylinder {name} must be at least 1, got 0"
+            )));
+        }
+    }
+    // Nodes per cross-section, 1 + 3 rings (rings + 1), and in all at most
+    // the u32::MAX that the face matching of `Mesh::new` numbers.
+    let per_layer = (|| {
+        let n = rings
+            .checked_add(1)?
+            .checked_mul(rings)?
+            .checked_mul(3)?
+            .checked_add(1)?;
+        (n.checked_mul(layers.checked_add(1)?)? <= u32::MAX as usize).then_some(n)
+    })()
+    .ok_or_else(|| {
+        Error::mesh(format!(
+            "cylinder with rings = {rings} and layers = {layers} has more than {} nodes",
+            u32::MAX
+        ))
+    })?;
+    // First node of ring k (the centre is node 0).
+    let ring_start = |k: usize| 1 + 3 * k * (k - 1);
+    let mut disk = vec![[0.0, 0.0]];
+    for k in 1..=rings {
+        let r = k as f64 / rings as f64 * radius;
+        for j in 0..6 * k {
+            let t = 2.0 * PI * j as f64 / (6 * k) as f64;
+            disk.push([r * t.cos(), r * t.sin()]);
+        }
+    }
+    let mut triangles = Vec::with_capacity(6 * rings * rings);
+    for k in 1..=rings {
+        // Ring k-1 has m nodes (none to walk for the centre), ring k has n.
+        let (m, n) = (6 * (k - 1), 6 * k);
+        let inner = |i: usize| if k == 1 { 0 } else { ring_start(k - 1) + i % m };
+        let outer = |j: usize| ring_start(k) + j % n;
+        let (mut i, mut j) = (0, 0);
+        while i < m || j < n {
+            // Ring k-1 advances if its next angle 2 pi (i+1)/m is not past
+            // ring k's, 2 pi (j+1)/n (compared in integers).
+            if i < m && (j == n || (i + 1) * n <= (j + 1) * m) {
+                triangles.push([inner(i), inner(i + 1), outer(j)]);
+                i += 1;
+            } else {
+                triangles.push([inner(i), outer(j), outer(j + 1)]);
+                j += 1;
+            }
+        }
+    }
+    let mut nodes = Vec::with_capacity(per_layer * (layers + 1));
+    for l in 0..=layers {
+        let z = l as f64 / layers as f64 * height;
+        nodes.extend(disk.iter().map(|p| Vec3::new(p[0], p[1], z)));
+    }
+    let mut cells = Vec::with_capacity(3 * triangles.len() * layers);
+    for l in 0..layers {
+        for t in &triangles {
+            let mut v = t.map(|i| i + l * per_layer);
+            v.sort_unstable();
+            let [a, b, c] = v;
+            let up = |i: usize| i + per_layer;
+            for mut tet in [
+                [a, b, c, up(c)],
+                [a, b, up(b), up(c)],
+                [a, up(a), up(b), up(c)],
+            ] {
+                if simplex_signed_volume(3, &tet.map(|i| nodes[i])) < 0.0 {
+                    tet.swap(2, 3);
+                }
+                cells.push(CellSpec::new(CellKind::Tet, tet.to_vec()));
+            }
+        }
+    }
+    let mut mesh = Mesh::new(3, nodes, cells)?;
+    // Side faces lie on the polygon's sides, at distance radius cos(pi/n)
+    // (the apothem) or more from the axis at their centroids; interior faces
+    // have a node at radius - h or less, so reach at most radius - h/3 there,
+    // short of the apothem as 1 - cos(pi/n) <= (pi/n)^2/2 < 1/(3 rings).
+    let tol = 1e-10 * height;
+    let apothem = radius * (PI / (6 * rings) as f64).cos() * (1.0 - 1e-10);
+    mesh.tag_boundary_where("bottom", |x| x.z.abs() <= tol)?;
+    mesh.tag_boundary_where("top", |x| (x.z - height).abs() <= tol)?;
+    mesh.tag_boundary_where("side", |x| {
+        x.z.abs() > tol && (x.z - height).abs() > tol && x.x.hypot(x.y) >= apothem
+    })?;
     Ok(mesh)
 }
 
