@@ -151,3 +151,22 @@ fn bad_coupled_scenes_are_refused_naming_the_key() {
     assert!(m.contains("coupling.steps_per_interval"), "{m}");
     let _ = std::fs::remove_dir_all(&out);
 }
+
+#[test]
+fn every_shipped_coupled_scene_parses_and_builds_its_fluid_problem() {
+    // The paper-scale suffusion scenes are far too long to run here; they
+    // must still be valid scenes (keys, mesh, boundaries, coupling keys).
+    for name in [
+        "pfc_box.toml",
+        "suffusion/fc20.toml",
+        "suffusion/fc30.toml",
+        "suffusion/fc40.toml",
+        "suffusion/fc20_scaled.toml",
+        "suffusion/fc30_scaled.toml",
+        "suffusion/fc40_scaled.toml",
+    ] {
+        let path = Path::new("scenes").join(name);
+        let s = CoupledScene::from_file(&path).unwrap_or_else(|e| panic!("{name}: {e}"));
+        s.check().unwrap_or_else(|e| panic!("{name}: {e}"));
+    }
+}

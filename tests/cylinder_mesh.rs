@@ -29,7 +29,7 @@ fn volume_is_the_inscribed_prism_and_tends_to_the_cylinder() {
     let mut last_gap = f64::INFINITY;
     for rings in 1..=8 {
         let layers = 3;
-        let m = generate::cylinder(RADIUS, HEIGHT, rings, layers).unwrap();
+        let m = generate::cylinder([0.0, 0.0], RADIUS, HEIGHT, rings, layers).unwrap();
         assert_eq!(m.n_nodes(), (1 + 3 * rings * (rings + 1)) * (layers + 1));
         assert_eq!(m.n_cells(), 3 * 6 * rings * rings * layers);
         let n = 6 * rings;
@@ -95,7 +95,7 @@ fn tetrahedra_are_positive_and_well_shaped() {
     // Layers as thick as the ring spacing: height / layers = radius / rings.
     let (mut q_min, mut angle_min) = (f64::INFINITY, f64::INFINITY);
     for rings in 1..=8 {
-        let m = generate::cylinder(RADIUS, HEIGHT, rings, 5 * rings).unwrap();
+        let m = generate::cylinder([0.0, 0.0], RADIUS, HEIGHT, rings, 5 * rings).unwrap();
         let (mut q, mut angle) = (f64::INFINITY, f64::INFINITY);
         for c in 0..m.n_cells() {
             let s = corners(&m, c);
@@ -125,7 +125,7 @@ const ANGLE_BOUND: f64 = 34.0;
 fn boundary_tags_cover_the_boundary_once() {
     for rings in 1..=5 {
         let layers = 4;
-        let m = generate::cylinder(RADIUS, HEIGHT, rings, layers).unwrap();
+        let m = generate::cylinder([0.0, 0.0], RADIUS, HEIGHT, rings, layers).unwrap();
         let n = 6 * rings;
         let area =
             |tag: &str| -> f64 { m.faces_with_tag(tag).iter().map(|&f| m.face_area(f)).sum() };
@@ -184,7 +184,7 @@ fn check_exact(pb: &Problem, method: Method, p: impl Fn(&Vec3) -> f64, q: Vec3) 
 
 #[test]
 fn uniform_axial_flow_is_exact_for_rt0_and_mvem() {
-    let m = generate::cylinder(RADIUS, HEIGHT, 3, 10).unwrap();
+    let m = generate::cylinder([0.0, 0.0], RADIUS, HEIGHT, 3, 10).unwrap();
     let fluid = Fluid {
         viscosity: 1e-3,
         ..Fluid::default()
@@ -238,7 +238,7 @@ fn uniform_axial_flow_is_exact_for_rt0_and_mvem() {
 #[test]
 fn bad_arguments_are_errors_naming_them() {
     let err = |r: f64, h: f64, rings: usize, layers: usize| {
-        generate::cylinder(r, h, rings, layers)
+        generate::cylinder([0.0, 0.0], r, h, rings, layers)
             .unwrap_err()
             .to_string()
     };

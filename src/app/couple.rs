@@ -277,8 +277,10 @@ pub struct CoupledScene {
 struct RunImage {
     mode: Mode,
     start: Vec<(u64, [f64; 3])>,
-    /// id -> (initial layer, is fines), and the initial fines mass.
+    /// The fines' initial layer by id, the layers' z range (the specimen's
+    /// extent at the start), and the initial fines mass.
     initial_layer: Vec<(u64, usize)>,
+    layer_range: (f64, f64),
     fines_mass0: f64,
     rows: Vec<Row>,
     layer_rows: Vec<LayerRow>,
@@ -551,6 +553,26 @@ impl CoupledScene {
         }
     }
 
+    /// Checks what can be checked without running: the fluid mesh and its
+    /// problem, the contact and coupling parameters, the run schedule.
+    pub fn check(&self) -> Result<()> {
+        let mesh = self.darcy.build_mesh()?;
+        self.darcy.problem(&mesh)?;
+        self.session_options()?;
+        self.engine_config(self.spec.walls.clone(), self.spec.dem.local_damping)?;
+        let dt = self.spec.dem.dt.unwrap_or(1.0);
+        self.coupling_params(self.spec.coupling.mode, dt)?;
+        if let (Some(steps), per) = (self.spec.run.steps, self.spec.coupling.steps_per_interval) {
+            if per == 0 || steps % per != 0 {
+                return self.err(
+                    "run.steps",
+                    format!("{steps} DEM steps is not a multiple of coupling.steps_per_interval = {per}"),
+                );
+            }
+        }
+        Ok(())
+    }
+
     /// Runs (or resumes) the coupled scene and writes its outputs.
     pub fn run(&self, opts: &CoupleOptions) -> Result<CoupledSummary> {
         let wall0 = Instant::now();
@@ -626,7 +648,7 @@ impl CoupledScene {
             (c, image, Some(t))
         } else {
             let c = Coupler::new(problem, method, options, cells, params, &engine)?;
-            let rec = self.initial_record(mode, &engine, &mesh, t_settle);
+            let rec = self.initial_record(mode, &engine, t_settle);
             (c, rec, None)
         };
         let done0 = coupler.intervals();
@@ -701,9 +723,16 @@ impl CoupledScene {
         Ok(summary)
     }
 
-    fn initial_record(&self, mode: Mode, e: &Engine, mesh: &Mesh, t_settle: f64) -> RunImage {
+    fn initial_record(&self, mode: Mode, e: &Engine, t_settle: f64) -> RunImage {
         let fines_max = self.spec.run.fines_diameter_max;
-        let (z0, z1) = z_range(mesh);
+        // The presorted layers of the paper's Fig. 13 split the specimen as
+        // it stands at the start.
+        let z0 = (0..e.len())
+            .map(|i| e.positions()[i][2] - e.radii()[i])
+            .fold(f64::INFINITY, f64::min);
+        let z1 = (0..e.len())
+            .map(|i| e.positions()[i][2] + e.radii()[i])
+            .fold(f64::NEG_INFINITY, f64::max);
         let layers = self.spec.run.layers.unwrap_or(0);
         let mut fines_mass0 = 0.0;
         let mut initial_layer = Vec::new();
@@ -725,6 +754,7 @@ impl CoupledScene {
                 .zip(e.positions().iter().copied())
                 .collect(),
             initial_layer,
+            layer_range: (z0, z1),
             fines_mass0,
             rows: Vec::new(),
             layer_rows: Vec::new(),
@@ -833,7 +863,7 @@ impl CoupledScene {
             .collect();
         write_csv(path_with(stem, "_eroded.csv"), &eroded_rows)?;
         if let Some(layers) = run.layers.filter(|&l| l > 0) {
-            self.record_layers(rec, e, mesh, layers, stem)?;
+            self.record_layers(rec, e, layers, stem)?;
         }
         if rec.drag_done < run.drag_times.len() && e.time() >= run.drag_times[rec.drag_done] {
             let radius: HashMap<u64, f64> = e
@@ -868,11 +898,10 @@ impl CoupledScene {
         &self,
         rec: &mut RunImage,
         e: &Engine,
-        mesh: &Mesh,
         layers: usize,
         stem: &Path,
     ) -> Result<()> {
-        let (z0, z1) = z_range(mesh);
+        let (z0, z1) = rec.layer_range;
         let fines_max = self.spec.run.fines_diameter_max;
         let contacts = contacts_per_particle(e, &e.contacts());
         let present: std::collections::HashSet<u64> = e.ids().iter().copied().collect();
@@ -1044,11 +1073,6 @@ fn network_walls(walls: &[Wall]) -> Vec<crate::pnm::Wall<3>> {
         }
     }
     out
-}
-
-fn z_range(mesh: &Mesh) -> (f64, f64) {
-    let (lo, hi) = mesh.bounding_box();
-    (lo.z, hi.z)
 }
 
 /// The layer (0-based, of `n` equal ones over [z0, z1]) of height z,

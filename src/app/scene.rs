@@ -78,6 +78,14 @@ pub struct MeshSpec {
     pub max_area: Option<Spanned<f64>>,
     /// MSH 4.1 file relative to the scene, for "gmsh".
     pub file: Option<Spanned<String>>,
+    /// For "cylinder" (tetrahedra, tags bottom / top / side; see
+    /// `generate::cylinder`): radius, height, rings of the cross-section,
+    /// layers along z, and the (x, y) of the axis (default the origin).
+    pub radius: Option<Spanned<f64>>,
+    pub height: Option<Spanned<f64>>,
+    pub rings: Option<Spanned<usize>>,
+    pub layers: Option<Spanned<usize>>,
+    pub axis: Option<[f64; 2]>,
 }
 
 /// `[fluid]`.
@@ -455,6 +463,29 @@ impl LoadedScene {
                 memory::check(&memory::darcy(triangles, memory::Shape::Triangle, solver))?;
                 generate::unstructured_polygon(poly, *a.get_ref())
             }
+            "cylinder" => {
+                let (Some(r), Some(h), Some(rings), Some(layers)) =
+                    (&m.radius, &m.height, &m.rings, &m.layers)
+                else {
+                    return self.plain_err(
+                        "mesh",
+                        "generator = \"cylinder\" needs radius, height, rings and layers",
+                    );
+                };
+                // 18 rings^2 layers tetrahedra, refused before meshing if
+                // they cannot fit.
+                let tets = 18.0 * (*rings.get_ref() as f64).powi(2) * *layers.get_ref() as f64;
+                let solver = self.solver_params()?.solver;
+                memory::check(&memory::darcy(tets, memory::Shape::Tet, solver))?;
+                generate::cylinder(
+                    m.axis.unwrap_or([0.0, 0.0]),
+                    *r.get_ref(),
+                    *h.get_ref(),
+                    *rings.get_ref(),
+                    *layers.get_ref(),
+                )
+                .or_else(|e| self.err(m.generator.span(), "mesh", e))
+            }
             "gmsh" => match &m.file {
                 Some(f) => gmsh::read(self.base.join(f.get_ref())),
                 None => self.plain_err("mesh.file", "required for generator = \"gmsh\""),
@@ -462,7 +493,7 @@ impl LoadedScene {
             other => self.err(
                 m.generator.span(),
                 "mesh.generator",
-                format!("'{other}' is not box, polygon or gmsh"),
+                format!("'{other}' is not box, polygon, cylinder or gmsh"),
             ),
         }
     }

@@ -166,6 +166,18 @@ impl<'m> Coupler<'m> {
         backend: &dyn ParticleBackend,
     ) -> Result<Self> {
         let locator = Self::checked(&problem, &cells, &params)?;
+        // A particle outside every cell at the start would be counted as
+        // eroded at the first interval: the mesh does not cover the specimen.
+        if let Some((id, x)) = backend
+            .ids()
+            .iter()
+            .zip(backend.positions())
+            .find(|(_, x)| locate(&cells, locator.as_ref(), 3, &x[..]).n == 0)
+        {
+            return Err(Error::Particles(format!(
+                "particle {id} at {x:?} lies outside every fluid cell at the start of the coupling (the fluid mesh must cover the specimen)"
+            )));
+        }
         let session = Session::new(problem, method, options)?;
         let mut coupler = Coupler {
             session,
@@ -283,7 +295,33 @@ impl<'m> Coupler<'m> {
                         .filter(|(_, &ri)| ri >= rmin)
                         .map(|((&id, &p), _)| (id, p))
                         .collect();
-                    Some(built.permeabilities()?)
+                    // A cell above the porosity cap takes the capped
+                    // isotropic value, as in the conventional model (the
+                    // paper: above 0.7 a fixed value): its few pipes, if
+                    // any, do not make a tensor.
+                    let r_mean = r.iter().sum::<f64>() / r.len() as f64;
+                    let capped = kozeny_carman(self.params.phi_cap, r_mean, self.params.phi_cap);
+                    built
+                        .cells
+                        .iter()
+                        .zip(&porosity)
+                        .enumerate()
+                        .map(|(c, (t, &phi))| {
+                            if phi >= self.params.phi_cap {
+                                Permeability::isotropic(3, capped)
+                            } else {
+                                Permeability::new(3, t.k)
+                            }
+                            .map_err(|e| Error::Permeability {
+                                cell: c,
+                                reason: format!(
+                                    "the pore-network tensor is not usable ({e}); phi = {phi:.4}, {} pipes",
+                                    t.pipes
+                                ),
+                            })
+                        })
+                        .collect::<Result<Vec<_>>>()
+                        .map(Some)?
                 } else {
                     // In between the session keeps the last network's
                     // tensors; measure how far the skeleton has moved.
@@ -406,7 +444,7 @@ impl<'m> Coupler<'m> {
         (forces, drags)
     }
 
-    /// `intervals` coupling intervals: forces set, the back end advanced by
+    /// `intervals` coupling intervals [F5]: forces set, the back end advanced by
     /// one interval, the particles that left the fluid cells removed through
     /// the trait (erosion), the Darcy problem re-solved every `solve_every`.
     pub fn advance(&mut self, backend: &mut dyn ParticleBackend, intervals: usize) -> Result<()> {
@@ -466,7 +504,7 @@ impl<'m> Coupler<'m> {
     }
 
     /// The coupler's state with the back end's: `restore` continues from it
-    /// bit-identically. The session's warm start and reused preconditioner
+    /// bit-identically [F6]. The session's warm start and reused preconditioner
     /// are dropped here, so that the next solve starts cold in this run as
     /// in a restored one.
     pub fn checkpoint(&mut self, backend: &dyn ParticleBackend) -> Result<Vec<u8>> {

@@ -331,6 +331,7 @@ pub fn unstructured_polygon(polygon: &[[f64; 2]], max_area: f64) -> Result<Mesh>
 /// (axis z, base centred on the origin), tagged `bottom` (z = 0), `top`
 /// (z = height) and `side`.
 ///
+/// The axis is the vertical line through (`axis`[0], `axis`[1]).
 /// Cross-section: a centre node and `rings` concentric rings, ring k (k = 1
 /// ..= rings) holding 6k nodes at radius k h and angles 2 pi j / (6k), with
 /// h = radius / rings. Consecutive rings are joined by a strip of triangles,
@@ -360,7 +361,16 @@ pub fn unstructured_polygon(polygon: &[[f64; 2]], max_area: f64) -> Result<Mesh>
 /// Tetrahedra, not prisms, so that RT0 [D1] and MVEM [D2] apply and are
 /// exact for linear pressures with a full tensor; TPFA [D3] is not
 /// consistent on them (their faces are not K-orthogonal in general).
-pub fn cylinder(radius: f64, height: f64, rings: usize, layers: usize) -> Result<Mesh> {
+pub fn cylinder(
+    axis: [f64; 2],
+    radius: f64,
+    height: f64,
+    rings: usize,
+    layers: usize,
+) -> Result<Mesh> {
+    if !axis.iter().all(|v| v.is_finite()) {
+        return Err(Error::mesh(format!("cylinder axis {axis:?} is not finite")));
+    }
     for (name, v) in [("radius", radius), ("height", height)] {
         if !(v > 0.0 && v.is_finite()) {
             return Err(Error::mesh(format!(
@@ -423,7 +433,10 @@ pub fn cylinder(radius: f64, height: f64, rings: usize, layers: usize) -> Result
     let mut nodes = Vec::with_capacity(per_layer * (layers + 1));
     for l in 0..=layers {
         let z = l as f64 / layers as f64 * height;
-        nodes.extend(disk.iter().map(|p| Vec3::new(p[0], p[1], z)));
+        nodes.extend(
+            disk.iter()
+                .map(|p| Vec3::new(axis[0] + p[0], axis[1] + p[1], z)),
+        );
     }
     let mut cells = Vec::with_capacity(3 * triangles.len() * layers);
     for l in 0..layers {
@@ -454,7 +467,9 @@ pub fn cylinder(radius: f64, height: f64, rings: usize, layers: usize) -> Result
     mesh.tag_boundary_where("bottom", |x| x.z.abs() <= tol)?;
     mesh.tag_boundary_where("top", |x| (x.z - height).abs() <= tol)?;
     mesh.tag_boundary_where("side", |x| {
-        x.z.abs() > tol && (x.z - height).abs() > tol && x.x.hypot(x.y) >= apothem
+        x.z.abs() > tol
+            && (x.z - height).abs() > tol
+            && (x.x - axis[0]).hypot(x.y - axis[1]) >= apothem
     })?;
     Ok(mesh)
 }

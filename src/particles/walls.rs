@@ -27,8 +27,10 @@ pub enum Wall {
     },
     /// A plane at height `z` facing +z with circular holes of radius
     /// `hole_radius` on a square grid of spacing `pitch` centred at the origin
-    /// of x and y. A particle whose centre lies over a hole and whose diameter
-    /// is smaller than the hole passes; every other particle meets the plate.
+    /// of x and y (a plate of zero thickness). A particle meets the plate
+    /// surface where its centre is over solid plate and the hole's rim where
+    /// it is over a hole: one smaller than the hole passes, a larger one
+    /// rests on the rim [M9].
     PerforatedPlate {
         z: f64,
         hole_radius: f64,
@@ -85,7 +87,7 @@ impl Wall {
     /// for a sphere of radius `r` at `x`; None when the wall cannot touch it
     /// (outside a bounded plane, over a hole it fits through).
     #[inline]
-    pub fn gap(&self, x: V3, r: f64) -> Option<(f64, V3)> {
+    pub fn gap(&self, x: V3, _r: f64) -> Option<(f64, V3)> {
         match self {
             Wall::Plane {
                 point,
@@ -135,12 +137,28 @@ impl Wall {
                 let fx = x[0] - pitch * (x[0] / pitch).round();
                 let fy = x[1] - pitch * (x[1] / pitch).round();
                 let above = x[2] - z;
-                // Centre over a hole and smaller than it: passes. Particles
-                // whose centre is already below the plate have gone through.
-                if ((fx * fx + fy * fy).sqrt() < *hole_radius && r < *hole_radius) || above <= 0.0 {
+                // A particle whose centre is below the plate has gone through.
+                if above <= 0.0 {
                     return None;
                 }
-                Some((above, [0.0, 0.0, 1.0]))
+                let rho = fx.hypot(fy);
+                if rho >= *hole_radius {
+                    // Over solid plate: straight down to it.
+                    return Some((above, [0.0, 0.0, 1.0]));
+                }
+                // Over a hole the nearest point of the plate is on the hole's
+                // rim, so the distance is continuous where the centre crosses
+                // the rim (a particle in a hole that drifts sideways meets
+                // the edge, not a sudden plane): a fine passes, a coarse
+                // particle sinks in until it rests on the rim.
+                let (ex, ey) = if rho > 0.0 {
+                    (fx / rho, fy / rho)
+                } else {
+                    (1.0, 0.0)
+                };
+                let inward = hole_radius - rho;
+                let d = inward.hypot(above);
+                Some((d, [-ex * inward / d, -ey * inward / d, above / d]))
             }
         }
     }

@@ -36,7 +36,22 @@ pub enum PorosityMethod {
     Overlap,
     /// Whole particle volume in the cell that holds its centre.
     Centroid,
+    /// On any mesh: a particle inside its centre's cell counts there whole;
+    /// one that crosses a single face plane of it gives the spherical cap
+    /// beyond to the neighbour (exact while the cap stays in that cell);
+    /// one that crosses more is split by a fixed quadrature of the ball
+    /// (`BALL_SHELLS` x `BALL_DIRECTIONS` equal-volume points located one by
+    /// one). The part outside every cell is dropped. Exact volume
+    /// sums; the cube shares of tests/porosity_sampled.rs come within 1.6 %
+    /// of the mean particle volume.
+    Sampled,
 }
+
+/// The sampled ball of `PorosityMethod::Sampled`: shells of equal volume ...
+pub const BALL_SHELLS: usize = 8;
+/// ... with this many points each (a spherical Fibonacci set in 3D, equal
+/// angles in 2D, turned by the golden angle from shell to shell).
+pub const BALL_DIRECTIONS: usize = 64;
 
 impl std::str::FromStr for PorosityMethod {
     type Err = Error;
@@ -44,8 +59,9 @@ impl std::str::FromStr for PorosityMethod {
         match s {
             "overlap" => Ok(PorosityMethod::Overlap),
             "centroid" => Ok(PorosityMethod::Centroid),
+            "sampled" => Ok(PorosityMethod::Sampled),
             o => Err(Error::Pnm(format!(
-                "porosity '{o}': use overlap or centroid"
+                "porosity '{o}': use overlap, centroid or sampled"
             ))),
         }
     }
@@ -345,9 +361,10 @@ pub(crate) fn cell_solids<const D: usize>(
     };
     if porosity == PorosityMethod::Overlap && matches!(cells, FluidCells::Mesh(_)) {
         return Err(Error::NotImplemented(
-            "overlap porosity on a general mesh; use porosity = \"centroid\" or a Cartesian cell grid".into(),
+            "overlap porosity on a general mesh; use porosity = \"sampled\" or \"centroid\", or a Cartesian cell grid".into(),
         ));
     }
+    let ball = (porosity == PorosityMethod::Sampled).then(|| unit_ball_points(D));
     // Each particle's contributions in parallel, then summed in particle
     // order: the sums (and every porosity) do not depend on the thread count.
     let contributions: Vec<(Located, Vec<(u32, f64)>)> = (0..x.len())
@@ -357,7 +374,8 @@ pub(crate) fn cell_solids<const D: usize>(
             let xp = x[p].as_slice();
             let at = locate(cells, loc, D, xp);
             let mut overlaps = Vec::new();
-            if porosity == PorosityMethod::Overlap {
+            // On a grid, `Sampled` is the exact overlap too.
+            if porosity != PorosityMethod::Centroid {
                 if let FluidCells::Grid { lo, hi, n } = cells {
                     let mut a = [0usize; 3];
                     let mut b = [0usize; 3];
@@ -391,6 +409,18 @@ pub(crate) fn cell_solids<const D: usize>(
                     }
                 }
             }
+            if let (Some(ball), FluidCells::Mesh(m)) = (&ball, cells) {
+                sampled_shares(
+                    m,
+                    loc,
+                    &at,
+                    xp,
+                    r[p],
+                    ball_volume(r[p]),
+                    ball,
+                    &mut overlaps,
+                );
+            }
             (at, overlaps)
         })
         .collect();
@@ -415,6 +445,97 @@ pub(crate) fn cell_solids<const D: usize>(
         }
     }
     Ok(acc)
+}
+
+/// The points of the sampled unit ball (`PorosityMethod::Sampled`), in D
+/// coordinates padded with zeros: shell k at radius ((k + 1/2) / K)^(1/D)
+/// (equal volumes), directions spread evenly on the sphere (circle).
+fn unit_ball_points(dim: usize) -> Vec<[f64; 3]> {
+    let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
+    let mut pts = Vec::with_capacity(BALL_SHELLS * BALL_DIRECTIONS);
+    for k in 0..BALL_SHELLS {
+        let rho = ((k as f64 + 0.5) / BALL_SHELLS as f64).powf(1.0 / dim as f64);
+        let turn = golden * k as f64;
+        for j in 0..BALL_DIRECTIONS {
+            let t = (j as f64 + 0.5) / BALL_DIRECTIONS as f64;
+            pts.push(if dim == 3 {
+                let z = 1.0 - 2.0 * t;
+                let s = (1.0 - z * z).sqrt();
+                let a = golden * j as f64 + turn;
+                [rho * s * a.cos(), rho * s * a.sin(), rho * z]
+            } else {
+                let a = 2.0 * std::f64::consts::PI * t + turn;
+                [rho * a.cos(), rho * a.sin(), 0.0]
+            });
+        }
+    }
+    pts
+}
+
+/// A particle's volume shares on a mesh (`PorosityMethod::Sampled`): all of
+/// `volume` to its centre's cell when the ball lies inside it (every face
+/// plane at least r away; the cells are convex), else the ball's sample
+/// points located one by one, each carrying volume / points.
+#[allow(clippy::too_many_arguments)]
+fn sampled_shares(
+    m: &Mesh,
+    loc: Option<&MeshLocator>,
+    at: &Located,
+    x: &[f64],
+    r: f64,
+    volume: f64,
+    ball: &[[f64; 3]],
+    out: &mut Vec<(u32, f64)>,
+) {
+    let dim = m.dim();
+    let mut centre = Vec3::zeros();
+    for k in 0..dim {
+        centre[k] = x[k];
+    }
+    if at.n == 1 {
+        let c = at.iter().next().expect("one cell").0;
+        let mut crossed = m.cell_faces(c).iter().filter_map(|&(f, sign)| {
+            let n = m.face_normal(f) * sign;
+            let d = (m.face_centroid(f) - centre).dot(&n);
+            (d < r).then_some((f, d))
+        });
+        match (crossed.next(), crossed.next()) {
+            (None, _) => {
+                out.push((c as u32, volume));
+                return;
+            }
+            (Some((f, d)), None) if d >= 0.0 => {
+                // One face crossed: the cap beyond its plane goes to the
+                // neighbour (outside the mesh on the boundary), V_cap =
+                // pi h^2 (3 r - h) / 3 with h = r - d (in 2D the circular
+                // segment r^2 acos(d / r) - d sqrt(r^2 - d^2)).
+                let h = r - d;
+                let cap = if dim == 3 {
+                    std::f64::consts::PI * h * h * (3.0 * r - h) / 3.0
+                } else {
+                    r * r * (d / r).acos() - d * (r * r - d * d).sqrt()
+                };
+                out.push((c as u32, volume - cap));
+                let [a, b] = m.face_cells(f);
+                let other = if a == c { b } else { a };
+                if other != crate::mesh::NO_CELL {
+                    out.push((other as u32, cap));
+                }
+                return;
+            }
+            _ => {}
+        }
+    }
+    let w = volume / ball.len() as f64;
+    let mut p = [0.0; 3];
+    for q in ball {
+        for k in 0..dim {
+            p[k] = x[k] + r * q[k];
+        }
+        for (c, share) in locate(&FluidCells::Mesh(m), loc, dim, &p[..dim]).iter() {
+            out.push((c as u32, w * share));
+        }
+    }
 }
 
 /// Weighted sums of pipe volumes per cell: (sum w V, sum w V n n^T, sum w).
