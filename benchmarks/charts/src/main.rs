@@ -1,13 +1,18 @@
 //! Draws the work-precision and scaling charts from the CSV files written by
-//! benchmarks/workprecision.py. Text in PNGs needs a TrueType font: DejaVu Sans
-//! from Debian's fonts-dejavu-core (SEEPAGE_FONT overrides the path).
+//! benchmarks/workprecision.py, or with `suffusion DIR` the charts of the
+//! coupled suffusion runs in DIR (see suffusion.rs). Text in PNGs needs a
+//! TrueType font: DejaVu Sans from Debian's fonts-dejavu-core (SEEPAGE_FONT
+//! overrides the path). The charts go to docs/ (SEEPAGE_DOCS overrides it).
 //!
 //!     cargo run --release --manifest-path benchmarks/charts/Cargo.toml
+//!     cargo run --release --manifest-path benchmarks/charts/Cargo.toml -- suffusion DIR
 
 use plotters::prelude::*;
 use std::collections::BTreeMap;
 use std::error::Error;
-use std::path::Path;
+use std::path::{Path, PathBuf};
+
+mod suffusion;
 
 type Res<T> = Result<T, Box<dyn Error>>;
 
@@ -139,12 +144,27 @@ fn both(name: &str, docs: &Path, a: PanelSpec, b: PanelSpec, legend: SeriesLabel
 
 fn main() -> Res<()> {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let docs = std::env::var_os("SEEPAGE_DOCS").map(PathBuf::from).unwrap_or_else(|| root.join("docs"));
+    register_font()?;
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    match args.iter().map(String::as_str).collect::<Vec<_>>()[..] {
+        [] => benchmarks(&root, &docs),
+        ["suffusion", dir] => suffusion::charts(Path::new(dir), &docs),
+        _ => Err("usage: seepage-charts [suffusion DIR]".into()),
+    }
+}
+
+fn register_font() -> Res<()> {
     let font_path = std::env::var("SEEPAGE_FONT").unwrap_or_else(|_| "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf".into());
     let font = std::fs::read(&font_path).map_err(|e| format!("font {font_path}: {e} (apt-get install fonts-dejavu-core)"))?;
     let font: &'static [u8] = Box::leak(font.into_boxed_slice());
     plotters::style::register_font("DejaVu Sans", FontStyle::Normal, font).map_err(|_| "bad font file")?;
-    let docs = root.join("docs");
-    let data = root.join("docs/data");
+    Ok(())
+}
+
+/// The work-precision and scaling charts.
+fn benchmarks(root: &Path, docs: &Path) -> Res<()> {
+    let data = docs.join("data");
     std::fs::create_dir_all(&data)?;
     // Keep the data behind the charts next to them.
     for f in ["workprecision.csv", "scaling.csv"] {
@@ -155,7 +175,7 @@ fn main() -> Res<()> {
     let sf = series(&wp, &["method", "solver", "mesh"], "t_end_to_end_s", "err_flux")?;
     both(
         "work-precision",
-        &docs,
+        docs,
         (&sp, "FVCA6 test 1: pressure error vs time", "wall time, mesh to velocities [s]", "relative L2 pressure error"),
         (&sf, "FVCA6 test 1: flux error vs time", "wall time, mesh to velocities [s]", "relative L2 flux error"),
         SeriesLabelPosition::LowerLeft,
@@ -165,7 +185,7 @@ fn main() -> Res<()> {
     let sm = series(&sc, &["method", "solver", "mesh"], "cells", "peak_rss_mb")?;
     both(
         "scaling",
-        &docs,
+        docs,
         (&st, "FVCA6 test 1: time vs size", "cells", "wall time, mesh to velocities [s]"),
         (&sm, "FVCA6 test 1: peak memory vs size", "cells", "peak resident memory [MB]"),
         SeriesLabelPosition::UpperLeft,
