@@ -489,6 +489,9 @@ fn main() -> ExitCode {
                     s.t_wall_s
                 );
                 println!("wrote {}, {} and {}", s.series, s.pvd, s.checkpoint);
+                for w in &s.warnings {
+                    eprintln!("warning: {w}");
+                }
             }
             Ok(())
         }

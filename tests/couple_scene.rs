@@ -170,3 +170,48 @@ fn every_shipped_coupled_scene_parses_and_builds_its_fluid_problem() {
         s.check().unwrap_or_else(|e| panic!("{name}: {e}"));
     }
 }
+
+#[test]
+fn the_pore_network_is_rebuilt_every_pnm_every_resolves_and_its_drift_is_measured() {
+    // The PFC box in the pnm mode with balls pushed by a 50-fold inflow, the
+    // network rebuilt every second re-solve, a row every interval.
+    let text = PFC_BOX
+        .replace("mode = \"conventional\"", "mode = \"pnm\"\npnm_every = 2")
+        .replace("flux = -1.0e-3", "flux = -5.0e-2")
+        .replace("output_every = 10", "output_every = 1");
+    let out = out_dir("pnm-every");
+    let s = scene(&text).run(&opts(300, &out, false)).unwrap();
+    let rows: Vec<Vec<f64>> = std::fs::read_to_string(out.join("pfc_box_series.csv"))
+        .unwrap()
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect();
+    let header = std::fs::read_to_string(out.join("pfc_box_series.csv")).unwrap();
+    let col = |name: &str| {
+        header
+            .lines()
+            .next()
+            .unwrap()
+            .split(',')
+            .position(|h| h == name)
+            .unwrap()
+    };
+    let (k, disp) = (col("k_max_mean"), col("max_displacement"));
+    assert_eq!(rows.len(), 4);
+    // Re-solve 1 keeps the t = 0 network's tensors; re-solve 2 rebuilds it on
+    // the moved balls.
+    assert_eq!(rows[1][k], rows[0][k]);
+    assert_ne!(rows[2][k], rows[1][k]);
+    // The drift at re-solve 1 is the balls' displacement since t = 0 (the
+    // network is built on every ball, none eroded yet).
+    assert!(rows[1][disp] > 0.0);
+    assert!(
+        s.drift.worst >= rows[1][disp],
+        "{:?} vs {}",
+        s.drift,
+        rows[1][disp]
+    );
+    assert!(s.drift.worst_time > 0.0);
+    let _ = std::fs::remove_dir_all(&out);
+}

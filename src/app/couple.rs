@@ -248,6 +248,8 @@ pub struct CoupledSummary {
     pub cells: usize,
     pub boundary_outflow: std::collections::BTreeMap<String, f64>,
     pub drift: crate::coupling::Drift,
+    /// What a user should know about the run, in words.
+    pub warnings: Vec<String>,
     pub resumed_from: Option<f64>,
     pub t_wall_s: f64,
     pub t_settle_s: f64,
@@ -694,6 +696,14 @@ impl CoupledScene {
             Mode::Pnm => (costs.permeability_s, 0.0),
             Mode::Conventional => (0.0, costs.permeability_s),
         };
+        let drift = *coupler.drift();
+        let mut warnings = Vec::new();
+        if drift.resolves_exceeded > 0 {
+            warnings.push(format!(
+                "at {} re-solves a network particle had moved more than {:.3e} m (coupling.drift_fraction of the smallest diameter) since the pore network was rebuilt, at worst {:.3e} m at t = {:.4e} s: rebuild more often (coupling.pnm_every)",
+                drift.resolves_exceeded, drift.threshold, drift.worst, drift.worst_time
+            ));
+        }
         let summary = CoupledSummary {
             scene: self.name.clone(),
             mode,
@@ -701,7 +711,8 @@ impl CoupledScene {
             dt: engine.dt(),
             cells: mesh.n_cells(),
             boundary_outflow: outflow,
-            drift: *coupler.drift(),
+            drift,
+            warnings,
             resumed_from,
             t_wall_s: wall0.elapsed().as_secs_f64(),
             t_settle_s: rec.t_settle_s,
