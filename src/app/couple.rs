@@ -704,6 +704,12 @@ impl CoupledScene {
                 drift.resolves_exceeded, drift.threshold, drift.worst, drift.worst_time
             ));
         }
+        if drift.rank_deficient_cells_max > 0 {
+            warnings.push(format!(
+                "up to {} cells of a pore network had pipes along fewer than three directions and took the isotropic Kozeny-Carman value (theory.md [F5]): the cells are small for the network",
+                drift.rank_deficient_cells_max
+            ));
+        }
         let summary = CoupledSummary {
             scene: self.name.clone(),
             mode,

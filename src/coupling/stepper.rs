@@ -112,7 +112,8 @@ pub struct Costs {
 }
 
 /// How far the packing drifted from the last pore network (see
-/// `CouplingParams::drift_fraction`).
+/// `CouplingParams::drift_fraction`), and how well the networks filled the
+/// cells.
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Drift {
     /// Re-solves between rebuilds at which the drift exceeded the threshold.
@@ -123,6 +124,10 @@ pub struct Drift {
     pub worst_time: f64,
     /// The threshold: `drift_fraction` x the smallest diameter [m].
     pub threshold: f64,
+    /// The most cells of one rebuild whose pipes spanned fewer than three
+    /// directions (singular Eq. 22 tensor) and took K = kbar I instead.
+    #[serde(default)]
+    pub rank_deficient_cells_max: usize,
 }
 
 /// The coupled stepper: a Darcy session on a fixed mesh and the cells the
@@ -301,27 +306,39 @@ impl<'m> Coupler<'m> {
                     // any, do not make a tensor.
                     let r_mean = r.iter().sum::<f64>() / r.len() as f64;
                     let capped = kozeny_carman(self.params.phi_cap, r_mean, self.params.phi_cap);
-                    built
+                    let mut fallback = Vec::new();
+                    let k = built
                         .cells
                         .iter()
                         .zip(&porosity)
                         .enumerate()
                         .map(|(c, (t, &phi))| {
                             if phi >= self.params.phi_cap {
-                                Permeability::isotropic(3, capped)
-                            } else {
-                                Permeability::new(3, t.k)
+                                return Permeability::isotropic(3, capped);
                             }
-                            .map_err(|e| Error::Permeability {
-                                cell: c,
-                                reason: format!(
-                                    "the pore-network tensor is not usable ({e}); phi = {phi:.4}, {} pipes",
-                                    t.pipes
-                                ),
+                            // Pipes along fewer than three directions say
+                            // nothing of the others: such a cell is treated
+                            // as one without pipes, K = kbar I, and counted.
+                            Permeability::new(3, t.k).or_else(|e| {
+                                if t.k.iter().all(|v| v.is_finite()) {
+                                    fallback.push(c);
+                                    Permeability::isotropic(3, t.kbar)
+                                } else {
+                                    Err(e)
+                                }
                             })
                         })
-                        .collect::<Result<Vec<_>>>()
-                        .map(Some)?
+                        .enumerate()
+                        .map(|(c, k)| {
+                            k.map_err(|e| Error::Permeability {
+                                cell: c,
+                                reason: format!("the pore-network tensor is not usable ({e})"),
+                            })
+                        })
+                        .collect::<Result<Vec<_>>>()?;
+                    self.drift.rank_deficient_cells_max =
+                        self.drift.rank_deficient_cells_max.max(fallback.len());
+                    Some(k)
                 } else {
                     // In between the session keeps the last network's
                     // tensors; measure how far the skeleton has moved.
