@@ -40,7 +40,7 @@ def report(case, s, per_interval):
     row = {"case": case, "steps": s["steps"], "particles": s["particles"], "t_wall_s": s["t_wall_s"],
            "fluid_fraction": fluid / max(fluid + s["t_dem_s"], 1e-300)}
     for k in ("t_dem_s",) + FLUID + ("t_output_s",):
-        row[k.replace("_s", "_ms_per_interval")] = 1e3 * s[k] / intervals
+        row[k[:-2] + "_ms_per_interval"] = 1e3 * s[k] / intervals
     print(json.dumps(row))
     return row
 

@@ -72,3 +72,52 @@ fn sampled_shares_on_tetrahedra_match_the_exact_cube_overlaps() {
         .sum();
     assert!((total - want).abs() < 1e-12 * want, "{total:e} vs {want:e}");
 }
+
+#[test]
+fn grid_overlaps_agree_between_a_grid_and_its_refinement() {
+    // A ball that crosses one face of a coarse cell (the cap shortcut) often
+    // crosses two or three of the fine cells (the general integrals): the
+    // fine solids summed per coarse cell must equal the coarse ones.
+    let mut s = 777u64;
+    let mut u = || {
+        s = s
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (s >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let (mut x, mut r) = (Vec::new(), Vec::new());
+    for _ in 0..200 {
+        let ri = 0.01 + 0.04 * u();
+        x.push(SVector::<f64, 3>::from_fn(|_, _| {
+            ri + (1.0 - 2.0 * ri) * u()
+        }));
+        r.push(ri);
+    }
+    let n = 4;
+    let coarse = FluidCells::Grid {
+        lo: [0.0; 3],
+        hi: [1.0; 3],
+        n: [n; 3],
+    };
+    let fine = FluidCells::Grid {
+        lo: [0.0; 3],
+        hi: [1.0; 3],
+        n: [2 * n; 3],
+    };
+    let (pc, _) = cell_porosity::<3>(&coarse, &x, &r, PorosityMethod::Overlap).unwrap();
+    let (pf, _) = cell_porosity::<3>(&fine, &x, &r, PorosityMethod::Overlap).unwrap();
+    let (hc, hf) = (1.0 / (n * n * n) as f64, 1.0 / (8 * n * n * n) as f64);
+    let mut sum = vec![0.0; n * n * n];
+    for (c, phi) in pf.iter().enumerate() {
+        let (i, j, k) = (c % (2 * n), (c / (2 * n)) % (2 * n), c / (4 * n * n));
+        sum[i / 2 + n * (j / 2 + n * (k / 2))] += (1.0 - phi) * hf;
+    }
+    for (c, phi) in pc.iter().enumerate() {
+        let solid = (1.0 - phi) * hc;
+        assert!(
+            (solid - sum[c]).abs() < 1e-14,
+            "cell {c}: {solid:e} vs {:e}",
+            sum[c]
+        );
+    }
+}

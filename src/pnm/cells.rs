@@ -377,6 +377,12 @@ pub(crate) fn cell_solids<const D: usize>(
             // On a grid, `Sampled` is the exact overlap too.
             if porosity != PorosityMethod::Centroid {
                 if let FluidCells::Grid { lo, hi, n } = cells {
+                    if let Some(shares) =
+                        grid_quick_shares(lo, hi, n, D, xp, r[p], ball_volume(r[p]))
+                    {
+                        overlaps = shares;
+                        return (at, overlaps);
+                    }
                     let mut a = [0usize; 3];
                     let mut b = [0usize; 3];
                     for k in 0..D {
@@ -447,6 +453,89 @@ pub(crate) fn cell_solids<const D: usize>(
     Ok(acc)
 }
 
+/// The part of a ball (disk) of radius r beyond a plane (line) at distance
+/// d < r from its centre: the cap pi h^2 (3r - h) / 3 with h = r - d, in 2D
+/// the segment r^2 a - d s, s = sqrt(h (2r - h)) the half chord and
+/// a = atan2(s, d) the half angle (written with h so that a cap of height
+/// near 0 does not come from acos near 1).
+fn ball_cap(dim: usize, r: f64, d: f64) -> f64 {
+    let h = r - d;
+    if dim == 3 {
+        std::f64::consts::PI * h * h * (3.0 * r - h) / 3.0
+    } else {
+        let s = (h * (2.0 * r - h)).sqrt();
+        r * r * s.atan2(d) - d * s
+    }
+}
+
+/// The exact overlaps of a ball with the grid cells when they are simple:
+/// the whole ball in its centre's cell when it crosses none of the cell's
+/// face planes, or that cell less the cap beyond the one plane it crosses
+/// and the cap in the neighbour (outside the grid: dropped). The cap is
+/// pi h^2 (3r - h) / 3 with h = r - d (2D: the circular segment
+/// r^2 acos(d/r) - d sqrt(r^2 - d^2)); it lies in the neighbour whole while
+/// the neighbour is at least r wide across the face, since the ball crosses
+/// no other plane. `None`: the general integrals are needed.
+fn grid_quick_shares(
+    lo: &[f64; 3],
+    hi: &[f64; 3],
+    n: &[usize; 3],
+    dim: usize,
+    x: &[f64],
+    r: f64,
+    volume: f64,
+) -> Option<Vec<(u32, f64)>> {
+    let mut idx = [0usize; 3];
+    let mut stride = [1usize; 3];
+    let mut c = 0;
+    for k in 0..dim {
+        let h = (hi[k] - lo[k]) / n[k] as f64;
+        let s = ((x[k] - lo[k]) / h).floor();
+        if !(s >= 0.0 && s < n[k] as f64) {
+            return None;
+        }
+        idx[k] = s as usize;
+        if k > 0 {
+            stride[k] = stride[k - 1] * n[k - 1];
+        }
+        c += idx[k] * stride[k];
+    }
+    let (a, b) = FluidCells::grid_box(lo, hi, n, dim, c);
+    // (axis, side, distance) of the face planes the ball crosses.
+    let mut crossed = None;
+    for k in 0..dim {
+        for (side, d) in [(0, x[k] - a[k]), (1, b[k] - x[k])] {
+            if d < 0.0 {
+                return None;
+            }
+            if d < r {
+                if crossed.is_some() {
+                    return None;
+                }
+                crossed = Some((k, side, d));
+            }
+        }
+    }
+    let Some((k, side, d)) = crossed else {
+        return Some(vec![(c as u32, volume)]);
+    };
+    let cap = ball_cap(dim, r, d);
+    let mut out = vec![(c as u32, volume - cap)];
+    let neighbour = if side == 0 {
+        idx[k].checked_sub(1)
+    } else {
+        Some(idx[k] + 1).filter(|&i| i < n[k])
+    };
+    if let Some(i) = neighbour {
+        let width = (hi[k] - lo[k]) / n[k] as f64;
+        if width < r {
+            return None;
+        }
+        out.push(((c - idx[k] * stride[k] + i * stride[k]) as u32, cap));
+    }
+    Some(out)
+}
+
 /// The points of the sampled unit ball (`PorosityMethod::Sampled`), in D
 /// coordinates padded with zeros: shell k at radius ((k + 1/2) / K)^(1/D)
 /// (equal volumes), directions spread evenly on the sphere (circle).
@@ -509,12 +598,7 @@ fn sampled_shares(
                 // neighbour (outside the mesh on the boundary), V_cap =
                 // pi h^2 (3 r - h) / 3 with h = r - d (in 2D the circular
                 // segment r^2 acos(d / r) - d sqrt(r^2 - d^2)).
-                let h = r - d;
-                let cap = if dim == 3 {
-                    std::f64::consts::PI * h * h * (3.0 * r - h) / 3.0
-                } else {
-                    r * r * (d / r).acos() - d * (r * r - d * d).sqrt()
-                };
+                let cap = ball_cap(dim, r, d);
                 out.push((c as u32, volume - cap));
                 let [a, b] = m.face_cells(f);
                 let other = if a == c { b } else { a };
