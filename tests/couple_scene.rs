@@ -63,6 +63,11 @@ fn the_pfc_box_scene_at_t0_gives_the_example_numbers() {
     assert_eq!(series.lines().count(), 2);
     let pvd = std::fs::read_to_string(out.join("pfc_box.pvd")).unwrap();
     assert!(pvd.contains("pfc_box_particles_0000.vtu") && pvd.contains("pfc_box_fluid_0000.vtu"));
+    // `--steps 0` leaves a checkpoint at t = 0 that a resume starts from.
+    let resumed = scene(PFC_BOX).run(&opts(100, &out, true)).unwrap();
+    assert_eq!((resumed.resumed_from, resumed.row.steps), (Some(0.0), 100));
+    let series = std::fs::read_to_string(out.join("pfc_box_series.csv")).unwrap();
+    assert_eq!(series.lines().count(), 3, "t = 0 once, then step 100");
     let _ = std::fs::remove_dir_all(&out);
 }
 
@@ -122,7 +127,14 @@ fn bad_coupled_scenes_are_refused_naming_the_key() {
         Ok(s) => s.run(&opts(steps, &out, false)).unwrap_err().to_string(),
     };
     let m = e(PFC_BOX, 150);
-    assert!(m.contains("run.steps") && m.contains("150"), "{m}");
+    assert!(m.contains("--steps") && m.contains("150"), "{m}");
+    let mut o = opts(0, &out, false);
+    o.steps = None;
+    let m = scene(&PFC_BOX.replace("steps = 20000", "steps = 20050"))
+        .run(&o)
+        .unwrap_err()
+        .to_string();
+    assert!(m.contains("run.steps") && m.contains("20050"), "{m}");
     let m = e(
         &PFC_BOX.replace("slip = \"pfc\"", "slip = \"pfc\"\nsolve_evry = 2"),
         0,

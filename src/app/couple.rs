@@ -590,7 +590,11 @@ impl CoupledScene {
         }
         if steps % per != 0 {
             return self.err(
-                "run.steps",
+                if opts.steps.is_some() {
+                    "--steps"
+                } else {
+                    "run.steps"
+                },
                 format!(
                     "{steps} DEM steps is not a multiple of coupling.steps_per_interval = {per}"
                 ),
@@ -664,9 +668,10 @@ impl CoupledScene {
             );
         }
         let mut progress = Progress::new(opts.progress, intervals - done0);
-        if done0 == 0 {
+        if !resuming {
             self.record(&mut rec, &coupler, &engine, &mesh, &stem, true)?;
         }
+        let mut checkpointed = false;
         while coupler.intervals() < intervals {
             coupler.advance(&mut engine, 1)?;
             let k = coupler.intervals();
@@ -680,10 +685,19 @@ impl CoupledScene {
                 let bytes = join_checkpoint(&rec, &coupler.checkpoint(&engine)?)?;
                 write_atomic(&ckpt, &bytes)?;
                 rec.t_output_s += t.elapsed().as_secs_f64();
+                checkpointed = true;
             }
             progress.tick(k - done0, engine.time(), coupler.eroded().len());
         }
         progress.finish();
+        if !checkpointed {
+            // Nothing was advanced (`--steps 0`, or resumed at the end):
+            // the state as it stands, so that a later `--resume` starts here.
+            write_atomic(
+                &ckpt,
+                &join_checkpoint(&rec, &coupler.checkpoint(&engine)?)?,
+            )?;
+        }
         let row = rec.rows.last().cloned().expect("the first row is recorded");
         let costs = *coupler.costs();
         let s = coupler.state();
