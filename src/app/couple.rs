@@ -24,7 +24,7 @@ use crate::particles::engine::Platen;
 use crate::particles::{
     contacts_per_particle, ContactModel, Engine, EngineConfig, ParticleBackend, ParticleInit, Wall,
 };
-use crate::pnm::{FluidCells, Magnitude, PnmParams, PorosityMethod, TensorModel};
+use crate::pnm::{Magnitude, PnmParams, PorosityMethod, TensorModel};
 use crate::solve::SessionOptions;
 use crate::tensor::Vec3;
 use crate::textio::write_atomic;
@@ -532,29 +532,6 @@ impl CoupledScene {
         Ok((Engine::new(&settled, cfg)?, t0.elapsed().as_secs_f64()))
     }
 
-    /// The fluid cells the particles are counted in: the box grid itself
-    /// for an undistorted box of hexahedra, else the mesh.
-    fn fluid_cells<'m>(&self, mesh: &'m Mesh) -> FluidCells<'m> {
-        let m = &self.darcy.scene.mesh;
-        let grid = m.generator.get_ref() == "box"
-            && m.cell_kind
-                .as_ref()
-                .is_none_or(|k| k.get_ref().as_str() == "hex")
-            && m.distortion.as_ref().is_none_or(|d| d.get_ref() == "none");
-        match (grid, &m.cells) {
-            (true, Some(c)) if c.get_ref().len() == 3 => {
-                let (lo, hi) = mesh.bounding_box();
-                let n = c.get_ref();
-                FluidCells::Grid {
-                    lo: lo.into(),
-                    hi: hi.into(),
-                    n: [n[0], n[1], n[2]],
-                }
-            }
-            _ => FluidCells::Mesh(mesh),
-        }
-    }
-
     /// Checks what can be checked without running: the fluid mesh and its
     /// problem, the contact and coupling parameters, the run schedule.
     pub fn check(&self) -> Result<()> {
@@ -626,7 +603,7 @@ impl CoupledScene {
             self.initial_engine(&stem)?
         };
         let params = self.coupling_params(mode, engine.dt())?;
-        let cells = self.fluid_cells(&mesh);
+        let cells = self.darcy.fluid_cells(&mesh);
         let (mut coupler, mut rec, resumed_from) = if resuming {
             let bytes = std::fs::read(&ckpt).map_err(|e| Error::io(&ckpt, e))?;
             let (image, coupler_bytes) = split_checkpoint(&bytes)

@@ -627,6 +627,38 @@ impl LoadedScene {
             .collect()
     }
 
+    /// The cells particles are counted in: an undistorted box mesh of hexes
+    /// or quads as its Cartesian grid (exact overlap porosity), any other
+    /// mesh through point location.
+    pub(crate) fn fluid_cells<'m>(&self, mesh: &'m Mesh) -> crate::pnm::FluidCells<'m> {
+        use crate::pnm::FluidCells;
+        let m = &self.scene.mesh;
+        let is_grid = m.generator.get_ref() == "box"
+            && m.cell_kind
+                .as_ref()
+                .is_none_or(|k| matches!(k.get_ref().as_str(), "hex" | "quad"))
+            && m.distortion.as_ref().is_none_or(|d| d.get_ref() == "none");
+        if !is_grid {
+            return FluidCells::Mesh(mesh);
+        }
+        let dim = mesh.dim();
+        let cells = m
+            .cells
+            .as_ref()
+            .map(|c| c.get_ref().clone())
+            .unwrap_or_default();
+        let (lo, hi) = mesh.bounding_box();
+        let mut n = [1usize; 3];
+        n[..dim].copy_from_slice(&cells[..dim]);
+        let mut l = [0.0; 3];
+        let mut h = [0.0; 3];
+        for k in 0..dim {
+            l[k] = lo[k];
+            h[k] = hi[k];
+        }
+        FluidCells::Grid { lo: l, hi: h, n }
+    }
+
     /// The PNM tensors and porosities of `[permeability.pnm]`, if given.
     /// An undistorted box mesh of hexes or quads is used as a Cartesian grid
     /// (exact overlap porosity); any other mesh through point location.
@@ -641,7 +673,7 @@ impl LoadedScene {
         if let Some(v) = self.pnm_cache.get() {
             return Ok(Some(v));
         }
-        use crate::pnm::{FluidCells, PnmParams};
+        use crate::pnm::PnmParams;
         let key = "permeability.pnm";
         let mut params = PnmParams::default();
         if let Some(v) = spec.sphericity_min {
@@ -670,32 +702,8 @@ impl LoadedScene {
             params.wall_contact_gap = v;
         }
         params.flow_margin = spec.flow_margin;
-        let m = &self.scene.mesh;
-        let is_grid = m.generator.get_ref() == "box"
-            && m.cell_kind
-                .as_ref()
-                .is_none_or(|k| matches!(k.get_ref().as_str(), "hex" | "quad"))
-            && m.distortion.as_ref().is_none_or(|d| d.get_ref() == "none");
         let dim = mesh.dim();
-        let fluid = if is_grid {
-            let cells = m
-                .cells
-                .as_ref()
-                .map(|c| c.get_ref().clone())
-                .unwrap_or_default();
-            let (lo, hi) = mesh.bounding_box();
-            let mut n = [1usize; 3];
-            n[..dim].copy_from_slice(&cells[..dim]);
-            let mut l = [0.0; 3];
-            let mut h = [0.0; 3];
-            for k in 0..dim {
-                l[k] = lo[k];
-                h[k] = hi[k];
-            }
-            FluidCells::Grid { lo: l, hi: h, n }
-        } else {
-            FluidCells::Mesh(mesh)
-        };
+        let fluid = self.fluid_cells(mesh);
         let inputs = PnmInputs {
             particles: self.base.join(spec.particles.get_ref()),
             extra_points: spec

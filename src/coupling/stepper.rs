@@ -265,11 +265,11 @@ impl<'m> Coupler<'m> {
         let (porosity, _) = cell_porosity::<3>(&self.cells, &x, r, self.params.porosity)?;
         let t1 = Instant::now();
         self.costs.porosity_s += (t1 - t0).as_secs_f64();
+        // [N7] takes the mean radius of all particles.
+        let r_mean = r.iter().sum::<f64>() / r.len() as f64;
         let permeability: Option<Vec<Permeability>> = match &self.params.permeability {
             PermeabilityModel::Conventional => {
-                // [N7] with the mean radius of all particles (a cell without
-                // particles takes the capped value).
-                let r_mean = r.iter().sum::<f64>() / r.len() as f64;
+                // A cell without particles takes the capped value.
                 porosity
                     .iter()
                     .enumerate()
@@ -300,44 +300,10 @@ impl<'m> Coupler<'m> {
                         .filter(|(_, &ri)| ri >= rmin)
                         .map(|((&id, &p), _)| (id, p))
                         .collect();
-                    // A cell above the porosity cap takes the capped
-                    // isotropic value, as in the conventional model (the
-                    // paper: above 0.7 a fixed value): its few pipes, if
-                    // any, do not make a tensor.
-                    let r_mean = r.iter().sum::<f64>() / r.len() as f64;
-                    let capped = kozeny_carman(self.params.phi_cap, r_mean, self.params.phi_cap);
-                    let mut fallback = Vec::new();
-                    let k = built
-                        .cells
-                        .iter()
-                        .zip(&porosity)
-                        .enumerate()
-                        .map(|(c, (t, &phi))| {
-                            if phi >= self.params.phi_cap {
-                                return Permeability::isotropic(3, capped);
-                            }
-                            // Pipes along fewer than three directions say
-                            // nothing of the others: such a cell is treated
-                            // as one without pipes, K = kbar I, and counted.
-                            Permeability::new(3, t.k).or_else(|e| {
-                                if t.k.iter().all(|v| v.is_finite()) {
-                                    fallback.push(c);
-                                    Permeability::isotropic(3, t.kbar)
-                                } else {
-                                    Err(e)
-                                }
-                            })
-                        })
-                        .enumerate()
-                        .map(|(c, k)| {
-                            k.map_err(|e| Error::Permeability {
-                                cell: c,
-                                reason: format!("the pore-network tensor is not usable ({e})"),
-                            })
-                        })
-                        .collect::<Result<Vec<_>>>()?;
+                    let (k, rank_deficient) =
+                        self.network_tensors(&built.cells, &porosity, r_mean)?;
                     self.drift.rank_deficient_cells_max =
-                        self.drift.rank_deficient_cells_max.max(fallback.len());
+                        self.drift.rank_deficient_cells_max.max(rank_deficient);
                     Some(k)
                 } else {
                     // In between the session keeps the last network's
@@ -347,12 +313,22 @@ impl<'m> Coupler<'m> {
                 }
             }
         };
-        if let Some(k) = permeability {
-            self.inverse = k.iter().map(|k| k.inverse()).collect();
-            self.session.set_permeability(k)?;
-        }
         let t2 = Instant::now();
         self.costs.permeability_s += (t2 - t1).as_secs_f64();
+        let Some(k) = permeability else {
+            // Same tensors, same boundary conditions: the last solution
+            // stands; only the porosity (which the drag reads) is new.
+            if let Some(state) = &mut self.state {
+                state.porosity = porosity;
+                self.solves += 1;
+                return Ok(());
+            }
+            return Err(Error::problem(
+                "pore network: no tensors before the first re-solve",
+            ));
+        };
+        self.inverse = k.iter().map(|k| k.inverse()).collect();
+        self.session.set_permeability(k)?;
         let sol = self.session.solve()?;
         let mesh = self.session.problem().mesh;
         let fluid = self.session.problem().fluid;
@@ -373,6 +349,45 @@ impl<'m> Coupler<'m> {
         self.solves += 1;
         self.costs.solve_s += t2.elapsed().as_secs_f64();
         Ok(())
+    }
+
+    /// The pore network's cell tensors as the Darcy problem takes them
+    /// [F5], and how many cells had pipes along fewer than three directions:
+    /// a cell at or above the porosity cap takes the capped isotropic value
+    /// (the paper: above 0.7 a fixed value; its few pipes do not make a
+    /// tensor); a cell whose finite tensor is singular is treated as one
+    /// without pipes, K = kbar I; a non-finite tensor is an error naming it.
+    fn network_tensors(
+        &self,
+        cells: &[crate::pnm::cells::CellTensor],
+        porosity: &[f64],
+        r_mean: f64,
+    ) -> Result<(Vec<Permeability>, usize)> {
+        let cap = self.params.phi_cap;
+        let capped = kozeny_carman(cap, r_mean, cap);
+        let mut rank_deficient = 0;
+        let mut k = Vec::with_capacity(cells.len());
+        for (c, (t, &phi)) in cells.iter().zip(porosity).enumerate() {
+            let kc = if phi >= cap {
+                Permeability::isotropic(3, capped)
+            } else {
+                match Permeability::new(3, t.k) {
+                    Err(_) if t.k.iter().all(|v| v.is_finite()) => {
+                        rank_deficient += 1;
+                        Permeability::isotropic(3, t.kbar)
+                    }
+                    other => other,
+                }
+            };
+            k.push(kc.map_err(|e| Error::Permeability {
+                cell: c,
+                reason: format!(
+                    "the pore-network tensor is not usable ({e}); phi = {phi:.4}, {} pipes",
+                    t.pipes
+                ),
+            })?);
+        }
+        Ok((k, rank_deficient))
     }
 
     /// The largest displacement of a network particle since the last
