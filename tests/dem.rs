@@ -658,3 +658,78 @@ fn servo_platen_holds_the_confining_stress() {
             .collect::<Vec<_>>()
     );
 }
+
+/// [M9]: the distance to a perforated plate is the distance to the plane
+/// less its holes: straight down over solid plate, to the rim over a hole,
+/// and continuous where a centre crosses the rim.
+#[test]
+fn perforated_plate_distance_is_the_distance_to_plate_or_rim() {
+    let (a, pitch) = (0.0035, 0.01);
+    let plate = Wall::PerforatedPlate {
+        z: 0.0,
+        hole_radius: a,
+        pitch,
+    };
+    let h = 0.0004;
+    for rho in [0.0005, 0.002, 0.0034, 0.0036, 0.004] {
+        // The hole at (pitch, 2 pitch), approached along a diagonal.
+        let (c, s) = (0.6f64, 0.8f64);
+        let x = [pitch + rho * c, 2.0 * pitch + rho * s, h];
+        let (d, n) = plate.gap(x, 0.001).unwrap();
+        let want = if rho >= a {
+            h
+        } else {
+            ((a - rho).powi(2) + h * h).sqrt()
+        };
+        assert!((d - want).abs() < 1e-15, "rho {rho}: {d} vs {want}");
+        // The normal points from the nearest plate point to the centre.
+        let near = if rho >= a {
+            [x[0], x[1], 0.0]
+        } else {
+            [pitch + a * c, 2.0 * pitch + a * s, 0.0]
+        };
+        for k in 0..3 {
+            assert!(
+                (n[k] - (x[k] - near[k]) / d).abs() < 1e-12,
+                "rho {rho}: n {n:?}"
+            );
+        }
+    }
+    let at = |rho: f64| plate.gap([rho, 0.0, h], 0.001).unwrap().0;
+    assert!((at(a - 1e-12) - at(a + 1e-12)).abs() < 1e-11);
+}
+
+/// A frictionless coarse sphere (r > hole radius a) dropped over a hole
+/// comes to rest on the rim with its centre at the height h where
+/// sqrt(a^2 + h^2) = r - delta, delta = F / k_n the overlap of the rim
+/// contact that carries its weight, F h / (r - delta) = m g.
+#[test]
+fn a_coarse_sphere_rests_on_the_rim_of_a_hole() {
+    let (a, r, kn) = (0.0035, 0.0045, 1e5);
+    let mut cfg = EngineConfig::new(model(params(kn, 0.5, 0.0, 0.0)));
+    cfg.walls = vec![Wall::PerforatedPlate {
+        z: 0.0,
+        hole_radius: a,
+        pitch: 0.01,
+    }];
+    cfg.local_damping = 0.7;
+    let mut e = Engine::new(&[ball(0, [0.0005, 0.0, 0.004], r, [0.0; 3])], cfg).unwrap();
+    e.advance(0.5).unwrap();
+    let mg = mass(r) * 9.81;
+    let (mut d, mut h) = (r, (r * r - a * a).sqrt());
+    for _ in 0..50 {
+        d = r - mg * d / (h * kn);
+        h = (d * d - a * a).sqrt();
+    }
+    let x = e.positions()[0];
+    assert!(
+        x[0].hypot(x[1]) < 1e-6,
+        "off the axis by {:e}",
+        x[0].hypot(x[1])
+    );
+    assert!(
+        (x[2] - h).abs() < 1e-3 * (r - h),
+        "rests at {} vs {h}",
+        x[2]
+    );
+}
