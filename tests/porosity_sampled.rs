@@ -7,6 +7,7 @@ use nalgebra::SVector;
 use seepage::mesh::generate::{structured, Distortion, Filling};
 use seepage::pnm::cells::cell_porosity;
 use seepage::pnm::{FluidCells, PorosityMethod};
+use seepage::rng::Rng;
 
 #[test]
 fn sampled_shares_on_tetrahedra_match_the_exact_cube_overlaps() {
@@ -19,15 +20,10 @@ fn sampled_shares_on_tetrahedra_match_the_exact_cube_overlaps() {
         Distortion::None,
     )
     .unwrap();
-    // Random balls (a small LCG: reproducible), some inside one cube, most
+    // Random balls (reproducible), some inside one cube, most
     // crossing faces, edges and corners; all inside the box.
-    let mut s = 12345u64;
-    let mut u = || {
-        s = s
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (s >> 11) as f64 / (1u64 << 53) as f64
-    };
+    let mut rng = Rng::new(12345);
+    let mut u = || rng.uniform();
     let (mut x, mut r) = (Vec::new(), Vec::new());
     for _ in 0..40 {
         let ri = 0.02 + 0.05 * u();
@@ -78,13 +74,8 @@ fn grid_overlaps_agree_between_a_grid_and_its_refinement() {
     // A ball that crosses one face of a coarse cell (the cap shortcut) often
     // crosses two or three of the fine cells (the general integrals): the
     // fine solids summed per coarse cell must equal the coarse ones.
-    let mut s = 777u64;
-    let mut u = || {
-        s = s
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (s >> 11) as f64 / (1u64 << 53) as f64
-    };
+    let mut rng = Rng::new(777);
+    let mut u = || rng.uniform();
     let (mut x, mut r) = (Vec::new(), Vec::new());
     for _ in 0..200 {
         let ri = 0.01 + 0.04 * u();

@@ -42,8 +42,8 @@ pub enum PorosityMethod {
     /// one that crosses more is split by a fixed quadrature of the ball
     /// (`BALL_SHELLS` x `BALL_DIRECTIONS` equal-volume points located one by
     /// one). The part outside every cell is dropped. Exact volume
-    /// sums; the cube shares of tests/porosity_sampled.rs come within 1.6 %
-    /// of the mean particle volume.
+    /// sums; the cube shares of tests/porosity_sampled.rs come within 1.2 %
+    /// of the mean particle volume (1.6 % for another random set).
     Sampled,
 }
 
