@@ -23,6 +23,18 @@ pub fn cell_velocities(mesh: &Mesh, flux: &[f64]) -> Vec<Vec3> {
 }
 
 /// Interstitial (pore) velocity u / phi [P2]; porosity must lie in (0, 1].
+/// Net outward volume flux [m^3/s] through the boundary faces of each tag
+/// (faces without one under "untagged"), from face fluxes along the
+/// boundary faces' outward normals.
+pub fn outflow_per_tag(mesh: &Mesh, flux: &[f64]) -> std::collections::BTreeMap<String, f64> {
+    let mut out = std::collections::BTreeMap::new();
+    for f in mesh.boundary_faces() {
+        let tag = mesh.face_tag(f).unwrap_or("untagged").to_string();
+        *out.entry(tag).or_insert(0.0) += flux[f];
+    }
+    out
+}
+
 pub fn interstitial_velocities(velocity: &[Vec3], porosity: &[f64]) -> Result<Vec<Vec3>> {
     if velocity.len() != porosity.len() {
         return Err(Error::problem(format!(

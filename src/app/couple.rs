@@ -532,6 +532,23 @@ impl CoupledScene {
         Ok((Engine::new(&settled, cfg)?, t0.elapsed().as_secs_f64()))
     }
 
+    /// `steps` (given as `key`) must be whole coupling intervals.
+    fn check_steps(&self, steps: u64, key: &str) -> Result<()> {
+        let per = self.spec.coupling.steps_per_interval;
+        if per == 0 {
+            return self.err("coupling.steps_per_interval", "must be at least 1");
+        }
+        if !steps.is_multiple_of(per) {
+            return self.err(
+                key,
+                format!(
+                    "{steps} DEM steps is not a multiple of coupling.steps_per_interval = {per}"
+                ),
+            );
+        }
+        Ok(())
+    }
+
     /// Checks what can be checked without running: the fluid mesh and its
     /// problem, the contact and coupling parameters, the run schedule.
     pub fn check(&self) -> Result<()> {
@@ -541,13 +558,8 @@ impl CoupledScene {
         self.engine_config(self.spec.walls.clone(), self.spec.dem.local_damping)?;
         let dt = self.spec.dem.dt.unwrap_or(1.0);
         self.coupling_params(self.spec.coupling.mode, dt)?;
-        if let (Some(steps), per) = (self.spec.run.steps, self.spec.coupling.steps_per_interval) {
-            if per == 0 || steps % per != 0 {
-                return self.err(
-                    "run.steps",
-                    format!("{steps} DEM steps is not a multiple of coupling.steps_per_interval = {per}"),
-                );
-            }
+        if let Some(steps) = self.spec.run.steps {
+            self.check_steps(steps, "run.steps")?;
         }
         Ok(())
     }
@@ -562,21 +574,14 @@ impl CoupledScene {
             None => return self.err("run.steps", "give the DEM steps here or with --steps"),
         };
         let per = self.spec.coupling.steps_per_interval;
-        if per == 0 {
-            return self.err("coupling.steps_per_interval", "must be at least 1");
-        }
-        if steps % per != 0 {
-            return self.err(
-                if opts.steps.is_some() {
-                    "--steps"
-                } else {
-                    "run.steps"
-                },
-                format!(
-                    "{steps} DEM steps is not a multiple of coupling.steps_per_interval = {per}"
-                ),
-            );
-        }
+        self.check_steps(
+            steps,
+            if opts.steps.is_some() {
+                "--steps"
+            } else {
+                "run.steps"
+            },
+        )?;
         if run.output_every == 0 || run.checkpoint_every == 0 || run.vtu_every == Some(0) {
             return self.err(
                 "run",
@@ -678,11 +683,7 @@ impl CoupledScene {
         let row = rec.rows.last().cloned().expect("the first row is recorded");
         let costs = *coupler.costs();
         let s = coupler.state();
-        let mut outflow = std::collections::BTreeMap::new();
-        for f in mesh.boundary_faces() {
-            let tag = mesh.face_tag(f).unwrap_or("untagged").to_string();
-            *outflow.entry(tag).or_insert(0.0) += s.face_flux[f];
-        }
+        let outflow = crate::postprocess::outflow_per_tag(&mesh, &s.face_flux);
         let (t_pnm, t_porosity_k) = match mode {
             Mode::Pnm => (costs.permeability_s, 0.0),
             Mode::Conventional => (0.0, costs.permeability_s),

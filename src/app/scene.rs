@@ -999,11 +999,7 @@ impl LoadedScene {
         }
         let vtu = stem.with_extension("vtu");
         write_vtu(&vtu, &mesh, &fields)?;
-        let mut outflow = BTreeMap::new();
-        for f in mesh.boundary_faces() {
-            let tag = mesh.face_tag(f).unwrap_or("untagged").to_string();
-            *outflow.entry(tag).or_insert(0.0) += sol.flux[f];
-        }
+        let outflow = crate::postprocess::outflow_per_tag(&mesh, &sol.flux);
         let summary = RunSummary {
             scene: self.name.clone(),
             dim: mesh.dim(),
