@@ -7,7 +7,8 @@ of issue 18 as ratios measured in the same run (the machines are shared):
 
 1. PFC's Darcy box (scenes/pfc_box.toml), STEPS_PFC DEM steps (default
    4000: 40 intervals) in both modes: target pore-network wall time <= 1.3 x
-   the conventional one.
+   the conventional one (the network rebuilt on drift, as the scene says;
+   also rebuilt at every re-solve, for comparison).
 2. The scaled FC = 30 % suffusion scene (scenes/suffusion/fc30_scaled.toml)
    from its settled specimen: STEPS_SUFFUSION steps (default 10000) at the
    scene's schedule (forces every 20 steps, re-solve every 5 intervals) and
@@ -38,7 +39,8 @@ def report(case, s, per_interval):
     intervals = max(s["steps"] // per_interval, 1)
     fluid = sum(s[k] for k in FLUID)
     row = {"case": case, "steps": s["steps"], "particles": s["particles"], "t_wall_s": s["t_wall_s"],
-           "fluid_fraction": fluid / max(fluid + s["t_dem_s"], 1e-300)}
+           "fluid_fraction": fluid / max(fluid + s["t_dem_s"], 1e-300),
+           "network_rebuilds": s["drift"]["rebuilds"]}
     for k in ("t_dem_s",) + FLUID + ("t_output_s",):
         row[k[:-2] + "_ms_per_interval"] = 1e3 * s[k] / intervals
     print(json.dumps(row))
@@ -49,6 +51,11 @@ with tempfile.TemporaryDirectory() as tmp:
     pfc = os.path.join(ROOT, "scenes", "pfc_box.toml")
     rows = {m: report(f"pfc-{m}", couple(pfc, steps_pfc, os.path.join(tmp, m), "--mode", m), 100)
             for m in ("conventional", "pnm")}
+    # The pnm mode with the network rebuilt at every re-solve instead of on drift.
+    every = os.path.join(tmp, "pfc_every.toml")
+    open(every, "w").write(open(pfc).read().replace('pnm_rebuild = "drift"', 'pnm_rebuild = "interval"'))
+    rows["pnm-every"] = report("pfc-pnm-rebuilt-every-resolve",
+                               couple(every, steps_pfc, os.path.join(tmp, "every"), "--mode", "pnm"), 100)
     # The suffusion specimen: settled once (the scene's [settle]), then both
     # schedules start from it without settling again.
     scene = os.path.join(ROOT, "scenes", "suffusion", "fc30_scaled.toml")
@@ -68,6 +75,8 @@ with tempfile.TemporaryDirectory() as tmp:
     s2 = report("suffusion-fc30-paper-schedule", couple(paper, steps_suff, os.path.join(tmp, "s2")), 20)
     print(json.dumps({
         "pfc_pnm_over_conventional_wall": rows["pnm"]["t_wall_s"] / rows["conventional"]["t_wall_s"],
+        "pfc_pnm_rebuilt_every_resolve_over_conventional_wall":
+            rows["pnm-every"]["t_wall_s"] / rows["conventional"]["t_wall_s"],
         "target_pnm_over_conventional": 1.3,
         "suffusion_fluid_fraction_scene_schedule": s1["fluid_fraction"],
         "suffusion_fluid_fraction_paper_schedule": s2["fluid_fraction"],

@@ -119,6 +119,35 @@ fn a_resumed_run_continues_bit_identically() {
     let _ = std::fs::remove_dir_all(&b);
 }
 
+/// The pore-network mode resumed between two rebuilds (network every 3rd
+/// re-solve, the checkpoint at re-solve 4): the kept shapes travel in the
+/// checkpoint.
+#[test]
+fn a_resumed_pore_network_run_continues_bit_identically_between_rebuilds() {
+    let text = resumable()
+        .replace("mode = \"conventional\"", "mode = \"pnm\"")
+        .replace(
+            "pnm_rebuild = \"drift\"",
+            "pnm_rebuild = \"interval\"\npnm_every = 3",
+        );
+    let (a, b) = (out_dir("pnm-whole"), out_dir("pnm-split"));
+    let whole = scene(&text).run(&opts(800, &a, false)).unwrap();
+    scene(&text).run(&opts(400, &b, false)).unwrap();
+    let resumed = scene(&text).run(&opts(800, &b, true)).unwrap();
+    assert_eq!(resumed.row, whole.row);
+    assert_eq!(resumed.drift, whole.drift);
+    assert_eq!(whole.drift.rebuilds, 3);
+    for file in ["pfc_box_series.csv", "pfc_box_fluid_0004.vtu"] {
+        let (x, y) = (
+            std::fs::read(a.join(file)).unwrap(),
+            std::fs::read(b.join(file)).unwrap(),
+        );
+        assert!(x == y, "{file} differs");
+    }
+    let _ = std::fs::remove_dir_all(&a);
+    let _ = std::fs::remove_dir_all(&b);
+}
+
 #[test]
 fn bad_coupled_scenes_are_refused_naming_the_key() {
     let out = out_dir("bad");
@@ -184,11 +213,15 @@ fn every_shipped_coupled_scene_parses_and_builds_its_fluid_problem() {
 }
 
 #[test]
-fn the_pore_network_is_rebuilt_every_pnm_every_resolves_and_its_drift_is_measured() {
+fn the_pore_network_is_rebuilt_every_pnm_every_resolves_or_on_drift_and_its_drift_is_measured() {
     // The PFC box in the pnm mode with balls pushed by a 50-fold inflow, the
     // network rebuilt every second re-solve, a row every interval.
     let text = PFC_BOX
-        .replace("mode = \"conventional\"", "mode = \"pnm\"\npnm_every = 2")
+        .replace("mode = \"conventional\"", "mode = \"pnm\"")
+        .replace(
+            "pnm_rebuild = \"drift\"",
+            "pnm_rebuild = \"interval\"\npnm_every = 2",
+        )
         .replace("flux = -1.0e-3", "flux = -5.0e-2")
         .replace("output_every = 10", "output_every = 1");
     let out = out_dir("pnm-every");
@@ -209,12 +242,10 @@ fn the_pore_network_is_rebuilt_every_pnm_every_resolves_and_its_drift_is_measure
             .position(|h| h == name)
             .unwrap()
     };
-    let (k, disp) = (col("k_max_mean"), col("max_displacement"));
+    let disp = col("max_displacement");
     assert_eq!(rows.len(), 4);
-    // Re-solve 1 keeps the t = 0 network's tensors; re-solve 2 rebuilds it on
-    // the moved balls.
-    assert_eq!(rows[1][k], rows[0][k]);
-    assert_ne!(rows[2][k], rows[1][k]);
+    // Re-solves 0 and 2 build the network; 1 and 3 keep its shapes.
+    assert_eq!(s.drift.rebuilds, 2, "{:?}", s.drift);
     // The drift at re-solve 1 is the balls' displacement since t = 0 (the
     // network is built on every ball, none eroded yet).
     assert!(rows[1][disp] > 0.0);
@@ -225,5 +256,23 @@ fn the_pore_network_is_rebuilt_every_pnm_every_resolves_and_its_drift_is_measure
         rows[1][disp]
     );
     assert!(s.drift.worst_time > 0.0);
+    // On drift, with a threshold below any motion: every re-solve rebuilds.
+    let drift = text.replace(
+        "pnm_rebuild = \"interval\"\npnm_every = 2",
+        "pnm_rebuild = \"drift\"\ndrift_fraction = 1e-12",
+    );
+    let s = scene(&drift).run(&opts(300, &out, false)).unwrap();
+    assert_eq!(s.drift.rebuilds, 4, "{:?}", s.drift);
+    assert_eq!(s.drift.resolves_exceeded, 0);
+    // pnm_every has no meaning there.
+    let both = text.replace("pnm_rebuild = \"interval\"", "pnm_rebuild = \"drift\"");
+    let e = CoupledScene::from_str(&both, "test.toml", PathBuf::from("scenes"))
+        .and_then(|s| s.run(&opts(0, &out, false)))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("coupling.pnm_every") && e.contains("drift"),
+        "{e}"
+    );
     let _ = std::fs::remove_dir_all(&out);
 }

@@ -447,3 +447,89 @@ fn coupled_runs_do_not_depend_on_the_thread_count() {
     assert!(a.0 == b.0, "positions differ between 1 and 2 threads");
     assert!(a.1 == b.1, "pressures differ between 1 and 2 threads");
 }
+
+/// The pore-network mode between rebuilds [F5]: each cell keeps the last
+/// network's tensor shape while its Kozeny-Carman magnitude follows the
+/// current porosity (K (1 - phi)^2 / phi^3 unchanged, [N7]); the rebuild
+/// changes the shapes; under `RebuildPolicy::Drift` the network is rebuilt
+/// exactly when a network ball has moved more than the threshold.
+#[test]
+fn between_rebuilds_the_shapes_stay_and_the_magnitude_follows_the_porosity() {
+    use seepage::coupling::{PermeabilityModel, RebuildPolicy};
+    use seepage::pnm::{PnmParams, Wall};
+    let mesh = pfc_mesh();
+    let lo = nalgebra::Vector3::new(0.0, 0.0, 0.0);
+    let hi = nalgebra::Vector3::new(0.1, 0.2, 0.1);
+    let dt = 2.6e-5;
+    let run = |policy: RebuildPolicy, pnm_every: usize, drift_fraction: f64, intervals: usize| {
+        let mut balls = pfc_balls();
+        let mut pb = pfc_problem(&mesh);
+        // 50 x the example's inflow: the balls move within an interval.
+        pb.set_flux("ymin", -50.0 * INFLOW / (0.1 * 0.1)).unwrap();
+        let mut coupler = Coupler::new(
+            pb,
+            Method::Mvem,
+            SessionOptions::default(),
+            grid(),
+            CouplingParams {
+                permeability: PermeabilityModel::PoreNetwork {
+                    params: PnmParams::default(),
+                    walls: Wall::box_faces(&lo, &hi),
+                },
+                interval: 100.0 * dt,
+                pnm_every,
+                pnm_rebuild: policy,
+                drift_fraction,
+                ..params()
+            },
+            &balls,
+        )
+        .unwrap();
+        // Per re-solve: porosity and tensors.
+        let mut states = vec![(
+            coupler.state().porosity.clone(),
+            coupler.session().problem().permeability.clone(),
+        )];
+        for _ in 0..intervals {
+            coupler.advance(&mut balls, 1).unwrap();
+            states.push((
+                coupler.state().porosity.clone(),
+                coupler.session().problem().permeability.clone(),
+            ));
+        }
+        (states, *coupler.drift())
+    };
+    // The tensor less its Kozeny-Carman magnitude (d^2 / 180 is common).
+    let shape = |phi: f64, k: &Permeability| k.matrix() * ((1.0 - phi).powi(2) / phi.powi(3));
+    let (states, drift) = run(RebuildPolicy::Interval, 2, 0.25, 2);
+    assert_eq!(drift.rebuilds, 2);
+    let (mut kept, mut porosity_changed, mut reshaped) = (0.0f64, 0, 0);
+    for c in 0..mesh.n_cells() {
+        let (p0, p1, p2) = (states[0].0[c], states[1].0[c], states[2].0[c]);
+        if p0.max(p1).max(p2) >= 0.7 {
+            continue;
+        }
+        let (s0, s1, s2) = (
+            shape(p0, &states[0].1[c]),
+            shape(p1, &states[1].1[c]),
+            shape(p2, &states[2].1[c]),
+        );
+        kept = kept.max((s1 - s0).abs().max() / s0.abs().max());
+        porosity_changed += usize::from(p1 != p0);
+        reshaped += usize::from((s2 - s1).abs().max() > 1e-9 * s1.abs().max());
+    }
+    println!("shape kept to {kept:.1e}; porosity changed in {porosity_changed} cells; reshaped at the rebuild: {reshaped}");
+    assert!(kept < 1e-13, "{kept:e}");
+    assert!(porosity_changed > 100, "{porosity_changed}");
+    assert!(reshaped > 100, "{reshaped}");
+    // Drift-triggered: a threshold below any motion rebuilds at every
+    // re-solve, one above all motion only at the start.
+    let (_, every) = run(RebuildPolicy::Drift, 1, 1e-12, 2);
+    assert_eq!(every.rebuilds, 3);
+    let (states, once) = run(RebuildPolicy::Drift, 1, 1e6, 2);
+    assert_eq!(once.rebuilds, 1);
+    assert!(once.worst > 0.0 && once.resolves_exceeded == 0);
+    let s0 = shape(states[0].0[555], &states[0].1[555]);
+    let s2 = shape(states[2].0[555], &states[2].1[555]);
+    assert!((s2 - s0).abs().max() < 1e-13 * s0.abs().max());
+}

@@ -17,7 +17,7 @@ use super::scene::{
     SolverSpec, TensorSpec,
 };
 use crate::coupling::forces::RelativeVelocity;
-use crate::coupling::{Coupler, CouplingParams, DragLaw, PermeabilityModel};
+use crate::coupling::{Coupler, CouplingParams, DragLaw, PermeabilityModel, RebuildPolicy};
 use crate::error::{Error, Result};
 use crate::mesh::Mesh;
 use crate::particles::engine::Platen;
@@ -122,7 +122,12 @@ pub struct CouplingSpec {
     pub solve_every: Option<usize>,
     /// Pore-network rebuild every this many re-solves N_p (default 1).
     pub pnm_every: Option<usize>,
-    /// Drift warning threshold, a fraction of the smallest diameter (default 0.25).
+    /// "interval" (default: every `pnm_every` re-solves) or "drift" (when a
+    /// network particle has moved more than `drift_fraction` of the smallest
+    /// diameter since the last rebuild) [F5].
+    pub pnm_rebuild: Option<RebuildPolicy>,
+    /// Drift threshold, a fraction of the smallest diameter (default 0.25):
+    /// a warning under "interval", the rebuild trigger under "drift".
     pub drift_fraction: Option<f64>,
     /// Warm-start the re-solves from the previous one (default false).
     pub warm_start: Option<bool>,
@@ -408,6 +413,15 @@ impl CoupledScene {
         if let Some(v) = c.pnm_every {
             p.pnm_every = v;
         }
+        if let Some(v) = c.pnm_rebuild {
+            if v == RebuildPolicy::Drift && c.pnm_every.is_some() {
+                return self.err(
+                    "coupling.pnm_every",
+                    "has no meaning with coupling.pnm_rebuild = \"drift\" (the drift decides); remove one",
+                );
+            }
+            p.pnm_rebuild = v;
+        }
         if let Some(v) = c.drift_fraction {
             p.drift_fraction = v;
         }
@@ -692,7 +706,7 @@ impl CoupledScene {
         let mut warnings = Vec::new();
         if drift.resolves_exceeded > 0 {
             warnings.push(format!(
-                "at {} re-solves a network particle had moved more than {:.3e} m (coupling.drift_fraction of the smallest diameter) since the pore network was rebuilt, at worst {:.3e} m at t = {:.4e} s: rebuild more often (coupling.pnm_every)",
+                "at {} re-solves a network particle had moved more than {:.3e} m (coupling.drift_fraction of the smallest diameter) since the pore network was rebuilt, at worst {:.3e} m at t = {:.4e} s: rebuild more often (coupling.pnm_every), or on drift (coupling.pnm_rebuild = \"drift\")",
                 drift.resolves_exceeded, drift.threshold, drift.worst, drift.worst_time
             ));
         }

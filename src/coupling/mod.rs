@@ -7,4 +7,6 @@
 pub mod forces;
 pub mod stepper;
 
-pub use stepper::{Costs, Coupler, CouplingParams, DragLaw, Drift, FluidState, PermeabilityModel};
+pub use stepper::{
+    Costs, Coupler, CouplingParams, DragLaw, Drift, FluidState, PermeabilityModel, RebuildPolicy,
+};

@@ -10,13 +10,14 @@ use super::forces::{darcy_drag, di_felice_drag, fluid_force, pressure_gradient, 
 use crate::discretization::Method;
 use crate::error::{Error, Result};
 use crate::particles::{ParticleBackend, Removed};
-use crate::pnm::cells::{cell_porosity, kozeny_carman, locate, MeshLocator};
+use crate::pnm::cells::{cell_porosity_located, kozeny_carman, locate, MeshLocator};
 use crate::pnm::{FluidCells, PnmParams, PorosityMethod, Wall};
 use crate::postprocess::cell_velocities;
 use crate::problem::Problem;
 use crate::solve::{Session, SessionOptions, SolveInfo};
 use crate::tensor::{InversePermeability, Permeability, Vec3};
 use nalgebra::SVector;
+use rayon::prelude::*;
 use std::collections::HashMap;
 use std::time::Instant;
 
@@ -42,6 +43,18 @@ pub enum DragLaw {
     DarcyConsistent,
 }
 
+/// When the pore network is rebuilt (pore-network model) [F5].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RebuildPolicy {
+    /// Every `pnm_every` re-solves (the paper's fixed coupling interval).
+    #[default]
+    Interval,
+    /// At a re-solve where a network particle has moved more than
+    /// `drift_fraction` x the smallest diameter since the last rebuild.
+    Drift,
+}
+
 /// Parameters of the coupled loop.
 #[derive(Debug, Clone)]
 pub struct CouplingParams {
@@ -55,8 +68,10 @@ pub struct CouplingParams {
     pub interval: f64,
     /// Re-solve the Darcy problem every this many intervals.
     pub solve_every: usize,
-    /// Rebuild the pore network every this many re-solves (pore-network model).
+    /// Rebuild the pore network every this many re-solves (pore-network
+    /// model, `RebuildPolicy::Interval`).
     pub pnm_every: usize,
+    pub pnm_rebuild: RebuildPolicy,
     /// Between two rebuilds of the pore network, a re-solve at which a
     /// network particle has moved more than this fraction of the smallest
     /// particle diameter since the last rebuild is counted in `drift()`:
@@ -75,6 +90,7 @@ impl Default for CouplingParams {
             interval: 1e-3,
             solve_every: 1,
             pnm_every: 1,
+            pnm_rebuild: RebuildPolicy::Interval,
             drift_fraction: 0.25,
         }
     }
@@ -116,8 +132,12 @@ pub struct Costs {
 /// cells.
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Drift {
-    /// Re-solves between rebuilds at which the drift exceeded the threshold.
+    /// Re-solves between rebuilds at which the drift exceeded the threshold
+    /// (`RebuildPolicy::Interval`; under `Drift` such a re-solve rebuilds).
     pub resolves_exceeded: usize,
+    /// Pore networks built (the first re-solve's included).
+    #[serde(default)]
+    pub rebuilds: usize,
     /// The largest displacement of a network particle since its rebuild [m] ...
     pub worst: f64,
     /// ... at this time [s].
@@ -155,6 +175,19 @@ pub struct Coupler<'m> {
     drift: Drift,
     /// Centres of the network particles at the last rebuild, by id.
     network_at_rebuild: Vec<(u64, [f64; 3])>,
+    /// Per cell, the last network's tensor shape and magnitude [F5].
+    network: Vec<NetworkCell>,
+}
+
+/// A cell's tensor from the last pore network, split as K = kbar S [N9]:
+/// the shape S = K / kbar (trace d for Eq. 22 with Kozeny-Carman), None when
+/// the pipes spanned fewer than three directions (then S = I), and the
+/// magnitude kbar of that build. Between rebuilds the shape stays and a
+/// Kozeny-Carman magnitude follows the cell's current porosity.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+struct NetworkCell {
+    shape: Option<[f64; 9]>,
+    kbar: f64,
 }
 
 impl<'m> Coupler<'m> {
@@ -198,6 +231,7 @@ impl<'m> Coupler<'m> {
             costs: Costs::default(),
             drift: Drift::default(),
             network_at_rebuild: Vec::new(),
+            network: Vec::new(),
         };
         coupler.resolve(backend)?;
         coupler.drag = coupler.forces_and_drag(backend).1;
@@ -262,12 +296,22 @@ impl<'m> Coupler<'m> {
         if r.is_empty() {
             return Err(Error::Particles("the coupled loop has no particles".into()));
         }
-        let (porosity, _) = cell_porosity::<3>(&self.cells, &x, r, self.params.porosity)?;
+        let (porosity, cell_radius) = cell_porosity_located::<3>(
+            &self.cells,
+            self.locator.as_ref(),
+            &x,
+            r,
+            self.params.porosity,
+        )?;
         let t1 = Instant::now();
         self.costs.porosity_s += (t1 - t0).as_secs_f64();
         // [N7] takes the mean radius of all particles.
         let r_mean = r.iter().sum::<f64>() / r.len() as f64;
-        let permeability: Option<Vec<Permeability>> = match &self.params.permeability {
+        let rebuild = match self.params.permeability {
+            PermeabilityModel::Conventional => false,
+            PermeabilityModel::PoreNetwork { .. } => self.rebuild_due(backend),
+        };
+        let k: Vec<Permeability> = match &self.params.permeability {
             PermeabilityModel::Conventional => {
                 // A cell without particles takes the capped value.
                 porosity
@@ -280,13 +324,11 @@ impl<'m> Coupler<'m> {
                                 reason: format!("Kozeny-Carman at phi = {phi}: {e}"),
                             })
                     })
-                    .collect::<Result<Vec<_>>>()
-                    .map(Some)?
+                    .collect::<Result<Vec<_>>>()?
             }
             PermeabilityModel::PoreNetwork { params, walls } => {
                 let rmin = params.network_radius_min.unwrap_or(0.0);
-                if self.solves.is_multiple_of(self.params.pnm_every) {
-                    // Rebuilt every `pnm_every` re-solves.
+                if rebuild {
                     let packing = crate::pnm::Packing {
                         centers: x.clone(),
                         radii: r.to_vec(),
@@ -300,33 +342,29 @@ impl<'m> Coupler<'m> {
                         .filter(|(_, &ri)| ri >= rmin)
                         .map(|((&id, &p), _)| (id, p))
                         .collect();
-                    let (k, rank_deficient) =
-                        self.network_tensors(&built.cells, &porosity, r_mean)?;
+                    let (network, rank_deficient) = network_cells(&built.cells)?;
+                    self.network = network;
+                    self.drift.rebuilds += 1;
                     self.drift.rank_deficient_cells_max =
                         self.drift.rank_deficient_cells_max.max(rank_deficient);
-                    Some(k)
-                } else {
-                    // In between the session keeps the last network's
-                    // tensors; measure how far the skeleton has moved.
-                    self.record_drift(backend);
-                    None
                 }
+                // [N7] Kozeny-Carman with the radius the builder takes.
+                let radius = |c: usize| match params.mean_radius {
+                    crate::pnm::MeanRadius::Cell if cell_radius[c] > 0.0 => cell_radius[c],
+                    _ => r_mean,
+                };
+                let follows_porosity = params.magnitude == crate::pnm::Magnitude::KozenyCarman;
+                self.network_tensors(&porosity, r_mean, |c, phi| {
+                    if follows_porosity {
+                        kozeny_carman(phi, radius(c), params.phi_cap)
+                    } else {
+                        self.network[c].kbar
+                    }
+                })?
             }
         };
         let t2 = Instant::now();
         self.costs.permeability_s += (t2 - t1).as_secs_f64();
-        let Some(k) = permeability else {
-            // Same tensors, same boundary conditions: the last solution
-            // stands; only the porosity (which the drag reads) is new.
-            if let Some(state) = &mut self.state {
-                state.porosity = porosity;
-                self.solves += 1;
-                return Ok(());
-            }
-            return Err(Error::problem(
-                "pore network: no tensors before the first re-solve",
-            ));
-        };
         self.inverse = k.iter().map(|k| k.inverse()).collect();
         self.session.set_permeability(k)?;
         let sol = self.session.solve()?;
@@ -352,47 +390,61 @@ impl<'m> Coupler<'m> {
     }
 
     /// The pore network's cell tensors as the Darcy problem takes them
-    /// [F5], and how many cells had pipes along fewer than three directions:
-    /// a cell at or above the porosity cap takes the capped isotropic value
-    /// (the paper: above 0.7 a fixed value; its few pipes do not make a
-    /// tensor); a cell whose finite tensor is singular is treated as one
-    /// without pipes, K = kbar I; a non-finite tensor is an error naming it.
+    /// [F5], K = kbar(c, phi) S with the last network's shapes: a cell at or
+    /// above the porosity cap takes the capped isotropic value (the paper:
+    /// above 0.7 a fixed value; its few pipes do not make a tensor); a cell
+    /// whose network tensor was singular, K = kbar I.
     fn network_tensors(
         &self,
-        cells: &[crate::pnm::cells::CellTensor],
         porosity: &[f64],
         r_mean: f64,
-    ) -> Result<(Vec<Permeability>, usize)> {
+        kbar: impl Fn(usize, f64) -> f64,
+    ) -> Result<Vec<Permeability>> {
         let cap = self.params.phi_cap;
         let capped = kozeny_carman(cap, r_mean, cap);
-        let mut rank_deficient = 0;
-        let mut k = Vec::with_capacity(cells.len());
-        for (c, (t, &phi)) in cells.iter().zip(porosity).enumerate() {
-            let kc = if phi >= cap {
-                Permeability::isotropic(3, capped)
-            } else {
-                match Permeability::new(3, t.k) {
-                    Err(_) if t.k.iter().all(|v| v.is_finite()) => {
-                        rank_deficient += 1;
-                        Permeability::isotropic(3, t.kbar)
-                    }
-                    other => other,
-                }
-            };
-            k.push(kc.map_err(|e| Error::Permeability {
-                cell: c,
-                reason: format!(
-                    "the pore-network tensor is not usable ({e}); phi = {phi:.4}, {} pipes",
-                    t.pipes
-                ),
-            })?);
+        self.network
+            .iter()
+            .zip(porosity)
+            .enumerate()
+            .map(|(c, (cell, &phi))| {
+                let m = kbar(c, phi);
+                let k = if phi >= cap {
+                    Permeability::isotropic(3, capped)
+                } else if let Some(shape) = &cell.shape {
+                    Permeability::from_row_major(3, &shape.map(|v| v * m))
+                } else {
+                    Permeability::isotropic(3, m)
+                };
+                k.map_err(|e| Error::Permeability {
+                    cell: c,
+                    reason: format!("the pore-network tensor is not usable ({e}); phi = {phi:.4}"),
+                })
+            })
+            .collect()
+    }
+
+    /// Whether this re-solve rebuilds the pore network (`RebuildPolicy`);
+    /// between rebuilds under `Interval`, a drift above the threshold is
+    /// counted in `drift`.
+    fn rebuild_due(&mut self, backend: &dyn ParticleBackend) -> bool {
+        if self.network.is_empty() {
+            return true;
         }
-        Ok((k, rank_deficient))
+        match self.params.pnm_rebuild {
+            RebuildPolicy::Interval => {
+                let due = self.solves.is_multiple_of(self.params.pnm_every);
+                if !due && self.record_drift(backend) > self.drift.threshold {
+                    self.drift.resolves_exceeded += 1;
+                }
+                due
+            }
+            RebuildPolicy::Drift => self.record_drift(backend) > self.drift.threshold,
+        }
     }
 
     /// The largest displacement of a network particle since the last
-    /// rebuild, counted in `drift` when above the threshold.
-    fn record_drift(&mut self, backend: &dyn ParticleBackend) {
+    /// rebuild; the worst one is kept in `drift`.
+    fn record_drift(&mut self, backend: &dyn ParticleBackend) -> f64 {
         let d_min = 2.0
             * backend
                 .radii()
@@ -416,13 +468,11 @@ impl<'m> Coupler<'m> {
                     .map(|b| (Vec3::from(*b) - Vec3::from(*a)).norm())
             })
             .fold(0.0, f64::max);
-        if moved > self.drift.threshold {
-            self.drift.resolves_exceeded += 1;
-        }
         if moved > self.drift.worst {
             self.drift.worst = moved;
             self.drift.worst_time = backend.time();
         }
+        moved
     }
 
     /// The fluid force on every particle of `backend` (in its order) from
@@ -435,20 +485,24 @@ impl<'m> Coupler<'m> {
     fn forces_and_drag(&self, backend: &dyn ParticleBackend) -> (Vec<[f64; 3]>, Vec<(u64, f64)>) {
         let fluid = self.session.problem().fluid;
         let s = self.state();
-        let mut drags = Vec::with_capacity(backend.len());
-        let forces = backend
-            .positions()
-            .iter()
-            .zip(backend.radii())
-            .zip(backend.velocities())
-            .zip(backend.ids())
-            .map(|(((x, &r), v), &id)| {
-                let at = locate(&self.cells, self.locator.as_ref(), 3, x);
+        let (x, r, v, ids) = (
+            backend.positions(),
+            backend.radii(),
+            backend.velocities(),
+            backend.ids(),
+        );
+        // Each particle on its own (in parallel; no sums across particles).
+        type ForceAndDrag = ([f64; 3], Option<(u64, f64)>);
+        let per: Vec<ForceAndDrag> = (0..x.len())
+            .into_par_iter()
+            .with_min_len(256)
+            .map(|i| {
+                let at = locate(&self.cells, self.locator.as_ref(), 3, &x[i]);
                 if at.n == 0 {
-                    return [0.0; 3];
+                    return ([0.0; 3], None);
                 }
                 // On a shared face, the mean of the forces each cell gives.
-                let v = Vec3::from(*v);
+                let (r, v) = (r[i], Vec3::from(v[i]));
                 let mut f = Vec3::zeros();
                 let mut fd = Vec3::zeros();
                 for (c, w) in at.iter() {
@@ -469,11 +523,11 @@ impl<'m> Coupler<'m> {
                     f += fluid_force(&drag, r, &s.pressure_gradient[c]) * w;
                     fd += drag * w;
                 }
-                drags.push((id, fd.norm()));
-                f.into()
+                (f.into(), Some((ids[i], fd.norm())))
             })
             .collect();
-        (forces, drags)
+        let drags = per.iter().filter_map(|(_, d)| *d).collect();
+        (per.into_iter().map(|(f, _)| f).collect(), drags)
     }
 
     /// `intervals` coupling intervals [F5]: forces set, the back end advanced by
@@ -489,12 +543,14 @@ impl<'m> Coupler<'m> {
             self.costs.forces_s += (t1 - t0).as_secs_f64();
             let report = backend.advance(self.params.interval)?;
             self.eroded.extend(report.removed);
+            let ids = backend.ids();
             let gone: Vec<u64> = backend
                 .positions()
-                .iter()
-                .zip(backend.ids())
-                .filter(|(x, _)| locate(&self.cells, self.locator.as_ref(), 3, *x).n == 0)
-                .map(|(_, &id)| id)
+                .par_iter()
+                .with_min_len(256)
+                .enumerate()
+                .filter(|(_, x)| locate(&self.cells, self.locator.as_ref(), 3, *x).n == 0)
+                .map(|(i, _)| ids[i])
                 .collect();
             if !gone.is_empty() {
                 self.eroded.extend(backend.remove(&gone)?);
@@ -550,6 +606,7 @@ impl<'m> Coupler<'m> {
             costs: self.costs,
             drift: self.drift,
             network_at_rebuild: self.network_at_rebuild.clone(),
+            network: self.network.clone(),
             permeability: self
                 .session
                 .problem()
@@ -679,8 +736,40 @@ impl<'m> Coupler<'m> {
             costs: image.costs,
             drift: image.drift,
             network_at_rebuild: image.network_at_rebuild,
+            network: image.network,
         })
     }
+}
+
+/// The shapes and magnitudes of a network's cell tensors (see
+/// `NetworkCell`), and how many cells had a singular tensor (pipes along
+/// fewer than three directions); a non-finite tensor is an error naming the
+/// cell.
+fn network_cells(cells: &[crate::pnm::cells::CellTensor]) -> Result<(Vec<NetworkCell>, usize)> {
+    let mut singular = 0;
+    let out = cells
+        .iter()
+        .enumerate()
+        .map(|(c, t)| {
+            let usable = Permeability::new(3, t.k).is_ok() && t.kbar > 0.0;
+            let finite = t.k.iter().all(|v| v.is_finite()) && t.kbar > 0.0;
+            if !(usable || finite) {
+                return Err(Error::Permeability {
+                    cell: c,
+                    reason: format!(
+                        "the pore-network tensor is not finite (kbar {:e}); phi = {:.4}, {} pipes",
+                        t.kbar, t.phi, t.pipes
+                    ),
+                });
+            }
+            singular += usize::from(!usable);
+            Ok(NetworkCell {
+                shape: usable.then(|| std::array::from_fn(|i| t.k[(i / 3, i % 3)] / t.kbar)),
+                kbar: t.kbar,
+            })
+        })
+        .collect::<Result<Vec<_>>>()?;
+    Ok((out, singular))
 }
 
 const CHECKPOINT_MAGIC: &[u8; 8] = b"SEEPCPL1";
@@ -696,6 +785,8 @@ struct Image {
     costs: Costs,
     drift: Drift,
     network_at_rebuild: Vec<(u64, [f64; 3])>,
+    #[serde(default)]
+    network: Vec<NetworkCell>,
     /// Row-major tensors of the session's problem.
     permeability: Vec<[f64; 9]>,
     porosity: Vec<f64>,

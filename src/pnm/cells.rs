@@ -275,6 +275,9 @@ pub struct MeshLocator {
     h: Vec3,
     n: [usize; 3],
     buckets: Vec<Vec<u32>>,
+    /// Per cell: the half-space tolerance, 1e-12 of its diameter (computed
+    /// once: the diameter is a double loop over the cell's nodes).
+    tol: Vec<f64>,
 }
 
 impl MeshLocator {
@@ -282,7 +285,9 @@ impl MeshLocator {
     pub fn new(m: &Mesh) -> Self {
         let (lo, hi) = m.bounding_box();
         let dim = m.dim();
-        let per = (m.n_cells() as f64).powf(1.0 / dim as f64).ceil().max(1.0) as usize;
+        // About one bucket per cell, and at least 8 per axis: the few large
+        // cells of a coarse mesh then share few buckets.
+        let per = (m.n_cells() as f64).powf(1.0 / dim as f64).ceil().max(8.0) as usize;
         let mut n = [1usize; 3];
         let mut h = Vec3::new(1.0, 1.0, 1.0);
         for k in 0..dim {
@@ -309,29 +314,83 @@ impl MeshLocator {
                 }
             }
         }
-        MeshLocator { lo, h, n, buckets }
+        let tol = (0..m.n_cells())
+            .map(|c| 1e-12 * m.cell_diameter(c))
+            .collect();
+        MeshLocator {
+            lo,
+            h,
+            n,
+            buckets,
+            tol,
+        }
+    }
+
+    /// The bucket of a coordinate along axis k, clamped to the grid; None
+    /// more than one bucket outside it.
+    fn bucket(&self, k: usize, v: f64) -> Option<usize> {
+        let s = ((v - self.lo[k]) / self.h[k]).floor();
+        if s < -1.0 || s > self.n[k] as f64 {
+            return None;
+        }
+        Some((s.max(0.0) as usize).min(self.n[k] - 1))
+    }
+
+    /// Whether cell c holds p (every face plane within the cell's tolerance).
+    fn contains(&self, m: &Mesh, c: usize, p: &Vec3) -> bool {
+        m.cell_faces(c)
+            .iter()
+            .all(|&(f, s)| (p - m.face_centroid(f)).dot(&m.face_normal(f)) * s <= self.tol[c])
+    }
+
+    fn point(m: &Mesh, x: &[f64]) -> Vec3 {
+        let mut p = Vec3::zeros();
+        for k in 0..m.dim() {
+            p[k] = x[k];
+        }
+        p
     }
 
     fn find(&self, m: &Mesh, x: &[f64]) -> Option<usize> {
-        let mut p = Vec3::zeros();
         let mut b = [0usize; 3];
         for k in 0..m.dim() {
-            p[k] = x[k];
-            let s = ((x[k] - self.lo[k]) / self.h[k]).floor();
-            if s < -1.0 || s > self.n[k] as f64 {
-                return None;
-            }
-            b[k] = (s.max(0.0) as usize).min(self.n[k] - 1);
+            b[k] = self.bucket(k, x[k])?;
         }
+        let p = Self::point(m, x);
         self.buckets[b[0] + self.n[0] * (b[1] + self.n[1] * b[2])]
             .iter()
             .map(|&c| c as usize)
-            .find(|&c| {
-                let tol = 1e-12 * m.cell_diameter(c);
-                m.cell_faces(c)
-                    .iter()
-                    .all(|&(f, s)| (p - m.face_centroid(f)).dot(&m.face_normal(f)) * s <= tol)
-            })
+            .find(|&c| self.contains(m, c, &p))
+    }
+
+    /// The cells of the buckets that the box [lo, hi] touches, in increasing
+    /// order without repeats: every cell that can hold a point of the box.
+    fn candidates(&self, m: &Mesh, lo: &[f64], hi: &[f64], out: &mut Vec<u32>) {
+        out.clear();
+        let mut a = [0usize; 3];
+        let mut b = [0usize; 3];
+        for k in 0..m.dim() {
+            a[k] = self.bucket(k, lo[k].max(self.lo[k])).unwrap_or(0);
+            b[k] = self.bucket(k, hi[k]).unwrap_or(self.n[k] - 1);
+        }
+        for l in a[2]..=b[2] {
+            for j in a[1]..=b[1] {
+                for i in a[0]..=b[0] {
+                    out.extend_from_slice(&self.buckets[i + self.n[0] * (j + self.n[1] * l)]);
+                }
+            }
+        }
+        out.sort_unstable();
+        out.dedup();
+    }
+
+    /// The first cell of `candidates` that holds x.
+    fn find_among(&self, m: &Mesh, candidates: &[u32], x: &[f64]) -> Option<usize> {
+        let p = Self::point(m, x);
+        candidates
+            .iter()
+            .map(|&c| c as usize)
+            .find(|&c| self.contains(m, c, &p))
     }
 }
 
@@ -536,6 +595,26 @@ fn grid_quick_shares(
     Some(out)
 }
 
+/// Whether the regions beyond two face planes meet inside a ball: the
+/// planes at distances si, sj < r from its centre with unit outward normals
+/// at cosine g. The nearest point of {n_i.y >= s_i, n_j.y >= s_j} to the
+/// centre is the foot on one plane when it lies beyond the other (then the
+/// caps meet, that foot being inside the ball), else the nearest point of
+/// the planes' intersection line, at |a n_i + b n_j| with a + g b = s_i,
+/// g a + b = s_j. Opposite parallel planes of a convex cell never meet.
+fn caps_disjoint(g: f64, si: f64, sj: f64, r: f64) -> bool {
+    let det = 1.0 - g * g;
+    if det <= 1e-12 {
+        return g < 0.0;
+    }
+    if si * g >= sj || sj * g >= si {
+        return false;
+    }
+    let a = (si - g * sj) / det;
+    let b = (sj - g * si) / det;
+    a * a + b * b + 2.0 * g * a * b >= r * r
+}
+
 /// The points of the sampled unit ball (`PorosityMethod::Sampled`), in D
 /// coordinates padded with zeros: shell k at radius ((k + 1/2) / K)^(1/D)
 /// (equal volumes), directions spread evenly on the sphere (circle).
@@ -561,9 +640,11 @@ fn unit_ball_points(dim: usize) -> Vec<[f64; 3]> {
     pts
 }
 
-/// A particle's volume shares on a mesh (`PorosityMethod::Sampled`): all of
-/// `volume` to its centre's cell when the ball lies inside it (every face
-/// plane at least r away; the cells are convex), else the ball's sample
+/// A particle's volume shares on a mesh (`PorosityMethod::Sampled`) [N8]:
+/// all of `volume` to its centre's cell when the ball lies inside it (every
+/// face plane at least r away; the cells are convex); the ball less the caps
+/// beyond the face planes it crosses, each cap to the neighbour across its
+/// face, when no two caps overlap inside the ball; else the ball's sample
 /// points located one by one, each carrying volume / points.
 #[allow(clippy::too_many_arguments)]
 fn sampled_shares(
@@ -583,41 +664,80 @@ fn sampled_shares(
     }
     if at.n == 1 {
         let c = at.iter().next().expect("one cell").0;
-        let mut crossed = m.cell_faces(c).iter().filter_map(|&(f, sign)| {
+        // The face planes the ball crosses: (face, outward normal, distance).
+        let mut crossed = [(0usize, Vec3::zeros(), 0.0f64); 8];
+        let mut count = 0;
+        let mut simple = true;
+        for &(f, sign) in m.cell_faces(c) {
             let n = m.face_normal(f) * sign;
             let d = (m.face_centroid(f) - centre).dot(&n);
-            (d < r).then_some((f, d))
-        });
-        match (crossed.next(), crossed.next()) {
-            (None, _) => {
-                out.push((c as u32, volume));
-                return;
+            if d < r {
+                if count == crossed.len() || d < 0.0 {
+                    simple = false;
+                    break;
+                }
+                crossed[count] = (f, n, d);
+                count += 1;
             }
-            (Some((f, d)), None) if d >= 0.0 => {
-                // One face crossed: the cap beyond its plane goes to the
-                // neighbour (outside the mesh on the boundary), V_cap =
-                // pi h^2 (3 r - h) / 3 with h = r - d (in 2D the circular
-                // segment r^2 acos(d / r) - d sqrt(r^2 - d^2)).
+        }
+        let crossed = &crossed[..count];
+        // Each cap beyond a crossed plane goes to the neighbour across that
+        // face (outside the mesh on the boundary) when no two caps overlap
+        // inside the ball: then the ball's part in its cell is exactly the
+        // ball less the caps (the cell is the intersection of its face
+        // half-spaces). V_cap = pi h^2 (3 r - h) / 3 with h = r - d (in 2D
+        // the circular segment r^2 acos(d / r) - d sqrt(r^2 - d^2)).
+        let disjoint = |i: usize, j: usize| {
+            let ((_, ni, si), (_, nj, sj)) = (crossed[i], crossed[j]);
+            caps_disjoint(ni.dot(&nj), si, sj, r)
+        };
+        if simple && (0..count).all(|i| (i + 1..count).all(|j| disjoint(i, j))) {
+            let mut own = volume;
+            for &(f, _, d) in crossed {
                 let cap = ball_cap(dim, r, d);
-                out.push((c as u32, volume - cap));
+                own -= cap;
                 let [a, b] = m.face_cells(f);
                 let other = if a == c { b } else { a };
                 if other != crate::mesh::NO_CELL {
                     out.push((other as u32, cap));
                 }
-                return;
             }
-            _ => {}
+            out.insert(0, (c as u32, own));
+            return;
         }
     }
     let w = volume / ball.len() as f64;
     let mut p = [0.0; 3];
+    // The cells that can hold a sample point: those of the buckets under the
+    // ball's box that no face plane separates from the ball, the centre's
+    // cell first (it holds most points; a point on a shared face, where the
+    // order would matter, has measure zero).
+    let mut candidates = Vec::new();
+    if let Some(loc) = loc {
+        let lo: Vec<f64> = (0..dim).map(|k| x[k] - r).collect();
+        let hi: Vec<f64> = (0..dim).map(|k| x[k] + r).collect();
+        loc.candidates(m, &lo, &hi, &mut candidates);
+        let own = at.iter().next().map(|(c, _)| c as u32);
+        candidates.retain(|&c| {
+            Some(c) != own
+                && m.cell_faces(c as usize).iter().all(|&(f, sign)| {
+                    (centre - m.face_centroid(f)).dot(&m.face_normal(f)) * sign < r
+                })
+        });
+        if let Some(own) = own {
+            candidates.insert(0, own);
+        }
+    }
     for q in ball {
         for k in 0..dim {
             p[k] = x[k] + r * q[k];
         }
-        for (c, share) in locate(&FluidCells::Mesh(m), loc, dim, &p[..dim]).iter() {
-            out.push((c as u32, w * share));
+        let c = match loc {
+            Some(loc) => loc.find_among(m, &candidates, &p[..dim]),
+            None => None,
+        };
+        if let Some(c) = c {
+            out.push((c as u32, w));
         }
     }
 }
@@ -670,7 +790,19 @@ pub fn cell_porosity<const D: usize>(
         FluidCells::Mesh(m) => Some(MeshLocator::new(m)),
         FluidCells::Grid { .. } => None,
     };
-    let s = cell_solids(cells, loc.as_ref(), x, r, method)?;
+    cell_porosity_located(cells, loc.as_ref(), x, r, method)
+}
+
+/// `cell_porosity` with the locator of a mesh's cells built once by the
+/// caller (`MeshLocator::new`; None for a grid).
+pub fn cell_porosity_located<const D: usize>(
+    cells: &FluidCells,
+    loc: Option<&MeshLocator>,
+    x: &[SVector<f64, D>],
+    r: &[f64],
+    method: PorosityMethod,
+) -> Result<(Vec<f64>, Vec<f64>)> {
+    let s = cell_solids(cells, loc, x, r, method)?;
     let mut phi = Vec::with_capacity(s.solid.len());
     for (c, &solid) in s.solid.iter().enumerate() {
         let vol = cells.cell_volume(D, c);
