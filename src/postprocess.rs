@@ -22,7 +22,41 @@ pub fn cell_velocities(mesh: &Mesh, flux: &[f64]) -> Vec<Vec3> {
         .collect()
 }
 
-/// Interstitial (pore) velocity u / phi [P2]; porosity must lie in (0, 1].
+/// The RT0 velocity at a point x of a simplex cell c [P1]:
+/// u(x) = sum_f s_cf q_f (x - p_f) / (d |c|), p_f the vertex opposite face f
+/// (Raviart and Thomas 1977; Brezzi and Fortin 1991, section III.3.1): the
+/// lowest-order Raviart-Thomas field with these face fluxes, affine in the
+/// cell, with normal flux q_f through face f and none through the others'
+/// opposite vertices; at the centroid it is `cell_velocities`' mean. A cell
+/// that is not a triangle or tetrahedron is an error naming it.
+pub fn rt0_velocity_at(mesh: &Mesh, flux: &[f64], c: usize, x: &Vec3) -> Result<Vec3> {
+    let kind = mesh.cell_kind(c);
+    if !matches!(
+        kind,
+        crate::mesh::CellKind::Triangle | crate::mesh::CellKind::Tet
+    ) {
+        return Err(Error::problem(format!(
+            "cell {c} is a {kind:?}: the RT0 field at a point is defined on triangles and tetrahedra"
+        )));
+    }
+    Ok(rt0_in_simplex(mesh, flux, c, x))
+}
+
+/// `rt0_velocity_at` on a cell known to be a simplex.
+pub(crate) fn rt0_in_simplex(mesh: &Mesh, flux: &[f64], c: usize, x: &Vec3) -> Vec3 {
+    let nodes = mesh.cell_nodes(c);
+    let mut u = Vec3::zeros();
+    for &(f, s) in mesh.cell_faces(c) {
+        let on_face = mesh.face_nodes(f);
+        let opposite = nodes
+            .iter()
+            .find(|n| !on_face.contains(n))
+            .expect("a simplex has one vertex off each face");
+        u += (x - mesh.nodes()[*opposite]) * (s * flux[f]);
+    }
+    u / (mesh.dim() as f64 * mesh.cell_volume(c))
+}
+
 /// Net outward volume flux [m^3/s] through the boundary faces of each tag
 /// (faces without one under "untagged"), from face fluxes along the
 /// boundary faces' outward normals.
@@ -35,6 +69,7 @@ pub fn outflow_per_tag(mesh: &Mesh, flux: &[f64]) -> std::collections::BTreeMap<
     out
 }
 
+/// Interstitial (pore) velocity u / phi [P2]; porosity must lie in (0, 1].
 pub fn interstitial_velocities(velocity: &[Vec3], porosity: &[f64]) -> Result<Vec<Vec3>> {
     if velocity.len() != porosity.len() {
         return Err(Error::problem(format!(

@@ -129,7 +129,8 @@ fn a_resumed_pore_network_run_continues_bit_identically_between_rebuilds() {
         .replace(
             "pnm_rebuild = \"drift\"",
             "pnm_rebuild = \"interval\"\npnm_every = 3",
-        );
+        )
+        .replace("vtu_every = 2", "vtu_every = 2\nnetwork_vtu = true");
     let (a, b) = (out_dir("pnm-whole"), out_dir("pnm-split"));
     let whole = scene(&text).run(&opts(800, &a, false)).unwrap();
     scene(&text).run(&opts(400, &b, false)).unwrap();
@@ -137,7 +138,19 @@ fn a_resumed_pore_network_run_continues_bit_identically_between_rebuilds() {
     assert_eq!(resumed.row, whole.row);
     assert_eq!(resumed.drift, whole.drift);
     assert_eq!(whole.drift.rebuilds, 3);
-    for file in ["pfc_box_series.csv", "pfc_box_fluid_0004.vtu"] {
+    // The networks of the rebuilds at re-solves 0, 3 and 6 as VTUs (part 2
+    // of the collection).
+    let pvd = std::fs::read_to_string(a.join("pfc_box.pvd")).unwrap();
+    assert_eq!(pvd.matches("part=\"2\"").count(), 3, "{pvd}");
+    let net = std::fs::read_to_string(a.join("pfc_box_network_0002.vtu")).unwrap();
+    assert!(net.contains("NumberOfPoints="), "not a VTU");
+    for file in [
+        "pfc_box_series.csv",
+        "pfc_box_fluid_0004.vtu",
+        "pfc_box.pvd",
+        "pfc_box_network_0001.vtu",
+        "pfc_box_network_0002.vtu",
+    ] {
         let (x, y) = (
             std::fs::read(a.join(file)).unwrap(),
             std::fs::read(b.join(file)).unwrap(),

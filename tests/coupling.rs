@@ -15,7 +15,7 @@ use seepage::particles::{
 use seepage::pnm::FluidCells;
 use seepage::problem::{FaceCondition, Fluid, Problem};
 use seepage::solve::SessionOptions;
-use seepage::tensor::Permeability;
+use seepage::tensor::{Permeability, Vec3};
 use std::f64::consts::PI;
 
 const R: f64 = 2.5e-3;
@@ -532,4 +532,136 @@ fn between_rebuilds_the_shapes_stay_and_the_magnitude_follows_the_porosity() {
     let s0 = shape(states[0].0[555], &states[0].1[555]);
     let s2 = shape(states[2].0[555], &states[2].1[555]);
     assert!((s2 - s0).abs().max() < 1e-13 * s0.abs().max());
+}
+
+/// The fluid velocity at a particle from the RT0 field [F7]: on tetrahedra,
+/// a particle at its cell's centroid feels the cell-mean force, one off it
+/// the force of the RT0 flux at its centre (`rt0_velocity_at`), which is the
+/// cell mean again where the flow has no source (a divergence-free RT0 field
+/// is constant in each simplex); hexahedra are refused by name.
+#[test]
+fn the_rt0_velocity_option_evaluates_the_field_at_the_particle() {
+    use seepage::coupling::forces::{di_felice_drag, fluid_force, pressure_gradient};
+    use seepage::coupling::VelocityAt;
+    use seepage::postprocess::rt0_velocity_at;
+    let mesh = structured(
+        &[5, 10, 5],
+        &[0.0; 3],
+        &[0.1, 0.2, 0.1],
+        Filling::Simplices,
+        Distortion::None,
+    )
+    .unwrap();
+    // Converging flow: the field varies inside the cells near the outlet.
+    let near = (0..mesh.n_cells())
+        .find(|&c| {
+            let x = mesh.cell_centroid(c);
+            x.y > 0.18 && (x.x - 0.05).abs() < 0.02 && (x.z - 0.05).abs() < 0.02
+        })
+        .unwrap();
+    let centroid = mesh.cell_centroid(near);
+    let nodes = mesh.cell_nodes(near);
+    let off = (mesh.nodes()[nodes[0]] * 0.6 + centroid * 0.4).into();
+    let balls = |at: [[f64; 3]; 2]| {
+        let init: Vec<ParticleInit> = at
+            .iter()
+            .enumerate()
+            .map(|(i, &position)| ParticleInit {
+                id: i as u64,
+                position,
+                radius: 1e-3,
+                density: 2600.0,
+                material: 0,
+                velocity: [0.0; 3],
+            })
+            .collect();
+        let mut cfg = EngineConfig::new(ContactModel::uniform(ContactParams {
+            stiffness: Stiffness::Direct { kn: 1e4, ks: 1e4 },
+            damping: Damping::Ratio {
+                normal: 0.2,
+                shear: 0.0,
+            },
+            friction: 0.0,
+            rolling: 0.0,
+        }));
+        cfg.gravity = [0.0; 3];
+        Engine::new(&init, cfg).unwrap()
+    };
+    let engine = balls([centroid.into(), off]);
+    // The engine keeps its own order: the index of each id.
+    let at_centroid = engine.ids().iter().position(|&i| i == 0).unwrap();
+    let (a, b) = (at_centroid, 1 - at_centroid);
+    let coupler = |velocity, source: f64| {
+        let mut pb = pfc_problem(&mesh);
+        pb.set_source(|_| source).unwrap();
+        Coupler::new(
+            pb,
+            Method::Rt0,
+            SessionOptions::default(),
+            FluidCells::Mesh(&mesh),
+            CouplingParams {
+                velocity,
+                porosity: seepage::pnm::PorosityMethod::Sampled,
+                ..params()
+            },
+            &engine,
+        )
+    };
+    let rel =
+        |a: [f64; 3], b: [f64; 3]| (Vec3::from(a) - Vec3::from(b)).norm() / Vec3::from(a).norm();
+    let forces = |source| {
+        let (mean, rt0) = (
+            coupler(VelocityAt::CellMean, source).unwrap(),
+            coupler(VelocityAt::Rt0, source).unwrap(),
+        );
+        (mean.forces(&engine), rt0.forces(&engine), rt0)
+    };
+    // Source-free: the same forces everywhere.
+    let (fm, fr, _) = forces(0.0);
+    assert!(rel(fm[b], fr[b]) < 1e-12, "{:?} vs {:?}", fm[b], fr[b]);
+    // A source of 1e-2 m^3/s per m^3: twice the inflow over the box.
+    let (fm, fr, rt0) = forces(1e-2);
+    // At the centroid the RT0 field is the cell mean.
+    assert!(rel(fm[a], fr[a]) < 1e-12, "{:?} vs {:?}", fm[a], fr[a]);
+    // Off it, the force of the RT0 flux there, computed here.
+    let s = rt0.state();
+    let x = Vec3::from(off);
+    let q = rt0_velocity_at(&mesh, &s.face_flux, near, &x).unwrap();
+    let fluid = rt0.session().problem().fluid;
+    let k_inv = rt0.session().problem().permeability[near].inverse();
+    let n = s.porosity[near];
+    let w = params().slip.of(&q, n, &Vec3::zeros());
+    let expected = fluid_force(
+        &di_felice_drag(1e-3, &w, n, &fluid),
+        1e-3,
+        &pressure_gradient(&q, &k_inv, &fluid),
+    );
+    assert!(
+        rel(expected.into(), fr[b]) < 1e-12,
+        "{expected:?} vs {:?}",
+        fr[b]
+    );
+    // ... and differs from the cell mean's.
+    println!(
+        "RT0 vs cell mean off the centroid: {:.3e}",
+        rel(fm[b], fr[b])
+    );
+    assert!(rel(fm[b], fr[b]) > 1e-3);
+    // Hexahedra have no RT0 point field here.
+    let hexes = pfc_mesh();
+    let e = Coupler::new(
+        pfc_problem(&hexes),
+        Method::Mvem,
+        SessionOptions::default(),
+        grid(),
+        CouplingParams {
+            velocity: VelocityAt::Rt0,
+            ..params()
+        },
+        &pfc_balls(),
+    )
+    .err()
+    .unwrap()
+    .to_string();
+    assert!(e.contains("cell 0") && e.contains("Hex"), "{e}");
 }

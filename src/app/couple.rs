@@ -17,7 +17,9 @@ use super::scene::{
     SolverSpec, TensorSpec,
 };
 use crate::coupling::forces::RelativeVelocity;
-use crate::coupling::{Coupler, CouplingParams, DragLaw, PermeabilityModel, RebuildPolicy};
+use crate::coupling::{
+    Coupler, CouplingParams, DragLaw, PermeabilityModel, RebuildPolicy, VelocityAt,
+};
 use crate::error::{Error, Result};
 use crate::mesh::Mesh;
 use crate::particles::engine::Platen;
@@ -115,6 +117,9 @@ pub struct CouplingSpec {
     pub phi_cap: Option<f64>,
     /// "overlap" (default, exact sphere-cell volumes) or "centroid".
     pub porosity: Option<PorosityMethod>,
+    /// The fluid velocity at a particle: "cell-mean" (default) or "rt0"
+    /// (the RT0 field at its centre; tetrahedral meshes) [F7].
+    pub velocity: Option<VelocityAt>,
     /// DEM steps per coupling interval N_f: the fluid forces are refreshed
     /// after each interval.
     pub steps_per_interval: u64,
@@ -178,6 +183,10 @@ pub struct CoupledRunSpec {
     /// Times [s] of the drag snapshots (each at the first row at or after it).
     #[serde(default)]
     pub drag_times: Vec<f64>,
+    /// The pore network of each rebuild as a VTU in the collection (pnm
+    /// mode; default false: 18 MB a rebuild for the PFC box's 16,000 balls).
+    #[serde(default)]
+    pub network_vtu: bool,
 }
 fn ten() -> usize {
     10
@@ -193,6 +202,7 @@ impl Default for CoupledRunSpec {
             vtu_every: None,
             checkpoint_every: fifty(),
             fines_diameter_max: None,
+            network_vtu: false,
             layers: None,
             drag_times: Vec::new(),
         }
@@ -294,6 +304,11 @@ struct RunImage {
     drag_rows: Vec<DragRow>,
     drag_done: usize,
     pvd: Vec<(f64, String, String)>,
+    /// Network VTUs written (time, file) and the rebuild count they reach.
+    #[serde(default)]
+    networks: Vec<(f64, String)>,
+    #[serde(default)]
+    networks_written: usize,
     t_output_s: f64,
     t_settle_s: f64,
 }
@@ -406,6 +421,9 @@ impl CoupledScene {
         }
         if let Some(v) = c.porosity {
             p.porosity = v;
+        }
+        if let Some(v) = c.velocity {
+            p.velocity = v;
         }
         if let Some(v) = c.solve_every {
             p.solve_every = v;
@@ -678,6 +696,11 @@ impl CoupledScene {
             }
             if k % run.checkpoint_every == 0 || last {
                 let t = Instant::now();
+                // A network rebuilt since the last VTUs is written now: the
+                // checkpoint does not carry it.
+                if self.write_network(&mut rec, &coupler, &stem)? {
+                    self.write_pvd(&rec, &stem)?;
+                }
                 let bytes = join_checkpoint(&rec, &coupler.checkpoint(&engine)?)?;
                 write_atomic(&ckpt, &bytes)?;
                 rec.t_output_s += t.elapsed().as_secs_f64();
@@ -784,6 +807,8 @@ impl CoupledScene {
             drag_rows: Vec::new(),
             drag_done: 0,
             pvd: Vec::new(),
+            networks: Vec::new(),
+            networks_written: 0,
             t_output_s: 0.0,
             t_settle_s: t_settle,
         }
@@ -1036,12 +1061,46 @@ impl CoupledScene {
             ],
         )?;
         rec.pvd.push((e.time(), pname, fname));
+        self.write_network(rec, coupler, stem)?;
+        self.write_pvd(rec, stem)
+    }
+
+    /// The pore network of the last rebuild as NAME_network_NNNN.vtu, when
+    /// one was built since the last written (`write_network_vtu`); whether
+    /// one was written.
+    fn write_network(&self, rec: &mut RunImage, coupler: &Coupler, stem: &Path) -> Result<bool> {
+        let rebuilds = coupler.drift().rebuilds;
+        let wanted = self.spec.run.network_vtu;
+        let Some((t, net)) = coupler
+            .network()
+            .filter(|_| wanted && rebuilds > rec.networks_written)
+        else {
+            return Ok(false);
+        };
+        let base = stem
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let name = format!("{base}_network_{:04}.vtu", rec.networks.len());
+        let dir = stem.parent().unwrap_or(Path::new("."));
+        crate::vtu::write_network_vtu(dir.join(&name), net)?;
+        rec.networks.push((*t, name));
+        rec.networks_written = rebuilds;
+        Ok(true)
+    }
+
+    /// The ParaView collection: particles (part 0) and fluid cells (part 1)
+    /// at every VTU step, the pore network (part 2) at its rebuilds.
+    fn write_pvd(&self, rec: &RunImage, stem: &Path) -> Result<()> {
         let mut xml = String::from(
             "<?xml version=\"1.0\"?>\n<VTKFile type=\"Collection\" version=\"0.1\">\n  <Collection>\n",
         );
         for (t, p, f) in &rec.pvd {
             xml += &format!("    <DataSet timestep=\"{t:e}\" part=\"0\" file=\"{p}\"/>\n");
             xml += &format!("    <DataSet timestep=\"{t:e}\" part=\"1\" file=\"{f}\"/>\n");
+        }
+        for (t, n) in &rec.networks {
+            xml += &format!("    <DataSet timestep=\"{t:e}\" part=\"2\" file=\"{n}\"/>\n");
         }
         xml += "  </Collection>\n</VTKFile>\n";
         write_atomic(stem.with_extension("pvd"), xml.as_bytes())

@@ -9,4 +9,5 @@ pub mod stepper;
 
 pub use stepper::{
     Costs, Coupler, CouplingParams, DragLaw, Drift, FluidState, PermeabilityModel, RebuildPolicy,
+    VelocityAt,
 };

@@ -12,7 +12,7 @@ use crate::error::{Error, Result};
 use crate::particles::{ParticleBackend, Removed};
 use crate::pnm::cells::{cell_porosity_located, kozeny_carman, locate, MeshLocator};
 use crate::pnm::{FluidCells, PnmParams, PorosityMethod, Wall};
-use crate::postprocess::cell_velocities;
+use crate::postprocess::{cell_velocities, rt0_in_simplex};
 use crate::problem::Problem;
 use crate::solve::{Session, SessionOptions, SolveInfo};
 use crate::tensor::{InversePermeability, Permeability, Vec3};
@@ -55,6 +55,18 @@ pub enum RebuildPolicy {
     Drift,
 }
 
+/// Where the fluid velocity at a particle comes from [F7].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum VelocityAt {
+    /// The cell's mean Darcy flux [P1].
+    #[default]
+    CellMean,
+    /// The RT0 field of the face fluxes at the particle's centre [P1]
+    /// (simplex cells only).
+    Rt0,
+}
+
 /// Parameters of the coupled loop.
 #[derive(Debug, Clone)]
 pub struct CouplingParams {
@@ -64,6 +76,7 @@ pub struct CouplingParams {
     /// Kozeny-Carman porosity cap (paper: 0.7).
     pub phi_cap: f64,
     pub porosity: PorosityMethod,
+    pub velocity: VelocityAt,
     /// Coupling interval [s]: the fluid forces are refreshed after each.
     pub interval: f64,
     /// Re-solve the Darcy problem every this many intervals.
@@ -87,6 +100,7 @@ impl Default for CouplingParams {
             slip: RelativeVelocity::Superficial,
             phi_cap: 0.7,
             porosity: PorosityMethod::Overlap,
+            velocity: VelocityAt::CellMean,
             interval: 1e-3,
             solve_every: 1,
             pnm_every: 1,
@@ -177,6 +191,9 @@ pub struct Coupler<'m> {
     network_at_rebuild: Vec<(u64, [f64; 3])>,
     /// Per cell, the last network's tensor shape and magnitude [F5].
     network: Vec<NetworkCell>,
+    /// The last pore network built and its time, for output (not in the
+    /// checkpoint).
+    last_network: Option<(f64, crate::pnm::Network<3>)>,
 }
 
 /// A cell's tensor from the last pore network, split as K = kbar S [N9]:
@@ -232,6 +249,7 @@ impl<'m> Coupler<'m> {
             drift: Drift::default(),
             network_at_rebuild: Vec::new(),
             network: Vec::new(),
+            last_network: None,
         };
         coupler.resolve(backend)?;
         coupler.drag = coupler.forces_and_drag(backend).1;
@@ -268,6 +286,16 @@ impl<'m> Coupler<'m> {
                 "coupling: interval {} must be positive, solve_every {} and pnm_every {} at least 1, phi_cap {} in (0, 1), drift_fraction {} positive",
                 p.interval, p.solve_every, p.pnm_every, p.phi_cap, p.drift_fraction
             )));
+        }
+        if p.velocity == VelocityAt::Rt0 {
+            if let Some(c) =
+                (0..mesh.n_cells()).find(|&c| mesh.cell_kind(c) != crate::mesh::CellKind::Tet)
+            {
+                return Err(Error::problem(format!(
+                    "coupling: the RT0 velocity at the particles needs tetrahedra; cell {c} is a {:?} (use the cell-mean velocity)",
+                    mesh.cell_kind(c)
+                )));
+            }
         }
         Ok(match cells {
             FluidCells::Mesh(m) => Some(MeshLocator::new(m)),
@@ -344,6 +372,7 @@ impl<'m> Coupler<'m> {
                         .collect();
                     let (network, rank_deficient) = network_cells(&built.cells)?;
                     self.network = network;
+                    self.last_network = Some((backend.time(), built.network));
                     self.drift.rebuilds += 1;
                     self.drift.rank_deficient_cells_max =
                         self.drift.rank_deficient_cells_max.max(rank_deficient);
@@ -484,6 +513,7 @@ impl<'m> Coupler<'m> {
     /// The forces of `forces` and (id, |drag|) of the particles inside the cells.
     fn forces_and_drag(&self, backend: &dyn ParticleBackend) -> (Vec<[f64; 3]>, Vec<(u64, f64)>) {
         let fluid = self.session.problem().fluid;
+        let mesh = self.session.problem().mesh;
         let s = self.state();
         let (x, r, v, ids) = (
             backend.positions(),
@@ -506,7 +536,11 @@ impl<'m> Coupler<'m> {
                 let mut f = Vec3::zeros();
                 let mut fd = Vec3::zeros();
                 for (c, w) in at.iter() {
-                    let (q, n) = (&s.flux[c], s.porosity[c]);
+                    let q = match self.params.velocity {
+                        VelocityAt::CellMean => s.flux[c],
+                        VelocityAt::Rt0 => rt0_in_simplex(mesh, &s.face_flux, c, &Vec3::from(x[i])),
+                    };
+                    let (q, n) = (&q, s.porosity[c]);
                     let drag = match self.params.drag {
                         DragLaw::DiFelice => {
                             di_felice_drag(r, &self.params.slip.of(q, n, &v), n, &fluid)
@@ -520,7 +554,11 @@ impl<'m> Coupler<'m> {
                             darcy_drag(r, &(q / nk - v), nk, &self.inverse[c], &fluid)
                         }
                     };
-                    f += fluid_force(&drag, r, &s.pressure_gradient[c]) * w;
+                    let grad_p = match self.params.velocity {
+                        VelocityAt::CellMean => s.pressure_gradient[c],
+                        VelocityAt::Rt0 => pressure_gradient(q, &self.inverse[c], &fluid),
+                    };
+                    f += fluid_force(&drag, r, &grad_p) * w;
                     fd += drag * w;
                 }
                 (f.into(), Some((ids[i], fd.norm())))
@@ -578,6 +616,12 @@ impl<'m> Coupler<'m> {
     /// refresh (at the start: the forces of the first solve).
     pub fn drag(&self) -> &[(u64, f64)] {
         &self.drag
+    }
+
+    /// The pore network of the last rebuild and its time (pore-network
+    /// model; None before the first and after a restore until the next).
+    pub fn network(&self) -> Option<&(f64, crate::pnm::Network<3>)> {
+        self.last_network.as_ref()
     }
 
     /// Where the time went (see `Costs`).
@@ -737,6 +781,7 @@ impl<'m> Coupler<'m> {
             drift: image.drift,
             network_at_rebuild: image.network_at_rebuild,
             network: image.network,
+            last_network: None,
         })
     }
 }
