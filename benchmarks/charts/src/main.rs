@@ -1,17 +1,20 @@
 //! Draws the work-precision and scaling charts from the CSV files written by
 //! benchmarks/workprecision.py, or with `suffusion DIR` the charts of the
-//! coupled suffusion runs in DIR (see suffusion.rs). Text in PNGs needs a
+//! coupled suffusion runs in DIR (see suffusion.rs), or with `pfc` the PFC
+//! box's two modes (pfc.rs). Text in PNGs needs a
 //! TrueType font: DejaVu Sans from Debian's fonts-dejavu-core (SEEPAGE_FONT
 //! overrides the path). The charts go to docs/ (SEEPAGE_DOCS overrides it).
 //!
 //!     cargo run --release --manifest-path benchmarks/charts/Cargo.toml
 //!     cargo run --release --manifest-path benchmarks/charts/Cargo.toml -- suffusion DIR
+//!     cargo run --release --manifest-path benchmarks/charts/Cargo.toml -- pfc CONV_DIR PNM_DIR
 
 use plotters::prelude::*;
 use std::collections::BTreeMap;
 use std::error::Error;
 use std::path::{Path, PathBuf};
 
+mod pfc;
 mod suffusion;
 
 type Res<T> = Result<T, Box<dyn Error>>;
@@ -150,7 +153,8 @@ fn main() -> Res<()> {
     match args.iter().map(String::as_str).collect::<Vec<_>>()[..] {
         [] => benchmarks(&root, &docs),
         ["suffusion", dir] => suffusion::charts(Path::new(dir), &docs),
-        _ => Err("usage: seepage-charts [suffusion DIR]".into()),
+        ["pfc", conventional, pnm] => pfc::charts(Path::new(conventional), Path::new(pnm), &docs),
+        _ => Err("usage: seepage-charts [suffusion DIR | pfc CONVENTIONAL_DIR PNM_DIR]".into()),
     }
 }
 

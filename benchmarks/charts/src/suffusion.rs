@@ -25,24 +25,24 @@ struct Run {
 }
 
 /// One line of a panel, with optional error bars (x, low, middle, high).
-struct Line {
+pub(crate) struct Line {
     name: String,
     pts: Vec<(f64, f64)>,
     bars: Vec<(f64, f64, f64, f64)>,
 }
 
 /// One panel.
-struct Plot {
-    title: String,
-    x: &'static str,
-    y: &'static str,
-    log_y: bool,
-    lines: Vec<Line>,
+pub(crate) struct Plot {
+    pub(crate) title: String,
+    pub(crate) x: &'static str,
+    pub(crate) y: &'static str,
+    pub(crate) log_y: bool,
+    pub(crate) lines: Vec<Line>,
 }
 
 impl Table {
     /// A column as numbers (JSON `null`, a NaN, reads as NaN).
-    fn nums(&self, name: &str) -> Res<Vec<f64>> {
+    pub(crate) fn nums(&self, name: &str) -> Res<Vec<f64>> {
         let i = self.col(name)?;
         self.rows.iter().map(|r| num(r.get(i).ok_or_else(|| format!("a row without {name}"))?)).collect()
     }
@@ -62,7 +62,7 @@ fn grouped(t: &Table, key: &str, x: &str, y: &str) -> Res<BTreeMap<i64, Vec<(f64
     Ok(g)
 }
 
-fn line(name: impl Into<String>, pts: Vec<(f64, f64)>) -> Line {
+pub(crate) fn line(name: impl Into<String>, pts: Vec<(f64, f64)>) -> Line {
     Line { name: name.into(), pts, bars: Vec::new() }
 }
 
@@ -211,7 +211,7 @@ fn cells(runs: &[Run], docs: &Path) -> Res<()> {
 }
 
 /// Picture size for `cols` x `rows` panels.
-fn panels(cols: usize, rows: usize) -> (u32, u32) {
+pub(crate) fn panels(cols: usize, rows: usize) -> (u32, u32) {
     (80 + 620 * cols as u32, 40 + 520 * rows as u32)
 }
 
@@ -226,7 +226,7 @@ fn quantile(v: &[f64], q: f64) -> f64 {
     }
 }
 
-fn write(docs: &Path, name: &str, plots: &[Plot], cols: usize, size: (u32, u32)) -> Res<()> {
+pub(crate) fn write(docs: &Path, name: &str, plots: &[Plot], cols: usize, size: (u32, u32)) -> Res<()> {
     let svg = docs.join(format!("{name}.svg"));
     render(SVGBackend::new(&svg, size).into_drawing_area(), plots, cols)?;
     let png = docs.join(format!("{name}.png"));
