@@ -243,7 +243,18 @@ fn the_pore_network_is_rebuilt_every_pnm_every_resolves_or_on_drift_and_its_drif
         .unwrap()
         .lines()
         .skip(1)
-        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        // "null": no servo wall in this scene.
+        .map(|l| {
+            l.split(',')
+                .map(|v| {
+                    if v == "null" {
+                        f64::NAN
+                    } else {
+                        v.parse().unwrap()
+                    }
+                })
+                .collect()
+        })
         .collect();
     let header = std::fs::read_to_string(out.join("pfc_box_series.csv")).unwrap();
     let col = |name: &str| {

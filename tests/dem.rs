@@ -662,6 +662,67 @@ fn servo_platen_holds_the_confining_stress() {
 /// [M9]: the distance to a perforated plate is the distance to the plane
 /// less its holes: straight down over solid plate, to the rim over a hole,
 /// and continuous where a centre crosses the rim.
+/// The lateral servo [M10]: three mutually touching spheres in a plane, no
+/// gravity, no friction, in a cylinder that the servo closes. In equilibrium
+/// the wall pushes each sphere in with F_w = sigma 2 pi R h / 3, h = 2 r (the
+/// spheres' axial extent), balanced by its two neighbours at 30 degrees from
+/// the radius: F_w = sqrt(3) F_c. With the overlaps F / k_n,
+/// R = (2 r - F_c / k_n) / sqrt(3) + r - F_w / k_n, that is
+/// R = (1 + 2 / sqrt(3)) r / (1 + (16 / 9) pi sigma r / k_n).
+#[test]
+fn lateral_servo_closes_the_cylinder_to_the_radius_of_the_force_balance() {
+    let (r, kn, stress) = (0.005, 100.0, 100.0);
+    let mut cfg = EngineConfig::new(model(ContactParams {
+        friction: 0.0,
+        rolling: 0.0,
+        ..params(kn, 0.5, 0.0, 0.0)
+    }));
+    cfg.gravity = [0.0; 3];
+    cfg.walls = vec![Wall::Cylinder {
+        point: [0.0; 3],
+        axis: [0.0, 0.0, 1.0],
+        radius: 0.011,
+        z_range: [-1.0, 1.0],
+    }];
+    cfg.lateral = Some(seepage::particles::LateralServo {
+        wall: 0,
+        stress,
+        // Time constant 1 / (gain x 3.4e5 Pa/m), about 0.3 s.
+        gain: 1e-5,
+        max_speed: 0.01,
+        radius_range: [0.008, 0.012],
+        velocity: 0.0,
+    });
+    let rho = 2.0 * r / 3f64.sqrt();
+    let ps: Vec<ParticleInit> = (0..3)
+        .map(|k| {
+            let a = PI / 2.0 + k as f64 * 2.0 * PI / 3.0;
+            ball(k, [rho * a.cos(), rho * a.sin(), 0.0], r, [0.0; 3])
+        })
+        .collect();
+    let mut e = Engine::new(&ps, cfg.clone()).unwrap();
+    e.advance(8.0).unwrap();
+    let Wall::Cylinder { radius, .. } = e.walls()[0] else {
+        unreachable!("the cylinder stays a cylinder")
+    };
+    let expected = (1.0 + 2.0 / 3f64.sqrt()) * r / (1.0 + 16.0 / 9.0 * PI * stress * r / kn);
+    let s = e.lateral_stress().unwrap();
+    println!("radius {radius:.6e} vs {expected:.6e}; lateral stress {s:.4} Pa");
+    assert!(
+        ((radius - expected) / expected).abs() < 1e-6,
+        "{radius} vs {expected}"
+    );
+    assert!(((s - stress) / stress).abs() < 1e-6, "{s}");
+    // A checkpoint continues bit-identically with the moving wall.
+    let bytes = e.checkpoint().unwrap();
+    let mut f = Engine::new(&ps, cfg).unwrap();
+    f.restore(&bytes).unwrap();
+    e.advance(0.05).unwrap();
+    f.advance(0.05).unwrap();
+    assert_eq!(e.walls(), f.walls());
+    assert_eq!(e.positions(), f.positions());
+}
+
 #[test]
 fn perforated_plate_distance_is_the_distance_to_plate_or_rim() {
     let (a, pitch) = (0.0035, 0.01);

@@ -22,7 +22,7 @@ use crate::coupling::{
 };
 use crate::error::{Error, Result};
 use crate::mesh::Mesh;
-use crate::particles::engine::Platen;
+use crate::particles::engine::{LateralServo, Platen};
 use crate::particles::{
     contacts_per_particle, ContactModel, Engine, EngineConfig, ParticleBackend, ParticleInit, Wall,
 };
@@ -79,6 +79,8 @@ pub struct DemSpec {
     pub local_damping: f64,
     /// A servo platen holding a confining stress [M8].
     pub platen: Option<Platen>,
+    /// A servo cylinder holding a lateral stress [M10].
+    pub lateral: Option<LateralServo>,
 }
 
 /// `[settle]`: the specimen settles under gravity (no fluid) before the
@@ -250,6 +252,12 @@ pub struct Row {
     pub drag_mean: f64,
     /// Mean pressure of the cells next to the faces where fluid enters [Pa].
     pub inlet_pressure_mean: f64,
+    /// The servo platen's and the servo cylinder's stress [Pa] [M8], [M10]
+    /// (null without one, or without a particle touching the cylinder).
+    #[serde(default)]
+    pub platen_stress: Option<f64>,
+    #[serde(default)]
+    pub lateral_stress: Option<f64>,
 }
 
 /// The summary (`<stem>.json`, and the one-line JSON of `--json`).
@@ -401,7 +409,9 @@ impl CoupledScene {
     }
 
     /// The coupling parameters for `mode` on the engine's time step.
-    fn coupling_params(&self, mode: Mode, dt: f64) -> Result<CouplingParams> {
+    /// The coupling parameters for `mode` on the engine's time step, the
+    /// pore network bounded by `walls` (the engine's, as they stand).
+    fn coupling_params(&self, mode: Mode, dt: f64, walls: &[Wall]) -> Result<CouplingParams> {
         let c = &self.spec.coupling;
         if c.steps_per_interval == 0 {
             return self.err("coupling.steps_per_interval", "must be at least 1");
@@ -468,7 +478,7 @@ impl CoupledScene {
             params.flow_margin = s.flow_margin;
             p.permeability = PermeabilityModel::PoreNetwork {
                 params,
-                walls: network_walls(&self.spec.walls),
+                walls: network_walls(walls),
             };
         }
         Ok(p)
@@ -504,6 +514,7 @@ impl CoupledScene {
         }
         cfg.local_damping = local_damping;
         cfg.platen = d.platen;
+        cfg.lateral = d.lateral;
         Ok(cfg)
     }
 
@@ -559,7 +570,16 @@ impl CoupledScene {
             e.radii(),
             e.materials(),
         )?;
-        // The coupled run starts at rest at t = 0 with the plate open.
+        // The coupled run starts at rest at t = 0 with the plate open and the
+        // servo walls (platen, cylinder) where the settling left them.
+        let walls: Vec<Wall> = walls
+            .iter()
+            .zip(e.walls())
+            .map(|(spec, settled)| match spec {
+                Wall::PerforatedPlate { .. } => spec.clone(),
+                _ => settled.clone(),
+            })
+            .collect();
         let cfg = self.engine_config(walls, self.spec.dem.local_damping)?;
         Ok((Engine::new(&settled, cfg)?, t0.elapsed().as_secs_f64()))
     }
@@ -589,7 +609,7 @@ impl CoupledScene {
         self.session_options()?;
         self.engine_config(self.spec.walls.clone(), self.spec.dem.local_damping)?;
         let dt = self.spec.dem.dt.unwrap_or(1.0);
-        self.coupling_params(self.spec.coupling.mode, dt)?;
+        self.coupling_params(self.spec.coupling.mode, dt, &self.spec.walls)?;
         if let Some(steps) = self.spec.run.steps {
             self.check_steps(steps, "run.steps")?;
         }
@@ -639,7 +659,7 @@ impl CoupledScene {
         } else {
             self.initial_engine(&stem)?
         };
-        let params = self.coupling_params(mode, engine.dt())?;
+        let params = self.coupling_params(mode, engine.dt(), engine.walls())?;
         let cells = self.darcy.fluid_cells(&mesh);
         let (mut coupler, mut rec, resumed_from) = if resuming {
             let bytes = std::fs::read(&ckpt).map_err(|e| Error::io(&ckpt, e))?;
@@ -687,6 +707,10 @@ impl CoupledScene {
         }
         let mut checkpointed = false;
         while coupler.intervals() < intervals {
+            // The network's walls where the servo walls are now [N10].
+            if mode == Mode::Pnm {
+                coupler.set_network_walls(network_walls(engine.walls()));
+            }
             coupler.advance(&mut engine, 1)?;
             let k = coupler.intervals();
             let last = k == intervals;
@@ -894,6 +918,8 @@ impl CoupledScene {
             } else {
                 inlet_cells.iter().map(|&c| s.pressure[c]).sum::<f64>() / inlet_cells.len() as f64
             },
+            platen_stress: e.platen_stress(),
+            lateral_stress: e.lateral_stress(),
         };
         rec.rows.push(row);
         write_csv(path_with(stem, "_series.csv"), &rec.rows)?;

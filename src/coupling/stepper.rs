@@ -618,6 +618,15 @@ impl<'m> Coupler<'m> {
         &self.drag
     }
 
+    /// Bounds the next pore networks by `walls` (the back end's walls as
+    /// they stand, when servo walls move); no effect in the conventional
+    /// model.
+    pub fn set_network_walls(&mut self, walls: Vec<Wall<3>>) {
+        if let PermeabilityModel::PoreNetwork { walls: w, .. } = &mut self.params.permeability {
+            *w = walls;
+        }
+    }
+
     /// The pore network of the last rebuild and its time (pore-network
     /// model; None before the first and after a restore until the next).
     pub fn network(&self) -> Option<&(f64, crate::pnm::Network<3>)> {

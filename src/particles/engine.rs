@@ -100,6 +100,9 @@ pub struct EngineConfig {
     /// A plane wall driven as a servo to hold a confining stress [M8].
     #[serde(default)]
     pub platen: Option<Platen>,
+    /// A cylinder wall whose radius is driven to hold a lateral stress [M10].
+    #[serde(default)]
+    pub lateral: Option<LateralServo>,
     /// PFC's local (non-viscous) damping coefficient alpha [M7]: each force
     /// and torque component is reduced by alpha |F| against the velocity.
     /// 0 (default) for dynamics; PFC uses 0.7 for quasi-static settling.
@@ -119,6 +122,7 @@ impl EngineConfig {
             skin: None,
             local_damping: 0.0,
             platen: None,
+            lateral: None,
         }
     }
 }
@@ -137,6 +141,28 @@ pub struct Platen {
     pub gain: f64,
     pub max_speed: f64,
     /// Current speed along the wall normal (state, saved in checkpoints).
+    #[serde(default)]
+    pub velocity: f64,
+}
+
+/// Servo-controlled cylinder [M10] (PFC's lateral servo): the radius of the
+/// cylinder wall `walls[wall]` (particles inside) changes with the inward
+/// speed v = gain (stress - measured), |v| <= max_speed, within
+/// `radius_range`; the measured stress is the particles' radial force on
+/// the wall over 2 pi R h, h the axial extent of the particles touching it
+/// (lowest to highest, each with its radius).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LateralServo {
+    pub wall: usize,
+    /// Target compressive stress [Pa].
+    pub stress: f64,
+    /// [m/s per Pa].
+    pub gain: f64,
+    pub max_speed: f64,
+    /// The radius stays within [min, max] [m].
+    pub radius_range: [f64; 2],
+    /// Current inward speed (state, saved in checkpoints).
     #[serde(default)]
     pub velocity: f64,
 }
@@ -333,6 +359,23 @@ impl Engine {
                 return Err(Error::Particles(format!(
                     "platen on wall {}: needs a plane wall, stress >= 0 and area, gain, max_speed > 0 (got stress {}, area {}, gain {}, max_speed {})",
                     p.wall, p.stress, p.area, p.gain, p.max_speed
+                )));
+            }
+        }
+        if let Some(l) = e.cfg.lateral {
+            let radius = match e.cfg.walls.get(l.wall) {
+                Some(Wall::Cylinder { radius, .. }) => Some(*radius),
+                _ => None,
+            };
+            let [lo, hi] = l.radius_range;
+            let ok = radius.is_some_and(|r| lo > 0.0 && lo <= r && r <= hi)
+                && l.stress >= 0.0
+                && l.gain > 0.0
+                && l.max_speed > 0.0;
+            if !ok {
+                return Err(Error::Particles(format!(
+                    "lateral servo on wall {}: needs a cylinder wall whose radius ({radius:?}) lies in radius_range [{lo}, {hi}] (lo > 0), stress >= 0, gain and max_speed > 0 (got stress {}, gain {}, max_speed {})",
+                    l.wall, l.stress, l.gain, l.max_speed
                 )));
             }
         }
@@ -557,9 +600,15 @@ impl Engine {
             .reduce(|| (0.0, 0), |p, q| if q.0 > p.0 { q } else { p });
         let walls = &self.cfg.walls;
         let platen = self.cfg.platen;
-        let wall_velocity = |wl: usize| -> V3 {
-            match (platen, &walls[wl]) {
-                (Some(p), Wall::Plane { normal, .. }) if p.wall == wl => scale(*normal, p.velocity),
+        let lateral = self.cfg.lateral;
+        // The velocity of a servo wall's surface at a contact with inward
+        // normal nw.
+        let wall_velocity = |wl: usize, nw: V3| -> V3 {
+            match (platen, lateral, &walls[wl]) {
+                (Some(p), _, Wall::Plane { normal, .. }) if p.wall == wl => {
+                    scale(*normal, p.velocity)
+                }
+                (_, Some(l), Wall::Cylinder { .. }) if l.wall == wl => scale(nw, l.velocity),
                 _ => [0.0; 3],
             }
         };
@@ -584,7 +633,7 @@ impl Engine {
                     arm_a: r[i] - overlap,
                     arm_b: 0.0,
                     va: v[i],
-                    vb: wall_velocity(wl as usize),
+                    vb: wall_velocity(wl as usize, nw),
                     wa: w[i],
                     wb: [0.0; 3],
                 };
@@ -708,11 +757,13 @@ impl Engine {
             )));
         }
         let platen_moved = self.move_platen(dt);
-        if moved || platen_moved {
+        let lateral_moved = self.move_lateral(dt);
+        if moved || platen_moved || lateral_moved {
             self.rebuild();
         }
         self.compute_forces();
         self.servo_platen();
+        self.servo_lateral();
         let (m, inv_i) = (&self.m, &self.inv_i);
         let (f, t) = (&self.f, &self.t);
         self.v
@@ -759,6 +810,67 @@ impl Engine {
         let measured = -dot(force, normal) / p.area;
         p.velocity = (p.gain * (p.stress - measured)).clamp(-p.max_speed, p.max_speed);
         self.cfg.platen = Some(p);
+    }
+
+    /// Moves the lateral servo's cylinder by its inward speed [M10]; true
+    /// when the walls have moved more than half the skin since the last list
+    /// build.
+    fn move_lateral(&mut self, dt: f64) -> bool {
+        let Some(l) = self.cfg.lateral else {
+            return false;
+        };
+        if let Wall::Cylinder { radius, .. } = &mut self.cfg.walls[l.wall] {
+            let next = (*radius - l.velocity * dt).clamp(l.radius_range[0], l.radius_range[1]);
+            self.platen_travel += (next - *radius).abs();
+            *radius = next;
+        }
+        self.platen_travel > 0.5 * self.skin
+    }
+
+    /// Servo law [M10]: inward speed from the lateral stress error, capped.
+    fn servo_lateral(&mut self) {
+        let Some(mut l) = self.cfg.lateral else {
+            return;
+        };
+        if let Some(measured) = self.lateral_stress() {
+            l.velocity = (l.gain * (l.stress - measured)).clamp(-l.max_speed, l.max_speed);
+        } else {
+            // No particle touches the wall: close in at full speed.
+            l.velocity = l.max_speed;
+        }
+        self.cfg.lateral = Some(l);
+    }
+
+    /// Lateral stress on the servo cylinder [Pa] from the last force
+    /// evaluation [M10]; None without a servo or without a contact on it.
+    pub fn lateral_stress(&self) -> Option<f64> {
+        let l = self.cfg.lateral?;
+        let Wall::Cylinder {
+            point,
+            axis,
+            radius,
+            ..
+        } = self.cfg.walls[l.wall]
+        else {
+            return None;
+        };
+        let (mut push, mut lo, mut hi) = (0.0, f64::INFINITY, f64::NEG_INFINITY);
+        for (k, &(i, wl)) in self.walls_l.iter().enumerate() {
+            let f = self.wall_out[k].force;
+            if wl as usize != l.wall || f == [0.0; 3] {
+                continue;
+            }
+            let i = i as usize;
+            let Some((_, nw)) = self.cfg.walls[l.wall].gap(self.x[i], self.r[i]) else {
+                continue;
+            };
+            // The particles push the wall against its inward normal.
+            push -= dot(f, nw);
+            let z = dot(sub(self.x[i], point), axis);
+            lo = f64::min(lo, z - self.r[i]);
+            hi = f64::max(hi, z + self.r[i]);
+        }
+        (hi > lo).then(|| push / (2.0 * std::f64::consts::PI * radius * (hi - lo)))
     }
 
     /// Stress on the platen [Pa] from the last force evaluation, if any.

@@ -19,7 +19,7 @@ pub mod vec3;
 pub mod walls;
 
 pub use contact::{ContactParams, Damping, Stiffness};
-pub use engine::{ContactModel, Engine, EngineConfig, ParticleInit};
+pub use engine::{ContactModel, Engine, EngineConfig, LateralServo, ParticleInit};
 pub use walls::Wall;
 
 use crate::error::Result;
