@@ -797,17 +797,9 @@ impl Engine {
         let Some(mut p) = self.cfg.platen else {
             return;
         };
-        let Wall::Plane { normal, .. } = self.cfg.walls[p.wall] else {
+        let Some(measured) = self.platen_stress() else {
             return;
         };
-        let mut force = [0.0; 3];
-        for (k, &(_, wl)) in self.walls_l.iter().enumerate() {
-            if wl as usize == p.wall {
-                force = add(force, self.wall_out[k].force);
-            }
-        }
-        // The particles push the platen against its normal.
-        let measured = -dot(force, normal) / p.area;
         p.velocity = (p.gain * (p.stress - measured)).clamp(-p.max_speed, p.max_speed);
         self.cfg.platen = Some(p);
     }
@@ -838,6 +830,14 @@ impl Engine {
             // No particle touches the wall: close in at full speed.
             l.velocity = l.max_speed;
         }
+        // At an end of its range the wall stands still (its speed enters the
+        // contacts' relative velocity, so it must be the speed it moves at).
+        if let Wall::Cylinder { radius, .. } = self.cfg.walls[l.wall] {
+            let [lo, hi] = l.radius_range;
+            if (radius <= lo && l.velocity > 0.0) || (radius >= hi && l.velocity < 0.0) {
+                l.velocity = 0.0;
+            }
+        }
         self.cfg.lateral = Some(l);
     }
 
@@ -856,16 +856,13 @@ impl Engine {
         };
         let (mut push, mut lo, mut hi) = (0.0, f64::INFINITY, f64::NEG_INFINITY);
         for (k, &(i, wl)) in self.walls_l.iter().enumerate() {
-            let f = self.wall_out[k].force;
-            if wl as usize != l.wall || f == [0.0; 3] {
+            // The spring part of the normal force, as for the platen [M8].
+            let spring = self.wall_out[k].normal;
+            if wl as usize != l.wall || !(spring > 0.0) {
                 continue;
             }
             let i = i as usize;
-            let Some((_, nw)) = self.cfg.walls[l.wall].gap(self.x[i], self.r[i]) else {
-                continue;
-            };
-            // The particles push the wall against its inward normal.
-            push -= dot(f, nw);
+            push += spring;
             let z = dot(sub(self.x[i], point), axis);
             lo = f64::min(lo, z - self.r[i]);
             hi = f64::max(hi, z + self.r[i]);
@@ -873,14 +870,20 @@ impl Engine {
         (hi > lo).then(|| push / (2.0 * std::f64::consts::PI * radius * (hi - lo)))
     }
 
-    /// Stress on the platen [Pa] from the last force evaluation, if any.
+    /// Stress on the platen [Pa] from the last force evaluation [M8]: the
+    /// spring part of the normal contact forces over its area (the
+    /// dashpot's part follows the platen's own speed and would feed the
+    /// servo back on itself).
     pub fn platen_stress(&self) -> Option<f64> {
         let p = self.cfg.platen?;
-        let Wall::Plane { normal, .. } = self.cfg.walls[p.wall] else {
-            return None;
-        };
-        let f = self.wall_forces()[p.wall];
-        Some(-dot(f, normal) / p.area)
+        let push: f64 = self
+            .walls_l
+            .iter()
+            .zip(&self.wall_out)
+            .filter(|((_, wl), _)| *wl as usize == p.wall)
+            .map(|(_, out)| out.normal)
+            .sum();
+        Some(push / p.area)
     }
 
     /// Removes particles whose centre left the domain; returns them.
