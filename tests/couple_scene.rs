@@ -18,6 +18,17 @@ fn out_dir(name: &str) -> PathBuf {
     d
 }
 
+/// Each of `files` is the same, byte for byte, in directories a and b.
+fn assert_same_files(a: &Path, b: &Path, files: &[&str]) {
+    for file in files {
+        let (x, y) = (
+            std::fs::read(a.join(file)).unwrap(),
+            std::fs::read(b.join(file)).unwrap(),
+        );
+        assert!(x == y, "{file} differs");
+    }
+}
+
 fn opts(steps: u64, out: &Path, resume: bool) -> CoupleOptions {
     CoupleOptions {
         steps: Some(steps),
@@ -97,19 +108,17 @@ fn a_resumed_run_continues_bit_identically() {
     assert_eq!(resumed.resumed_from, Some(first.row.t));
     assert_eq!(resumed.row, whole.row);
     assert!(whole.row.max_displacement > 1e-4, "the balls moved");
-    for file in [
-        "pfc_box_series.csv",
-        "pfc_box_eroded.csv",
-        "pfc_box.pvd",
-        "pfc_box_particles_0004.vtu",
-        "pfc_box_fluid_0004.vtu",
-    ] {
-        let (x, y) = (
-            std::fs::read(a.join(file)).unwrap(),
-            std::fs::read(b.join(file)).unwrap(),
-        );
-        assert!(x == y, "{file} differs");
-    }
+    assert_same_files(
+        &a,
+        &b,
+        &[
+            "pfc_box_series.csv",
+            "pfc_box_eroded.csv",
+            "pfc_box.pvd",
+            "pfc_box_particles_0004.vtu",
+            "pfc_box_fluid_0004.vtu",
+        ],
+    );
     // Resuming under the other mode is refused, naming the option.
     let mut o = opts(1200, &b, true);
     o.mode = Some(Mode::Pnm);
@@ -144,19 +153,17 @@ fn a_resumed_pore_network_run_continues_bit_identically_between_rebuilds() {
     assert_eq!(pvd.matches("part=\"2\"").count(), 3, "{pvd}");
     let net = std::fs::read_to_string(a.join("pfc_box_network_0002.vtu")).unwrap();
     assert!(net.contains("NumberOfPoints="), "not a VTU");
-    for file in [
-        "pfc_box_series.csv",
-        "pfc_box_fluid_0004.vtu",
-        "pfc_box.pvd",
-        "pfc_box_network_0001.vtu",
-        "pfc_box_network_0002.vtu",
-    ] {
-        let (x, y) = (
-            std::fs::read(a.join(file)).unwrap(),
-            std::fs::read(b.join(file)).unwrap(),
-        );
-        assert!(x == y, "{file} differs");
-    }
+    assert_same_files(
+        &a,
+        &b,
+        &[
+            "pfc_box_series.csv",
+            "pfc_box_fluid_0004.vtu",
+            "pfc_box.pvd",
+            "pfc_box_network_0001.vtu",
+            "pfc_box_network_0002.vtu",
+        ],
+    );
     let _ = std::fs::remove_dir_all(&a);
     let _ = std::fs::remove_dir_all(&b);
 }

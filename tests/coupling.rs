@@ -41,6 +41,11 @@ fn pfc_balls() -> Engine {
             }
         }
     }
+    Engine::new(&balls, pfc_config()).unwrap()
+}
+
+/// PFC's contacts (kn = 1e4 N/m, no friction, damping ratio 0.2), no gravity.
+fn pfc_config() -> EngineConfig {
     let p = ContactParams {
         // PFC's ks = 0: with no friction the Coulomb limit holds the
         // tangential force at 0 whatever ks (the engine needs ks > 0).
@@ -54,7 +59,7 @@ fn pfc_balls() -> Engine {
     };
     let mut cfg = EngineConfig::new(ContactModel::uniform(p));
     cfg.gravity = [0.0; 3];
-    Engine::new(&balls, cfg).unwrap()
+    cfg
 }
 
 fn pfc_mesh() -> Mesh {
@@ -575,17 +580,7 @@ fn the_rt0_velocity_option_evaluates_the_field_at_the_particle() {
                 velocity: [0.0; 3],
             })
             .collect();
-        let mut cfg = EngineConfig::new(ContactModel::uniform(ContactParams {
-            stiffness: Stiffness::Direct { kn: 1e4, ks: 1e4 },
-            damping: Damping::Ratio {
-                normal: 0.2,
-                shear: 0.0,
-            },
-            friction: 0.0,
-            rolling: 0.0,
-        }));
-        cfg.gravity = [0.0; 3];
-        Engine::new(&init, cfg).unwrap()
+        Engine::new(&init, pfc_config()).unwrap()
     };
     let engine = balls([centroid.into(), off]);
     // The engine keeps its own order: the index of each id.

@@ -112,3 +112,63 @@ fn grid_overlaps_agree_between_a_grid_and_its_refinement() {
         );
     }
 }
+
+/// [N8]'s cap path is exact where it applies: on a mesh of cubes (the
+/// sampled method, face planes from the mesh) a ball that crosses one, two
+/// or three face planes of its cell whose caps do not meet inside it (for
+/// perpendicular planes at distances s_i, s_j: s_i^2 + s_j^2 >= r^2) gives
+/// every cube the exact sphere-box overlap of the grid.
+#[test]
+fn the_cap_shares_are_the_exact_overlaps_where_the_caps_do_not_meet() {
+    let n = 4;
+    let h = 1.0 / n as f64;
+    let cubes = structured(
+        &[n; 3],
+        &[0.0; 3],
+        &[1.0; 3],
+        Filling::Boxes,
+        Distortion::None,
+    )
+    .unwrap();
+    // Each ball in a random cube, along each axis either clear of both
+    // faces or at 0.72 r to 0.99 r from one (then s_i^2 + s_j^2 >= 1.04 r^2).
+    let mut rng = Rng::new(777);
+    let (mut x, mut r) = (Vec::new(), Vec::new());
+    let mut several = 0;
+    for _ in 0..60 {
+        let ri = 0.02 + 0.06 * rng.uniform();
+        let mut near = 0;
+        let c = SVector::<f64, 3>::from_fn(|_, _| {
+            let lo = h * rng.below(n as u64) as f64;
+            if rng.uniform() < 0.6 {
+                near += 1;
+                let d = ri * (0.72 + 0.27 * rng.uniform());
+                if rng.uniform() < 0.5 {
+                    lo + d
+                } else {
+                    lo + h - d
+                }
+            } else {
+                lo + ri + (h - 2.0 * ri) * rng.uniform()
+            }
+        });
+        several += usize::from(near >= 2);
+        x.push(c);
+        r.push(ri);
+    }
+    assert!(several >= 10, "{several} balls cross two or three planes");
+    let grid = FluidCells::Grid {
+        lo: [0.0; 3],
+        hi: [1.0; 3],
+        n: [n; 3],
+    };
+    let (exact, _) = cell_porosity::<3>(&grid, &x, &r, PorosityMethod::Overlap).unwrap();
+    let (sampled, _) =
+        cell_porosity::<3>(&FluidCells::Mesh(&cubes), &x, &r, PorosityMethod::Sampled).unwrap();
+    for (c, &phi) in sampled.iter().enumerate() {
+        let g = cubes.cell_centroid(c);
+        let idx: Vec<usize> = (0..3).map(|k| (g[k] / h).floor() as usize).collect();
+        let e = exact[idx[0] + n * (idx[1] + n * idx[2])];
+        assert!((phi - e).abs() < 1e-12, "cube {c}: {phi} vs {e}");
+    }
+}

@@ -536,9 +536,13 @@ impl<'m> Coupler<'m> {
                 let mut f = Vec3::zeros();
                 let mut fd = Vec3::zeros();
                 for (c, w) in at.iter() {
-                    let q = match self.params.velocity {
-                        VelocityAt::CellMean => s.flux[c],
-                        VelocityAt::Rt0 => rt0_in_simplex(mesh, &s.face_flux, c, &Vec3::from(x[i])),
+                    // [F7] The flux at the particle and the pressure gradient it gives.
+                    let (q, grad_p) = match self.params.velocity {
+                        VelocityAt::CellMean => (s.flux[c], s.pressure_gradient[c]),
+                        VelocityAt::Rt0 => {
+                            let q = rt0_in_simplex(mesh, &s.face_flux, c, &Vec3::from(x[i]));
+                            (q, pressure_gradient(&q, &self.inverse[c], &fluid))
+                        }
                     };
                     let (q, n) = (&q, s.porosity[c]);
                     let drag = match self.params.drag {
@@ -553,10 +557,6 @@ impl<'m> Coupler<'m> {
                             let nk = n.min(self.params.phi_cap);
                             darcy_drag(r, &(q / nk - v), nk, &self.inverse[c], &fluid)
                         }
-                    };
-                    let grad_p = match self.params.velocity {
-                        VelocityAt::CellMean => s.pressure_gradient[c],
-                        VelocityAt::Rt0 => pressure_gradient(q, &self.inverse[c], &fluid),
                     };
                     f += fluid_force(&drag, r, &grad_p) * w;
                     fd += drag * w;
