@@ -14,6 +14,7 @@ of issue 18 as ratios measured in the same run (the machines are shared):
    scene's schedule (forces every 20 steps, re-solve every 5 intervals) and
    at the paper's (re-solve every interval): target fluid part (porosity,
    tensors, re-solve, forces) <= 20 % of the run.
+STEPS_PFC = 0 skips part 1.
 Prints one JSON line per run and one with the ratios.
 """
 import json
@@ -48,14 +49,22 @@ def report(case, s, per_interval):
 
 
 with tempfile.TemporaryDirectory() as tmp:
-    pfc = os.path.join(ROOT, "scenes", "pfc_box.toml")
-    rows = {m: report(f"pfc-{m}", couple(pfc, steps_pfc, os.path.join(tmp, m), "--mode", m), 100)
-            for m in ("conventional", "pnm")}
-    # The pnm mode with the network rebuilt at every re-solve instead of on drift.
-    every = os.path.join(tmp, "pfc_every.toml")
-    open(every, "w").write(open(pfc).read().replace('pnm_rebuild = "drift"', 'pnm_rebuild = "interval"'))
-    rows["pnm-every"] = report("pfc-pnm-rebuilt-every-resolve",
-                               couple(every, steps_pfc, os.path.join(tmp, "every"), "--mode", "pnm"), 100)
+    ratios = {}
+    if steps_pfc != "0":
+        pfc = os.path.join(ROOT, "scenes", "pfc_box.toml")
+        rows = {m: report(f"pfc-{m}", couple(pfc, steps_pfc, os.path.join(tmp, m), "--mode", m), 100)
+                for m in ("conventional", "pnm")}
+        # The pnm mode with the network rebuilt at every re-solve instead of on drift.
+        every = os.path.join(tmp, "pfc_every.toml")
+        open(every, "w").write(open(pfc).read().replace('pnm_rebuild = "drift"', 'pnm_rebuild = "interval"'))
+        rows["pnm-every"] = report("pfc-pnm-rebuilt-every-resolve",
+                                   couple(every, steps_pfc, os.path.join(tmp, "every"), "--mode", "pnm"), 100)
+        ratios = {
+            "pfc_pnm_over_conventional_wall": rows["pnm"]["t_wall_s"] / rows["conventional"]["t_wall_s"],
+            "pfc_pnm_rebuilt_every_resolve_over_conventional_wall":
+                rows["pnm-every"]["t_wall_s"] / rows["conventional"]["t_wall_s"],
+            "target_pnm_over_conventional": 1.3,
+        }
     # The suffusion specimen: settled once (the scene's [settle]), then both
     # schedules start from it without settling again.
     scene = os.path.join(ROOT, "scenes", "suffusion", "fc30_scaled.toml")
@@ -74,10 +83,7 @@ with tempfile.TemporaryDirectory() as tmp:
     s1 = report("suffusion-fc30-scene-schedule", couple(scaled, steps_suff, os.path.join(tmp, "s1")), 20)
     s2 = report("suffusion-fc30-paper-schedule", couple(paper, steps_suff, os.path.join(tmp, "s2")), 20)
     print(json.dumps({
-        "pfc_pnm_over_conventional_wall": rows["pnm"]["t_wall_s"] / rows["conventional"]["t_wall_s"],
-        "pfc_pnm_rebuilt_every_resolve_over_conventional_wall":
-            rows["pnm-every"]["t_wall_s"] / rows["conventional"]["t_wall_s"],
-        "target_pnm_over_conventional": 1.3,
+        **ratios,
         "suffusion_fluid_fraction_scene_schedule": s1["fluid_fraction"],
         "suffusion_fluid_fraction_paper_schedule": s2["fluid_fraction"],
         "target_fluid_fraction": 0.2,

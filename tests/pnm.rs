@@ -677,3 +677,83 @@ fn rank_one_cell_tensors_are_refused_by_name() {
     }
     panic!("no sparse packing gave a singular cell");
 }
+
+type Vec3 = seepage::tensor::Vec3;
+
+/// The least barycentric coordinate of p in tetrahedron c.
+fn least_barycentric(m: &seepage::mesh::Mesh, c: usize, p: &Vec3) -> f64 {
+    let n = m.cell_nodes(c);
+    let x = [0, 1, 2, 3].map(|i| m.nodes()[n[i]]);
+    let vol = |a: &Vec3, b: &Vec3, c: &Vec3, d: &Vec3| (b - a).cross(&(c - a)).dot(&(d - a));
+    let total = vol(&x[0], &x[1], &x[2], &x[3]);
+    [
+        vol(p, &x[1], &x[2], &x[3]),
+        vol(&x[0], p, &x[2], &x[3]),
+        vol(&x[0], &x[1], p, &x[3]),
+        vol(&x[0], &x[1], &x[2], p),
+    ]
+    .iter()
+    .map(|v| v / total)
+    .fold(f64::INFINITY, f64::min)
+}
+
+#[test]
+fn the_mesh_locator_finds_the_tetrahedron_that_holds_a_point() {
+    // The locator keeps in each bucket only the cells that no face plane
+    // separates from it; checked against barycentric coordinates on the
+    // coarse suffusion cylinder (36 tetrahedra all meeting at the axis) and
+    // on a randomly distorted box of Kuhn tetrahedra, with points inside,
+    // outside and up to two buckets beyond the bounding box.
+    use seepage::mesh::generate::{cylinder, structured, Distortion, Filling};
+    use seepage::pnm::cells::{locate, MeshLocator};
+    let meshes = [
+        cylinder([0.0, 0.0], 0.028868, 0.04, 1, 2).unwrap(),
+        structured(
+            &[5, 4, 3],
+            &[0.0; 3],
+            &[1.0, 0.8, 0.6],
+            Filling::Simplices,
+            Distortion::Random {
+                alpha: 0.3,
+                seed: 7,
+            },
+        )
+        .unwrap(),
+    ];
+    for m in &meshes {
+        let loc = MeshLocator::new(m);
+        let (lo, hi) = m.bounding_box();
+        let mut rng = seepage::rng::Rng::new(99);
+        let (mut inside, mut outside) = (0, 0);
+        for _ in 0..20_000 {
+            let p = Vec3::from_fn(|k, _| {
+                let w = hi[k] - lo[k];
+                lo[k] - 0.25 * w + 1.5 * w * rng.uniform()
+            });
+            let least: Vec<f64> = (0..m.n_cells())
+                .map(|c| least_barycentric(m, c, &p))
+                .collect();
+            let best = least.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+            if best.abs() < 1e-9 {
+                continue; // on a face: either neighbour is right
+            }
+            let at = locate(&FluidCells::Mesh(m), Some(&loc), 3, p.as_slice());
+            if best > 0.0 {
+                inside += 1;
+                assert_eq!(at.n, 1, "{p:?} inside the mesh not found");
+                let (c, _) = at.iter().next().unwrap();
+                assert!(
+                    least[c] > 0.0,
+                    "{p:?} placed in cell {c}, not one that holds it"
+                );
+            } else {
+                outside += 1;
+                assert_eq!(at.n, 0, "{p:?} outside the mesh placed in a cell");
+            }
+        }
+        assert!(
+            inside > 3000 && outside > 3000,
+            "{inside} inside, {outside} outside"
+        );
+    }
+}

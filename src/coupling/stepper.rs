@@ -10,7 +10,9 @@ use super::forces::{darcy_drag, di_felice_drag, fluid_force, pressure_gradient, 
 use crate::discretization::Method;
 use crate::error::{Error, Result};
 use crate::particles::{ParticleBackend, Removed};
-use crate::pnm::cells::{cell_porosity_located, kozeny_carman, locate, MeshLocator};
+use crate::pnm::cells::{
+    cell_porosity_from, cell_solids, kozeny_carman, locate, Located, MeshLocator,
+};
 use crate::pnm::{FluidCells, PnmParams, PorosityMethod, Wall};
 use crate::postprocess::{cell_velocities, rt0_in_simplex};
 use crate::problem::Problem;
@@ -194,6 +196,11 @@ pub struct Coupler<'m> {
     /// The last pore network built and its time, for output (not in the
     /// checkpoint).
     last_network: Option<(f64, crate::pnm::Network<3>)>,
+    /// The fluid cells of every particle centre, and the centres they were
+    /// found for: the erosion check, the porosity and the next force refresh
+    /// see the same centres, so one point location serves the three (not in
+    /// the checkpoint: it is recomputed from the centres).
+    located: (Vec<[f64; 3]>, Vec<Located>),
 }
 
 /// A cell's tensor from the last pore network, split as K = kbar S [N9]:
@@ -250,6 +257,7 @@ impl<'m> Coupler<'m> {
             network_at_rebuild: Vec::new(),
             network: Vec::new(),
             last_network: None,
+            located: (Vec::new(), Vec::new()),
         };
         coupler.resolve(backend)?;
         coupler.drag = coupler.forces_and_drag(backend).1;
@@ -324,13 +332,16 @@ impl<'m> Coupler<'m> {
         if r.is_empty() {
             return Err(Error::Particles("the coupled loop has no particles".into()));
         }
-        let (porosity, cell_radius) = cell_porosity_located::<3>(
+        let located = self.located(backend.positions());
+        let solids = cell_solids::<3>(
             &self.cells,
             self.locator.as_ref(),
             &x,
             r,
             self.params.porosity,
+            Some(&located),
         )?;
+        let (porosity, cell_radius) = cell_porosity_from(&self.cells, 3, solids)?;
         let t1 = Instant::now();
         self.costs.porosity_s += (t1 - t0).as_secs_f64();
         // [N7] takes the mean radius of all particles.
@@ -504,6 +515,21 @@ impl<'m> Coupler<'m> {
         moved
     }
 
+    /// The cells of the particle centres `x`: the cached ones when `x` is,
+    /// bit for bit, what they were found for.
+    fn located(&self, x: &[[f64; 3]]) -> std::borrow::Cow<'_, [Located]> {
+        if self.located.0.as_slice() == x {
+            std::borrow::Cow::Borrowed(&self.located.1)
+        } else {
+            std::borrow::Cow::Owned(
+                x.par_iter()
+                    .with_min_len(256)
+                    .map(|p| locate(&self.cells, self.locator.as_ref(), 3, p))
+                    .collect(),
+            )
+        }
+    }
+
     /// The fluid force on every particle of `backend` (in its order) from
     /// the current fields [F4]; particles outside the cells feel none.
     pub fn forces(&self, backend: &dyn ParticleBackend) -> Vec<[f64; 3]> {
@@ -521,13 +547,14 @@ impl<'m> Coupler<'m> {
             backend.velocities(),
             backend.ids(),
         );
+        let located = self.located(x);
         // Each particle on its own (in parallel; no sums across particles).
         type ForceAndDrag = ([f64; 3], Option<(u64, f64)>);
         let per: Vec<ForceAndDrag> = (0..x.len())
             .into_par_iter()
             .with_min_len(256)
             .map(|i| {
-                let at = locate(&self.cells, self.locator.as_ref(), 3, &x[i]);
+                let at = located[i];
                 if at.n == 0 {
                     return ([0.0; 3], None);
                 }
@@ -582,15 +609,16 @@ impl<'m> Coupler<'m> {
             let report = backend.advance(self.params.interval)?;
             self.eroded.extend(report.removed);
             let ids = backend.ids();
-            let gone: Vec<u64> = backend
-                .positions()
-                .par_iter()
-                .with_min_len(256)
-                .enumerate()
-                .filter(|(_, x)| locate(&self.cells, self.locator.as_ref(), 3, *x).n == 0)
-                .map(|(i, _)| ids[i])
+            let located = self.located(backend.positions()).into_owned();
+            let gone: Vec<u64> = located
+                .iter()
+                .zip(ids)
+                .filter(|(at, _)| at.n == 0)
+                .map(|(_, &id)| id)
                 .collect();
-            if !gone.is_empty() {
+            if gone.is_empty() {
+                self.located = (backend.positions().to_vec(), located);
+            } else {
                 self.eroded.extend(backend.remove(&gone)?);
             }
             self.costs.dem_s += t1.elapsed().as_secs_f64();
@@ -791,6 +819,7 @@ impl<'m> Coupler<'m> {
             network_at_rebuild: image.network_at_rebuild,
             network: image.network,
             last_network: None,
+            located: (Vec::new(), Vec::new()),
         })
     }
 }

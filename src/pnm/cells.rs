@@ -275,8 +275,13 @@ pub struct MeshLocator {
     h: Vec3,
     n: [usize; 3],
     buckets: Vec<Vec<u32>>,
-    /// Per cell: the half-space tolerance, 1e-12 of its diameter (computed
-    /// once: the diameter is a double loop over the cell's nodes).
+    /// Every cell's face planes as (outward unit normal, offset): p is on
+    /// the inner side of a plane when n.p <= offset. Kept together per cell
+    /// (`plane_start`), so that a containment test reads one short run of
+    /// memory instead of the mesh's face tables.
+    planes: Vec<[f64; 4]>,
+    plane_start: Vec<u32>,
+    /// Per cell: the half-space tolerance, 1e-12 of its diameter.
     tol: Vec<f64>,
 }
 
@@ -285,9 +290,20 @@ impl MeshLocator {
     pub fn new(m: &Mesh) -> Self {
         let (lo, hi) = m.bounding_box();
         let dim = m.dim();
-        // About one bucket per cell, and at least 8 per axis: the few large
+        let mut planes = Vec::new();
+        let mut plane_start = vec![0u32];
+        let mut tol = Vec::with_capacity(m.n_cells());
+        for c in 0..m.n_cells() {
+            tol.push(1e-12 * m.cell_diameter(c));
+            for &(f, sign) in m.cell_faces(c) {
+                let nrm = m.face_normal(f) * sign;
+                planes.push([nrm[0], nrm[1], nrm[2], nrm.dot(&m.face_centroid(f))]);
+            }
+            plane_start.push(planes.len() as u32);
+        }
+        // About one bucket per cell, and at least 16 per axis: the few large
         // cells of a coarse mesh then share few buckets.
-        let per = (m.n_cells() as f64).powf(1.0 / dim as f64).ceil().max(8.0) as usize;
+        let per = (m.n_cells() as f64).powf(1.0 / dim as f64).ceil().max(16.0) as usize;
         let mut n = [1usize; 3];
         let mut h = Vec3::new(1.0, 1.0, 1.0);
         for k in 0..dim {
@@ -295,6 +311,15 @@ impl MeshLocator {
             h[k] = ((hi[k] - lo[k]) / per as f64).max(f64::MIN_POSITIVE);
         }
         let mut buckets = vec![Vec::new(); n[0] * n[1] * n[2]];
+        let mut locator = MeshLocator {
+            lo,
+            h,
+            n,
+            buckets: Vec::new(),
+            planes,
+            plane_start,
+            tol,
+        };
         for c in 0..m.n_cells() {
             let mut a = [0usize; 3];
             let mut b = [0usize; 3];
@@ -309,21 +334,47 @@ impl MeshLocator {
             for i in a[0]..=b[0] {
                 for j in a[1]..=b[1] {
                     for l in a[2]..=b[2] {
-                        buckets[i + n[0] * (j + n[1] * l)].push(c as u32);
+                        if !locator.separated(c, [i, j, l], dim) {
+                            buckets[i + n[0] * (j + n[1] * l)].push(c as u32);
+                        }
                     }
                 }
             }
         }
-        let tol = (0..m.n_cells())
-            .map(|c| 1e-12 * m.cell_diameter(c))
-            .collect();
-        MeshLocator {
-            lo,
-            h,
-            n,
-            buckets,
-            tol,
+        locator.buckets = buckets;
+        locator
+    }
+
+    /// Whether a face plane of cell c leaves the whole box of bucket `b`
+    /// outside the cell (its bounding box overlaps the bucket, the cell does
+    /// not). The buckets along the grid's edges reach one bucket further,
+    /// as `bucket` clamps there.
+    fn separated(&self, c: usize, b: [usize; 3], dim: usize) -> bool {
+        let mut lo = [0.0; 3];
+        let mut hi = [0.0; 3];
+        for k in 0..dim {
+            let first = if b[k] == 0 { -1.0 } else { b[k] as f64 };
+            let last = if b[k] + 1 == self.n[k] {
+                b[k] as f64 + 2.0
+            } else {
+                b[k] as f64 + 1.0
+            };
+            lo[k] = self.lo[k] + first * self.h[k];
+            hi[k] = self.lo[k] + last * self.h[k];
         }
+        let margin = self.tol[c] + 1e-9 * (0..dim).map(|k| self.h[k]).fold(0.0, f64::max);
+        self.cell_planes(c).iter().any(|q| {
+            // The box's corner least far along the normal.
+            let nearest: f64 = (0..dim)
+                .map(|k| q[k] * if q[k] >= 0.0 { lo[k] } else { hi[k] })
+                .sum();
+            nearest - q[3] > margin
+        })
+    }
+
+    /// The face planes of cell c (see `planes`).
+    fn cell_planes(&self, c: usize) -> &[[f64; 4]] {
+        &self.planes[self.plane_start[c] as usize..self.plane_start[c + 1] as usize]
     }
 
     /// The bucket of a coordinate along axis k, clamped to the grid; None
@@ -337,10 +388,11 @@ impl MeshLocator {
     }
 
     /// Whether cell c holds p (every face plane within the cell's tolerance).
-    fn contains(&self, m: &Mesh, c: usize, p: &Vec3) -> bool {
-        m.cell_faces(c)
+    fn contains(&self, c: usize, p: &Vec3) -> bool {
+        let tol = self.tol[c];
+        self.cell_planes(c)
             .iter()
-            .all(|&(f, s)| (p - m.face_centroid(f)).dot(&m.face_normal(f)) * s <= self.tol[c])
+            .all(|q| q[0] * p[0] + q[1] * p[1] + q[2] * p[2] <= q[3] + tol)
     }
 
     fn point(m: &Mesh, x: &[f64]) -> Vec3 {
@@ -360,7 +412,7 @@ impl MeshLocator {
         self.buckets[b[0] + self.n[0] * (b[1] + self.n[1] * b[2])]
             .iter()
             .map(|&c| c as usize)
-            .find(|&c| self.contains(m, c, &p))
+            .find(|&c| self.contains(c, &p))
     }
 
     /// The cells of the buckets that the box [lo, hi] touches, in increasing
@@ -383,15 +435,6 @@ impl MeshLocator {
         out.sort_unstable();
         out.dedup();
     }
-
-    /// The first cell of `candidates` that holds x.
-    fn find_among(&self, m: &Mesh, candidates: &[u32], x: &[f64]) -> Option<usize> {
-        let p = Self::point(m, x);
-        candidates
-            .iter()
-            .map(|&c| c as usize)
-            .find(|&c| self.contains(m, c, &p))
-    }
 }
 
 /// Per-cell inputs gathered from the particles.
@@ -402,91 +445,107 @@ pub(crate) struct CellSolids {
     pub r_max: Vec<f64>,
 }
 
-/// Solid volume, radius sums and largest radius per cell.
+/// Solid volume, radius sums and largest radius per cell; `located`, when
+/// given, holds the cells of every centre (`locate`), found by the caller.
 pub(crate) fn cell_solids<const D: usize>(
     cells: &FluidCells,
     loc: Option<&MeshLocator>,
     x: &[SVector<f64, D>],
     r: &[f64],
     porosity: PorosityMethod,
+    located: Option<&[Located]>,
 ) -> Result<CellSolids> {
-    let nc = cells.n_cells(D);
-    let ball_volume = |r: f64| {
-        if D == 3 {
-            4.0 / 3.0 * std::f64::consts::PI * r.powi(3)
-        } else {
-            std::f64::consts::PI * r * r
+    if let Some(l) = located {
+        if l.len() != x.len() {
+            return Err(Error::Pnm(format!(
+                "{} located centres for {} particles",
+                l.len(),
+                x.len()
+            )));
         }
-    };
+    }
+    let nc = cells.n_cells(D);
+    let ball_volume = |r: f64| ball_volume(D, r);
     if porosity == PorosityMethod::Overlap && matches!(cells, FluidCells::Mesh(_)) {
         return Err(Error::NotImplemented(
             "overlap porosity on a general mesh; use porosity = \"sampled\" or \"centroid\", or a Cartesian cell grid".into(),
         ));
     }
+    let own_locator;
+    let loc = match (cells, loc) {
+        (FluidCells::Mesh(m), None) => {
+            own_locator = MeshLocator::new(m);
+            Some(&own_locator)
+        }
+        _ => loc,
+    };
     let ball = (porosity == PorosityMethod::Sampled).then(|| unit_ball_points(D));
-    // Each particle's contributions in parallel, then summed in particle
-    // order: the sums (and every porosity) do not depend on the thread count.
-    let contributions: Vec<(Located, Vec<(u32, f64)>)> = (0..x.len())
-        .into_par_iter()
-        .with_min_len(256)
-        .map(|p| {
-            let xp = x[p].as_slice();
-            let at = locate(cells, loc, D, xp);
-            let mut overlaps = Vec::new();
+    // One particle's shares (cell, volume), appended to `out`.
+    let shares_of = |p: usize, at: &Located, out: &mut Vec<(u32, f64)>| {
+        let xp = x[p].as_slice();
+        if porosity == PorosityMethod::Centroid {
+            return;
+        }
+        match cells {
             // On a grid, `Sampled` is the exact overlap too.
-            if porosity != PorosityMethod::Centroid {
-                if let FluidCells::Grid { lo, hi, n } = cells {
-                    if let Some(shares) =
-                        grid_quick_shares(lo, hi, n, D, xp, r[p], ball_volume(r[p]))
-                    {
-                        overlaps = shares;
-                        return (at, overlaps);
-                    }
-                    let mut a = [0usize; 3];
-                    let mut b = [0usize; 3];
-                    for k in 0..D {
-                        let h = (hi[k] - lo[k]) / n[k] as f64;
-                        let i0 = ((xp[k] - r[p] - lo[k]) / h).floor().max(0.0) as usize;
-                        let i1 =
-                            (((xp[k] + r[p] - lo[k]) / h).floor().max(0.0) as usize).min(n[k] - 1);
-                        a[k] = i0.min(n[k] - 1);
-                        b[k] = i1;
-                    }
-                    let (kmax, kmin) = if D == 3 { (b[2], a[2]) } else { (0, 0) };
-                    for kk in kmin..=kmax {
-                        for j in a[1]..=b[1] {
-                            for i in a[0]..=b[0] {
-                                let c = i + n[0] * (j + n[1] * kk);
-                                let (bl, bh) = FluidCells::grid_box(lo, hi, n, D, c);
-                                let v = if D == 3 {
-                                    ball_box([xp[0], xp[1], xp[2]], r[p], bl, bh)
-                                } else {
-                                    disk_rectangle(
-                                        [xp[0], xp[1]],
-                                        r[p],
-                                        [bl[0], bl[1]],
-                                        [bh[0], bh[1]],
-                                    )
-                                };
-                                overlaps.push((c as u32, v));
-                            }
+            FluidCells::Grid { lo, hi, n } => {
+                if grid_quick_shares(lo, hi, n, D, xp, r[p], out) {
+                    return;
+                }
+                let mut a = [0usize; 3];
+                let mut b = [0usize; 3];
+                for k in 0..D {
+                    let h = (hi[k] - lo[k]) / n[k] as f64;
+                    let i0 = ((xp[k] - r[p] - lo[k]) / h).floor().max(0.0) as usize;
+                    let i1 = (((xp[k] + r[p] - lo[k]) / h).floor().max(0.0) as usize).min(n[k] - 1);
+                    a[k] = i0.min(n[k] - 1);
+                    b[k] = i1;
+                }
+                let (kmax, kmin) = if D == 3 { (b[2], a[2]) } else { (0, 0) };
+                for kk in kmin..=kmax {
+                    for j in a[1]..=b[1] {
+                        for i in a[0]..=b[0] {
+                            let c = i + n[0] * (j + n[1] * kk);
+                            let (bl, bh) = FluidCells::grid_box(lo, hi, n, D, c);
+                            let v = if D == 3 {
+                                ball_box([xp[0], xp[1], xp[2]], r[p], bl, bh)
+                            } else {
+                                disk_rectangle([xp[0], xp[1]], r[p], [bl[0], bl[1]], [bh[0], bh[1]])
+                            };
+                            out.push((c as u32, v));
                         }
                     }
                 }
             }
-            if let (Some(ball), FluidCells::Mesh(m)) = (&ball, cells) {
-                sampled_shares(
-                    m,
-                    loc,
-                    &at,
-                    xp,
-                    r[p],
-                    ball_volume(r[p]),
-                    ball,
-                    &mut overlaps,
-                );
+            FluidCells::Mesh(m) => {
+                if let Some(ball) = &ball {
+                    sampled_shares(m, loc, at, xp, r[p], ball_volume(r[p]), ball, out);
+                }
             }
-            (at, overlaps)
+        }
+    };
+    // The particles in fixed chunks in parallel, each chunk's shares in one
+    // buffer, then summed in particle order: the sums (and every porosity)
+    // do not depend on the thread count.
+    const CHUNK: usize = 256;
+    type Chunk = (Vec<Located>, Vec<usize>, Vec<(u32, f64)>);
+    let chunks: Vec<Chunk> = (0..x.len().div_ceil(CHUNK))
+        .into_par_iter()
+        .map(|k| {
+            let range = k * CHUNK..((k + 1) * CHUNK).min(x.len());
+            let mut at = Vec::with_capacity(range.len());
+            let mut ends = Vec::with_capacity(range.len());
+            let mut shares = Vec::with_capacity(2 * range.len());
+            for p in range {
+                let here = match located {
+                    Some(l) => l[p],
+                    None => locate(cells, loc, D, x[p].as_slice()),
+                };
+                shares_of(p, &here, &mut shares);
+                at.push(here);
+                ends.push(shares.len());
+            }
+            (at, ends, shares)
         })
         .collect();
     let mut acc = CellSolids {
@@ -495,21 +554,35 @@ pub(crate) fn cell_solids<const D: usize>(
         count: vec![0; nc],
         r_max: vec![0.0; nc],
     };
-    for (p, (at, overlaps)) in contributions.iter().enumerate() {
-        // The centre's cell(s): radius statistics and centroid porosity.
-        for (c, w) in at.iter() {
-            acc.radius_sum[c] += w * r[p];
-            acc.count[c] += 1;
-            acc.r_max[c] = acc.r_max[c].max(r[p]);
-            if porosity == PorosityMethod::Centroid {
-                acc.solid[c] += w * ball_volume(r[p]);
+    for (k, (at, ends, shares)) in chunks.iter().enumerate() {
+        let mut start = 0;
+        for (j, (here, &end)) in at.iter().zip(ends).enumerate() {
+            let p = k * CHUNK + j;
+            // The centre's cell(s): radius statistics and centroid porosity.
+            for (c, w) in here.iter() {
+                acc.radius_sum[c] += w * r[p];
+                acc.count[c] += 1;
+                acc.r_max[c] = acc.r_max[c].max(r[p]);
+                if porosity == PorosityMethod::Centroid {
+                    acc.solid[c] += w * ball_volume(r[p]);
+                }
             }
-        }
-        for &(c, v) in overlaps {
-            acc.solid[c as usize] += v;
+            for &(c, v) in &shares[start..end] {
+                acc.solid[c as usize] += v;
+            }
+            start = end;
         }
     }
     Ok(acc)
+}
+
+/// The volume of a ball (area of a disk) of radius r.
+fn ball_volume(dim: usize, r: f64) -> f64 {
+    if dim == 3 {
+        4.0 / 3.0 * std::f64::consts::PI * r.powi(3)
+    } else {
+        std::f64::consts::PI * r * r
+    }
 }
 
 /// The part of a ball (disk) of radius r beyond a plane (line) at distance
@@ -534,7 +607,8 @@ fn ball_cap(dim: usize, r: f64, d: f64) -> f64 {
 /// pi h^2 (3r - h) / 3 with h = r - d (2D: the circular segment
 /// r^2 acos(d/r) - d sqrt(r^2 - d^2)); it lies in the neighbour whole while
 /// the neighbour is at least r wide across the face, since the ball crosses
-/// no other plane. `None`: the general integrals are needed.
+/// no other plane. Appends the shares to `out` and returns true, or returns
+/// false (appending nothing) when the general integrals are needed.
 fn grid_quick_shares(
     lo: &[f64; 3],
     hi: &[f64; 3],
@@ -542,8 +616,9 @@ fn grid_quick_shares(
     dim: usize,
     x: &[f64],
     r: f64,
-    volume: f64,
-) -> Option<Vec<(u32, f64)>> {
+    out: &mut Vec<(u32, f64)>,
+) -> bool {
+    let volume = ball_volume(dim, r);
     let mut idx = [0usize; 3];
     let mut stride = [1usize; 3];
     let mut c = 0;
@@ -551,7 +626,7 @@ fn grid_quick_shares(
         let h = (hi[k] - lo[k]) / n[k] as f64;
         let s = ((x[k] - lo[k]) / h).floor();
         if !(s >= 0.0 && s < n[k] as f64) {
-            return None;
+            return false;
         }
         idx[k] = s as usize;
         if k > 0 {
@@ -565,34 +640,34 @@ fn grid_quick_shares(
     for k in 0..dim {
         for (side, d) in [(0, x[k] - a[k]), (1, b[k] - x[k])] {
             if d < 0.0 {
-                return None;
+                return false;
             }
             if d < r {
                 if crossed.is_some() {
-                    return None;
+                    return false;
                 }
                 crossed = Some((k, side, d));
             }
         }
     }
     let Some((k, side, d)) = crossed else {
-        return Some(vec![(c as u32, volume)]);
+        out.push((c as u32, volume));
+        return true;
     };
     let cap = ball_cap(dim, r, d);
-    let mut out = vec![(c as u32, volume - cap)];
     let neighbour = if side == 0 {
         idx[k].checked_sub(1)
     } else {
         Some(idx[k] + 1).filter(|&i| i < n[k])
     };
+    if neighbour.is_some() && (hi[k] - lo[k]) / (n[k] as f64) < r {
+        return false;
+    }
+    out.push((c as u32, volume - cap));
     if let Some(i) = neighbour {
-        let width = (hi[k] - lo[k]) / n[k] as f64;
-        if width < r {
-            return None;
-        }
         out.push(((c - idx[k] * stride[k] + i * stride[k]) as u32, cap));
     }
-    Some(out)
+    true
 }
 
 /// Whether the regions beyond two face planes meet inside a ball: the
@@ -657,6 +732,7 @@ fn sampled_shares(
     ball: &[[f64; 3]],
     out: &mut Vec<(u32, f64)>,
 ) {
+    let Some(loc) = loc else { return };
     let dim = m.dim();
     let mut centre = Vec3::zeros();
     for k in 0..dim {
@@ -668,9 +744,9 @@ fn sampled_shares(
         let mut crossed = [(0usize, Vec3::zeros(), 0.0f64); 8];
         let mut count = 0;
         let mut simple = true;
-        for &(f, sign) in m.cell_faces(c) {
-            let n = m.face_normal(f) * sign;
-            let d = (m.face_centroid(f) - centre).dot(&n);
+        for (&(f, _), q) in m.cell_faces(c).iter().zip(loc.cell_planes(c)) {
+            let n = Vec3::new(q[0], q[1], q[2]);
+            let d = q[3] - n.dot(&centre);
             if d < r {
                 if count == crossed.len() || d < 0.0 {
                     simple = false;
@@ -692,52 +768,74 @@ fn sampled_shares(
             caps_disjoint(ni.dot(&nj), si, sj, r)
         };
         if simple && (0..count).all(|i| (i + 1..count).all(|j| disjoint(i, j))) {
-            let mut own = volume;
+            // The centre's cell first, its share the ball less the caps.
+            let own = out.len();
+            out.push((c as u32, volume));
             for &(f, _, d) in crossed {
                 let cap = ball_cap(dim, r, d);
-                own -= cap;
+                out[own].1 -= cap;
                 let [a, b] = m.face_cells(f);
                 let other = if a == c { b } else { a };
                 if other != crate::mesh::NO_CELL {
                     out.push((other as u32, cap));
                 }
             }
-            out.insert(0, (c as u32, own));
             return;
         }
     }
     let w = volume / ball.len() as f64;
-    let mut p = [0.0; 3];
     // The cells that can hold a sample point: those of the buckets under the
     // ball's box that no face plane separates from the ball, the centre's
     // cell first (it holds most points; a point on a shared face, where the
-    // order would matter, has measure zero).
+    // order would matter, has measure zero). Of each, only the planes that
+    // cut the ball can reject a point x + r q: (n, n.x - offset), the point
+    // being inside when n.x - offset + r n.q <= 0; every other plane is at
+    // least r away on the inner side.
     let mut candidates = Vec::new();
-    if let Some(loc) = loc {
-        let lo: Vec<f64> = (0..dim).map(|k| x[k] - r).collect();
-        let hi: Vec<f64> = (0..dim).map(|k| x[k] + r).collect();
-        loc.candidates(m, &lo, &hi, &mut candidates);
-        let own = at.iter().next().map(|(c, _)| c as u32);
-        candidates.retain(|&c| {
-            Some(c) != own
-                && m.cell_faces(c as usize).iter().all(|&(f, sign)| {
-                    (centre - m.face_centroid(f)).dot(&m.face_normal(f)) * sign < r
-                })
-        });
-        if let Some(own) = own {
-            candidates.insert(0, own);
+    let lo: Vec<f64> = (0..dim).map(|k| x[k] - r).collect();
+    let hi: Vec<f64> = (0..dim).map(|k| x[k] + r).collect();
+    loc.candidates(m, &lo, &hi, &mut candidates);
+    let own = at.iter().next().map(|(c, _)| c as u32);
+    if let Some(own) = own {
+        candidates.retain(|&c| c != own);
+        candidates.insert(0, own);
+    }
+    let mut cells = Vec::with_capacity(candidates.len());
+    let mut cuts: Vec<[f64; 4]> = Vec::new();
+    let mut ends = Vec::with_capacity(candidates.len());
+    'cells: for &c in &candidates {
+        let start = cuts.len();
+        let tol = loc.tol[c as usize];
+        for q in loc.cell_planes(c as usize) {
+            let a = q[0] * centre[0] + q[1] * centre[1] + q[2] * centre[2] - q[3] - tol;
+            if a >= r {
+                cuts.truncate(start);
+                continue 'cells;
+            }
+            if a > -r {
+                cuts.push([q[0], q[1], q[2], a]);
+            }
+        }
+        cells.push(c);
+        ends.push(cuts.len());
+    }
+    let mut points = vec![0u32; cells.len()];
+    for q in ball {
+        let mut start = 0;
+        for (i, &end) in ends.iter().enumerate() {
+            let inside = cuts[start..end]
+                .iter()
+                .all(|u| u[3] + r * (u[0] * q[0] + u[1] * q[1] + u[2] * q[2]) <= 0.0);
+            if inside {
+                points[i] += 1;
+                break;
+            }
+            start = end;
         }
     }
-    for q in ball {
-        for k in 0..dim {
-            p[k] = x[k] + r * q[k];
-        }
-        let c = match loc {
-            Some(loc) => loc.find_among(m, &candidates, &p[..dim]),
-            None => None,
-        };
-        if let Some(c) = c {
-            out.push((c as u32, w));
+    for (&c, &k) in cells.iter().zip(&points) {
+        if k > 0 {
+            out.push((c, k as f64 * w));
         }
     }
 }
@@ -802,10 +900,18 @@ pub fn cell_porosity_located<const D: usize>(
     r: &[f64],
     method: PorosityMethod,
 ) -> Result<(Vec<f64>, Vec<f64>)> {
-    let s = cell_solids(cells, loc, x, r, method)?;
+    cell_porosity_from(cells, D, cell_solids(cells, loc, x, r, method, None)?)
+}
+
+/// Porosity and mean radius per cell from the particles' `CellSolids`.
+pub(crate) fn cell_porosity_from(
+    cells: &FluidCells,
+    dim: usize,
+    s: CellSolids,
+) -> Result<(Vec<f64>, Vec<f64>)> {
     let mut phi = Vec::with_capacity(s.solid.len());
     for (c, &solid) in s.solid.iter().enumerate() {
-        let vol = cells.cell_volume(D, c);
+        let vol = cells.cell_volume(dim, c);
         let p = 1.0 - solid / vol;
         if !(p > 0.0) {
             return Err(Error::Pnm(format!(

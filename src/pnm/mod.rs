@@ -331,6 +331,7 @@ pub fn build<const D: usize>(
         &packing.centers,
         &packing.radii,
         params.porosity,
+        None,
     )?;
     let (v, vnn, count, pipes_outside) = cells::pipe_sums(fluid, loc.as_ref(), &network.pipes);
     let r_global = packing.radii.iter().sum::<f64>() / packing.radii.len() as f64;
