@@ -47,9 +47,13 @@
 //! of d: two rattlers on the floor slide sideways, three grains with 2-3
 //! contacts in the lower bed drop into their pores. The same grains move the
 //! same amounts at 0.8 as at 0.95 i_c, so this is not the onset, but the
-//! brief's "largest displacement < 1 % of d" does not hold for them. The
-//! test asserts, for the bed: centroid and top layer rise less than 1 % of d
-//! and at most 1 % of the grains move more than 1 % of d. Lift: the centroid
+//! brief's "largest displacement < 1 % of d" does not hold for them. It holds
+//! for the load-bearing skeleton: among the grains with at least 4 contacts
+//! (grains or walls) in the settled bed, 751 of 1000, the largest
+//! displacement is 0.65 / 0.72 / 0.83 % of d at 0.8 / 0.9 / 0.95 i_c (and
+//! 3.6 % at 1.05 i_c). The test asserts: the centroid and top layer rise
+//! less than 1 % of d, at most 1 % of the grains move more than 1 % of d, and
+//! no load-bearing grain moves 1 % of d. Lift: the centroid
 //! rises more than 1 % of d by the end of the hold (3 % at 1.05 i_c, where
 //! every grain has left its contacts).
 //!
@@ -71,8 +75,8 @@ use seepage::mesh::generate::{structured, Distortion, Filling};
 use seepage::mesh::Mesh;
 use seepage::particles::packing::{compacted_random, PackingSpec};
 use seepage::particles::{
-    ContactModel, ContactParams, Damping, Engine, EngineConfig, ParticleBackend, ParticleInit,
-    Stiffness, Wall,
+    contacts_per_particle, ContactModel, ContactParams, Damping, Engine, EngineConfig,
+    ParticleBackend, ParticleInit, Stiffness, Wall,
 };
 use seepage::pnm::FluidCells;
 use seepage::problem::{Fluid, Problem};
@@ -281,23 +285,34 @@ fn bed() -> &'static Bed {
 /// top layer (grains centred within 2 d of the top).
 struct Motion {
     max: f64,
+    /// The largest displacement among the grains that bear load in the
+    /// settled bed (at least 4 contacts with grains or walls; the rest are
+    /// rattlers and loosely held grains).
+    max_bearing: f64,
     moved: usize,
     centroid: f64,
     top_layer: f64,
 }
 
-fn motion(bed: &Bed, x0: &[[f64; 3]], x: &[[f64; 3]]) -> Motion {
+fn motion(bed: &Bed, x0: &[[f64; 3]], x: &[[f64; 3]], bearing: &[bool]) -> Motion {
     let disp: Vec<f64> = x
         .iter()
         .zip(x0)
         .map(|(p, q)| (0..3).map(|k| (p[k] - q[k]).powi(2)).sum::<f64>().sqrt() / bed.d)
         .collect();
+    let max_bearing = disp
+        .iter()
+        .zip(bearing)
+        .filter(|(_, &b)| b)
+        .map(|(&v, _)| v)
+        .fold(0.0, f64::max);
     let rise = |sel: &dyn Fn(usize) -> bool| {
         let idx: Vec<usize> = (0..x.len()).filter(|&i| sel(i)).collect();
         idx.iter().map(|&i| x[i][2] - x0[i][2]).sum::<f64>() / (idx.len() as f64 * bed.d)
     };
     Motion {
         max: disp.iter().copied().fold(0.0, f64::max),
+        max_bearing,
         moved: disp.iter().filter(|&&v| v > STILL).count(),
         centroid: rise(&|_| true),
         top_layer: rise(&|i| x0[i][2] > bed.top - 2.0 * bed.d),
@@ -309,6 +324,8 @@ fn motion(bed: &Bed, x0: &[[f64; 3]], x: &[[f64; 3]]) -> Motion {
 fn load(bed: &Bed, drag: DragLaw, factor: f64) -> Motion {
     let mut e = bed.engine();
     let x0 = e.positions().to_vec();
+    let ids0 = e.ids().to_vec();
+    let bearing = load_bearing(&e);
     let mesh = box_mesh(bed.top);
     let dp = bed.excess(factor);
     for k in 1..=RAMP_STAGES {
@@ -320,12 +337,27 @@ fn load(bed: &Bed, drag: DragLaw, factor: f64) -> Motion {
     c.advance(&mut e, (HOLD / INTERVAL).round() as usize)
         .unwrap();
     assert!(c.eroded().is_empty(), "grains left the top of the grid");
-    let m = motion(bed, &x0, e.positions());
+    assert_eq!(e.ids(), &ids0[..], "the engine kept its order");
+    let m = motion(bed, &x0, e.positions(), &bearing);
     eprintln!(
-        "{drag:?} i = {factor:.4} i_c: centroid {:+.2e} d, top layer {:+.2e} d, largest {:.2e} d, {} grains > 1 % of d",
-        m.centroid, m.top_layer, m.max, m.moved
+        "{drag:?} i = {factor:.4} i_c: centroid {:+.2e} d, top layer {:+.2e} d, largest {:.2e} d ({:.2e} d among the {} load-bearing grains), {} grains > 1 % of d",
+        m.centroid, m.top_layer, m.max, m.max_bearing, bearing.iter().filter(|&&b| b).count(), m.moved
     );
     m
+}
+
+/// Per grain (engine order): whether it has at least 4 contacts with grains
+/// or walls, the fewest that hold a grain in 3D (d + 1); grains with fewer
+/// are rattlers or loosely held.
+fn load_bearing(e: &Engine) -> Vec<bool> {
+    let c = e.contacts();
+    let mut per = contacts_per_particle(e, &c);
+    let index: std::collections::HashMap<u64, usize> =
+        e.ids().iter().enumerate().map(|(i, &id)| (id, i)).collect();
+    for w in &c.walls {
+        per[index[&w.particle]] += 1;
+    }
+    per.iter().map(|&k| k >= 4).collect()
 }
 
 fn lifts(bed: &Bed, drag: DragLaw, factor: f64) -> bool {
@@ -361,6 +393,8 @@ fn the_settled_bed_is_at_rest() {
     let bed = bed();
     let mut e = bed.engine();
     let x0 = e.positions().to_vec();
+    let ids0 = e.ids().to_vec();
+    let bearing = load_bearing(&e);
     let mesh = box_mesh(bed.top);
     let mut c = coupler(&mesh, bed.top, 0.0, DragLaw::DarcyConsistent, &e);
     // The cells hold all the solid: their mean porosity is the bed's n.
@@ -370,7 +404,8 @@ fn the_settled_bed_is_at_rest() {
     assert!((n_cells - bed.n).abs() < 1e-4, "{n_cells} vs {}", bed.n);
     c.advance(&mut e, (0.05 / INTERVAL).round() as usize)
         .unwrap();
-    let m = motion(bed, &x0, e.positions());
+    assert_eq!(e.ids(), &ids0[..], "the engine kept its order");
+    let m = motion(bed, &x0, e.positions(), &bearing);
     eprintln!(
         "still water, 0.05 s: largest displacement {:.2e} d, centroid {:+.2e} d",
         m.max, m.centroid
@@ -397,6 +432,11 @@ fn darcy_consistent_onset_is_the_quick_condition() {
             m.moved <= COUNT / 100,
             "i = {factor} i_c: {} grains moved more than 1 % of d",
             m.moved
+        );
+        assert!(
+            m.max_bearing < STILL,
+            "i = {factor} i_c: a load-bearing grain moved {:.2e} d",
+            m.max_bearing
         );
     }
     for factor in [1.05, 1.1, 1.2] {
