@@ -106,15 +106,112 @@ pub fn write_vtu(path: impl AsRef<Path>, mesh: &Mesh, fields: &[CellField]) -> R
         };
         cell_attrs.push(a.with_data(IOBuffer::F64(f.values.clone())));
     }
+    // Region names as field data, in meshio's convention for Gmsh physical
+    // names: one array per name holding (region number, dimension).
+    let names: Vec<(String, [i64; 2])> = mesh
+        .region_names()
+        .map(|(r, n)| (n.to_string(), [r as i64, mesh.dim() as i64]))
+        .collect();
     write_piece(
         path,
         mesh.nodes().iter().flat_map(|p| [p.x, p.y, p.z]).collect(),
-        connectivity,
-        offsets,
-        types,
+        (connectivity, offsets, types),
         Vec::new(),
         cell_attrs,
+        &names,
     )
+}
+
+/// Writes the faces of `mesh` to `path` (.vtu) as cells (polygons in 3D,
+/// segments in 2D) with the face data a mixed method solves for: `flux`
+/// [m^3/s] through each face along its unit `normal` (the mesh's
+/// orientation: out of the first of its cells), `flux_density` = flux /
+/// area [m/s], `area` (length in 2D), `face_id`, and `tag`: the index of the
+/// face's boundary tag, -1 where it has none, the names as field data
+/// (name -> (index, dimension)).
+pub fn write_face_vtu(path: impl AsRef<Path>, mesh: &Mesh, flux: &[f64]) -> Result<()> {
+    let path = path.as_ref();
+    let nf = mesh.n_faces();
+    if flux.len() != nf {
+        return Err(Error::problem(format!(
+            "{} face fluxes for {} faces",
+            flux.len(),
+            nf
+        )));
+    }
+    if let Some(f) = flux.iter().position(|v| !v.is_finite()) {
+        return Err(Error::problem(format!(
+            "the flux through face {f} is not finite"
+        )));
+    }
+    let mut connectivity = Vec::new();
+    let mut offsets = Vec::with_capacity(nf);
+    let mut types = Vec::with_capacity(nf);
+    let mut tags = Vec::with_capacity(nf);
+    let mut normals = Vec::with_capacity(nf);
+    for f in 0..nf {
+        connectivity.extend(mesh.face_nodes(f).iter().map(|&n| n as u64));
+        offsets.push(connectivity.len() as u64);
+        types.push(if mesh.dim() == 3 {
+            CellType::Polygon
+        } else {
+            CellType::Line
+        });
+        tags.push(
+            mesh.face_tag(f)
+                .and_then(|t| mesh.tag_names().iter().position(|n| n == t))
+                .map_or(-1, |i| i as i64),
+        );
+        normals.push(mesh.face_normal(f));
+    }
+    let area: Vec<f64> = (0..nf).map(|f| mesh.face_area(f)).collect();
+    let density: Vec<f64> = flux.iter().zip(&area).map(|(q, a)| q / a).collect();
+    let cell_attrs = vec![
+        Attribute::scalars("face_id", 1).with_data(IOBuffer::I64((0..nf as i64).collect())),
+        Attribute::scalars("tag", 1).with_data(IOBuffer::I64(tags)),
+        Attribute::scalars("flux", 1).with_data(IOBuffer::F64(flux.to_vec())),
+        Attribute::scalars("flux_density", 1).with_data(IOBuffer::F64(density)),
+        Attribute::scalars("area", 1).with_data(IOBuffer::F64(area)),
+        Attribute::vectors("normal").with_data(IOBuffer::F64(
+            normals.iter().flat_map(|n| [n.x, n.y, n.z]).collect(),
+        )),
+    ];
+    let names: Vec<(String, [i64; 2])> = mesh
+        .tag_names()
+        .iter()
+        .enumerate()
+        .map(|(i, n)| (n.clone(), [i as i64, mesh.dim() as i64 - 1]))
+        .collect();
+    write_piece(
+        path,
+        mesh.nodes().iter().flat_map(|p| [p.x, p.y, p.z]).collect(),
+        (connectivity, offsets, types),
+        Vec::new(),
+        cell_attrs,
+        &names,
+    )
+}
+
+/// `<FieldData>` with one two-component Int64 array per (name, values),
+/// names escaped for an XML attribute.
+fn field_data_xml(field: &[(String, [i64; 2])]) -> String {
+    if field.is_empty() {
+        return String::new();
+    }
+    let escape = |s: &str| {
+        s.replace('&', "&amp;")
+            .replace('<', "&lt;")
+            .replace('>', "&gt;")
+            .replace('"', "&quot;")
+    };
+    let mut xml = String::from("<FieldData>");
+    for (name, [a, b]) in field {
+        xml += &format!(
+            r#"<DataArray type="Int64" Name="{}" NumberOfComponents="2" NumberOfTuples="1" format="ascii">{a} {b}</DataArray>"#,
+            escape(name)
+        );
+    }
+    xml + "</FieldData>"
 }
 
 /// Encodes one unstructured grid (points as x, y, z triples; cells by
@@ -123,11 +220,10 @@ pub fn write_vtu(path: impl AsRef<Path>, mesh: &Mesh, fields: &[CellField]) -> R
 fn write_piece(
     path: &Path,
     points: Vec<f64>,
-    connectivity: Vec<u64>,
-    offsets: Vec<u64>,
-    types: Vec<CellType>,
+    (connectivity, offsets, types): (Vec<u64>, Vec<u64>, Vec<CellType>),
     point: Vec<Attribute>,
     cell: Vec<Attribute>,
+    field: &[(String, [i64; 2])],
 ) -> Result<()> {
     let piece = UnstructuredGridPiece {
         points: IOBuffer::F64(points),
@@ -167,6 +263,11 @@ fn write_piece(
         .replacen(
             r#"type="UInt64" Name="offsets""#,
             r#"type="Int64" Name="offsets""#,
+            1,
+        )
+        .replacen(
+            "<UnstructuredGrid>",
+            &format!("<UnstructuredGrid>{}", field_data_xml(field)),
             1,
         );
     write_atomic(path, text.as_bytes())
@@ -218,9 +319,7 @@ pub fn write_network_vtu<const D: usize>(
     write_piece(
         path.as_ref(),
         net.pores.iter().flat_map(|p| pad(&p.center)).collect(),
-        connectivity,
-        offsets,
-        types,
+        (connectivity, offsets, types),
         vec![
             Attribute::scalars("radius", 1)
                 .with_data(IOBuffer::F64(net.pores.iter().map(|p| p.radius).collect())),
@@ -235,6 +334,7 @@ pub fn write_network_vtu<const D: usize>(
             Attribute::vectors("throat").with_data(IOBuffer::F64(throat)),
             Attribute::scalars("conductance", 1).with_data(IOBuffer::F64(conductance)),
         ],
+        &[],
     )
 }
 
@@ -280,10 +380,13 @@ pub fn write_particles_vtu(
     write_piece(
         path.as_ref(),
         x.iter().flatten().copied().collect(),
-        (0..n as u64).collect(),
-        (1..=n as u64).collect(),
-        vec![CellType::Vertex; n],
+        (
+            (0..n as u64).collect(),
+            (1..=n as u64).collect(),
+            vec![CellType::Vertex; n],
+        ),
         point,
         Vec::new(),
+        &[],
     )
 }

@@ -1053,3 +1053,69 @@ fn settle_errors_are_written_for_people() {
     );
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn face_fluxes_are_written_on_request_and_refused_where_there_are_none() {
+    // `seepage run`: NAME_faces.vtu, named in the JSON.
+    let dir = tmpdir("face-fluxes");
+    let f = dir.join("scene.toml");
+    std::fs::write(
+        &f,
+        format!("{GOOD}\n[output]\nname = \"s\"\nface_fluxes = true\n"),
+    )
+    .unwrap();
+    let out = bin()
+        .arg("run")
+        .arg(&f)
+        .arg("--out")
+        .arg(&dir)
+        .arg("--json")
+        .output()
+        .unwrap();
+    let v = json_of(&out);
+    let faces = v["faces_vtu"].as_str().expect("faces_vtu in the JSON");
+    assert!(faces.ends_with("s_faces.vtu"), "{faces}");
+    let xml = std::fs::read_to_string(faces).unwrap();
+    assert!(
+        xml.contains(r#"Name="flux""#) && xml.contains(r#"Name="xmin""#),
+        "{faces}"
+    );
+    // Without the key: no faces file and no key.
+    std::fs::write(&f, GOOD).unwrap();
+    let v = json_of(&run_scene_json(&f, &dir));
+    assert!(v.get("faces_vtu").is_none(), "{v}");
+    // The settling and the coupled run have no face fluxes: refused by key.
+    for (job, scene) in [
+        ("settle", "scenes/specimen_cylinder_coarse.toml"),
+        ("couple", "scenes/pfc_box.toml"),
+    ] {
+        let text = std::fs::read_to_string(repo(scene))
+            .unwrap()
+            .replace("[output]\n", "[output]\nface_fluxes = true\n");
+        let f = dir.join(format!("{job}.toml"));
+        std::fs::write(&f, text).unwrap();
+        let out = bin()
+            .arg(job)
+            .arg(&f)
+            .arg("--out")
+            .arg(&dir)
+            .output()
+            .unwrap();
+        let e = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{job} accepted output.face_fluxes");
+        assert!(e.contains("output.face_fluxes"), "{job}: {e}");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// `seepage run SCENE --out DIR --json`.
+fn run_scene_json(scene: &Path, out: &Path) -> std::process::Output {
+    bin()
+        .arg("run")
+        .arg(scene)
+        .arg("--out")
+        .arg(out)
+        .arg("--json")
+        .output()
+        .unwrap()
+}

@@ -15,5 +15,6 @@ out = {
         name: [arr.reshape(len(arr), -1).tolist() for arr in arrays]
         for name, arrays in m.cell_data.items()
     },
+    "field_data": {name: arr.reshape(-1).tolist() for name, arr in m.field_data.items()},
 }
 json.dump(out, sys.stdout)

@@ -139,3 +139,87 @@ fn vtu_roundtrip_through_meshio() {
     );
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// What meshio reads from `file`, as JSON (tests/meshio_read.py).
+fn meshio_read(file: &std::path::Path) -> Value {
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/meshio_read.py");
+    let out = Command::new("python3")
+        .arg(script)
+        .arg(file)
+        .output()
+        .expect("python3 must be installed");
+    assert!(
+        out.status.success(),
+        "meshio failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+#[test]
+fn region_names_and_face_fluxes_reach_meshio() {
+    if std::env::var("SEEPAGE_SKIP_MESHIO").is_ok() {
+        eprintln!("SEEPAGE_SKIP_MESHIO set: skipping the meshio round trip");
+        return;
+    }
+    use seepage::tensor::Vec3;
+    use seepage::vtu::write_face_vtu;
+    let dir = std::env::temp_dir().join(format!("seepage-meshio-faces-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    // Region names: the Gmsh cube's cells are the physical group 7, "rock".
+    let mesh =
+        seepage::mesh::gmsh::read(concat!(env!("CARGO_MANIFEST_DIR"), "/meshes/cube_tet.msh"))
+            .unwrap();
+    let cells = dir.join("cells.vtu");
+    write_vtu(&cells, &mesh, &[]).unwrap();
+    let read = meshio_read(&cells);
+    assert_eq!(read["field_data"]["rock"], serde_json::json!([7, 3]));
+    // Face fluxes: a linear pressure with a full tensor, which RT0 reproduces
+    // exactly, so every face carries -(K grad p / mu) . n |f|.
+    let k =
+        Permeability::from_row_major(3, &[2.0, 0.3, 0.1, 0.3, 1.0, 0.2, 0.1, 0.2, 0.5]).unwrap();
+    let mu = 1e-3;
+    let fluid = Fluid {
+        viscosity: mu,
+        density: 0.0,
+        gravity: [0.0; 3],
+    };
+    let mut pb = Problem::new(&mesh, vec![k; mesh.n_cells()], fluid).unwrap();
+    let grad = Vec3::new(1.0, -2.0, 0.5);
+    pb.set_pressure_everywhere(|x| grad.dot(x)).unwrap();
+    let s = solve(&pb, Method::Rt0, &SolverParams::default()).unwrap();
+    let faces = dir.join("faces.vtu");
+    write_face_vtu(&faces, &mesh, &s.flux).unwrap();
+    let read = meshio_read(&faces);
+    let data = &read["cell_data"];
+    let col = |name: &str| -> Vec<f64> {
+        data[name][0]
+            .as_array()
+            .unwrap_or_else(|| panic!("no cell data {name}"))
+            .iter()
+            .map(|r| r[0].as_f64().unwrap())
+            .collect()
+    };
+    let (flux, density, area, tag) = (col("flux"), col("flux_density"), col("area"), col("tag"));
+    assert_eq!(flux.len(), mesh.n_faces());
+    let q = -(k.matrix() * grad) / mu;
+    let scale = q.norm()
+        * (0..mesh.n_faces())
+            .map(|f| mesh.face_area(f))
+            .fold(0.0, f64::max);
+    for f in 0..mesh.n_faces() {
+        let exact = q.dot(&mesh.face_normal(f)) * mesh.face_area(f);
+        assert!(
+            (flux[f] - exact).abs() <= 1e-10 * scale,
+            "face {f}: {} vs {exact}",
+            flux[f]
+        );
+        assert_eq!(area[f], mesh.face_area(f));
+        assert_eq!(density[f], s.flux[f] / mesh.face_area(f));
+        let name = mesh.face_tag(f);
+        let expected = name.map_or(-1.0, |n| read["field_data"][n][0].as_f64().unwrap());
+        assert_eq!(tag[f], expected, "face {f} ({name:?})");
+    }
+    assert_eq!(read["field_data"]["xmax"][1], 2);
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -71,15 +71,15 @@ pub struct DemSpec {
     /// Gravity on the particles [m/s^2] (required: a coupled scene says
     /// whether it has gravity).
     pub gravity: [f64; 3],
-    /// Time step [s]; default `dt_safety` x the critical estimate.
+    /// Time step \[s]; default `dt_safety` x the critical estimate.
     pub dt: Option<f64>,
     pub dt_safety: Option<f64>,
-    /// PFC's local damping [M7] during the coupled run (default 0).
+    /// PFC's local damping \[M7] during the coupled run (default 0).
     #[serde(default)]
     pub local_damping: f64,
-    /// A servo platen holding a confining stress [M8].
+    /// A servo platen holding a confining stress \[M8].
     pub platen: Option<Platen>,
-    /// A servo cylinder holding a lateral stress [M10].
+    /// A servo cylinder holding a lateral stress \[M10].
     pub lateral: Option<LateralServo>,
 }
 
@@ -90,7 +90,7 @@ pub struct DemSpec {
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SettleSpec {
-    /// Simulated settling time [s].
+    /// Simulated settling time \[s].
     pub duration: f64,
     /// Local damping while settling (default 0.7, PFC's quasi-static value).
     pub local_damping: Option<f64>,
@@ -100,9 +100,9 @@ pub struct SettleSpec {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
 pub enum Mode {
-    /// Isotropic Kozeny-Carman per cell, phi capped [N7].
+    /// Isotropic Kozeny-Carman per cell, phi capped \[N7].
     Conventional,
-    /// The pore-network tensor per cell [N9]-[N12].
+    /// The pore-network tensor per cell \[N9]-\[N12].
     Pnm,
 }
 
@@ -113,14 +113,14 @@ pub struct CouplingSpec {
     pub mode: Mode,
     /// "di-felice" (default) or "darcy-consistent".
     pub drag: Option<DragLaw>,
-    /// "superficial" (default: w = q - n v) or "pfc" (w = q - v) [F2].
+    /// "superficial" (default: w = q - n v) or "pfc" (w = q - v) \[F2].
     pub slip: Option<RelativeVelocity>,
     /// Kozeny-Carman porosity cap (default 0.7, the paper's).
     pub phi_cap: Option<f64>,
     /// "overlap" (default, exact sphere-cell volumes) or "centroid".
     pub porosity: Option<PorosityMethod>,
     /// The fluid velocity at a particle: "cell-mean" (default) or "rt0"
-    /// (the RT0 field at its centre; tetrahedral meshes) [F7].
+    /// (the RT0 field at its centre; tetrahedral meshes) \[F7].
     pub velocity: Option<VelocityAt>,
     /// DEM steps per coupling interval N_f: the fluid forces are refreshed
     /// after each interval.
@@ -131,7 +131,7 @@ pub struct CouplingSpec {
     pub pnm_every: Option<usize>,
     /// "interval" (default: every `pnm_every` re-solves) or "drift" (when a
     /// network particle has moved more than `drift_fraction` of the smallest
-    /// diameter since the last rebuild) [F5].
+    /// diameter since the last rebuild) \[F5].
     pub pnm_rebuild: Option<RebuildPolicy>,
     /// Drift threshold, a fraction of the smallest diameter (default 0.25):
     /// a warning under "interval", the rebuild trigger under "drift".
@@ -150,12 +150,12 @@ pub struct CouplingSpec {
 #[derive(Debug, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
 pub struct CouplingPnmSpec {
-    /// Build the network on the particles with radius >= this [m] (the coarse
+    /// Build the network on the particles with radius >= this \[m] (the coarse
     /// skeleton, paper section 4.1); all particles when absent.
     pub network_radius_min: Option<f64>,
-    /// "Eq22" (default) or "Network" [N12].
+    /// "Eq22" (default) or "Network" \[N12].
     pub model: Option<TensorModel>,
-    /// "KozenyCarman" (default) or "Network" [N12].
+    /// "KozenyCarman" (default) or "Network" \[N12].
     pub magnitude: Option<Magnitude>,
     pub sphericity_min: Option<f64>,
     pub wall_contact_gap: Option<f64>,
@@ -178,11 +178,11 @@ pub struct CoupledRunSpec {
     /// A checkpoint every this many intervals (default 50; also at the end).
     #[serde(default = "fifty")]
     pub checkpoint_every: usize,
-    /// Particles of diameter <= this are fines [m] (eroded fines %, layers).
+    /// Particles of diameter <= this are fines \[m] (eroded fines %, layers).
     pub fines_diameter_max: Option<f64>,
     /// Per-layer counts in this many equal layers of the mesh's z range.
     pub layers: Option<usize>,
-    /// Times [s] of the drag snapshots (each at the first row at or after it).
+    /// Times \[s] of the drag snapshots (each at the first row at or after it).
     #[serde(default)]
     pub drag_times: Vec<f64>,
     /// The pore network of each rebuild as a VTU in the collection (pnm
@@ -232,7 +232,7 @@ pub struct Row {
     pub eroded_mass: f64,
     /// Eroded fines mass / initial fines mass x 100 (NaN-free: 0 without fines).
     pub eroded_fines_percent: f64,
-    /// Largest particle displacement since the start of the coupled run [m].
+    /// Largest particle displacement since the start of the coupled run \[m].
     pub max_displacement: f64,
     /// Largest cell Darcy flux magnitude [m/s].
     pub max_velocity: f64,
@@ -248,11 +248,11 @@ pub struct Row {
     pub porosity_mean: f64,
     pub porosity_min: f64,
     pub porosity_max: f64,
-    /// Mean |drag| of the particles in the cells at the last force refresh [N].
+    /// Mean |drag| of the particles in the cells at the last force refresh \[N].
     pub drag_mean: f64,
-    /// Mean pressure of the cells next to the faces where fluid enters [Pa].
+    /// Mean pressure of the cells next to the faces where fluid enters \[Pa].
     pub inlet_pressure_mean: f64,
-    /// The servo platen's and the servo cylinder's stress [Pa] [M8], [M10]
+    /// The servo platen's and the servo cylinder's stress \[Pa] \[M8], \[M10]
     /// (null without one, or without a particle touching the cylinder).
     #[serde(default)]
     pub platen_stress: Option<f64>,
@@ -625,6 +625,12 @@ impl CoupledScene {
             Some(s) => s,
             None => return self.err("run.steps", "give the DEM steps here or with --steps"),
         };
+        if self.spec.output.face_fluxes {
+            return self.err(
+                "output.face_fluxes",
+                "`seepage couple` writes no face fluxes (only `seepage run` does)",
+            );
+        }
         let per = self.spec.coupling.steps_per_interval;
         self.check_steps(
             steps,

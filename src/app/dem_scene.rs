@@ -53,7 +53,7 @@ pub enum SpecimenSpec {
         #[serde(default)]
         seed: u64,
     },
-    /// A packing file (x y z r [material]) in a box container.
+    /// A packing file (x y z r \[material]) in a box container.
     File {
         path: String,
         density: f64,
@@ -117,7 +117,7 @@ impl ContactSpec {
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RunSpec {
-    /// Simulated time to settle [s].
+    /// Simulated time to settle \[s].
     #[serde(default = "duration")]
     pub duration: f64,
     /// Outputs and checkpoint every `chunk` seconds.
@@ -259,10 +259,14 @@ impl SpecimenSpec {
 impl SpecimenScene {
     pub fn from_file(path: &Path) -> Result<Self> {
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-        toml::from_str(&text).map_err(|e| Error::Scene {
+        let scene: Self = toml::from_str(&text).map_err(|e| Error::Scene {
             file: path.display().to_string(),
             message: e.to_string(),
-        })
+        })?;
+        scene
+            .output
+            .no_face_fluxes(&path.display().to_string(), "settle")?;
+        Ok(scene)
     }
 
     /// Runs (or resumes) the settling and writes the outputs.

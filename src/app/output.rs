@@ -14,6 +14,10 @@ use std::path::{Path, PathBuf};
 pub struct OutputSpec {
     pub dir: Option<String>,
     pub name: Option<String>,
+    /// Also write the mesh faces with their fluxes, `NAME_faces.vtu`
+    /// (`vtu::write_face_vtu`; `seepage run` only).
+    #[serde(default)]
+    pub face_fluxes: bool,
 }
 
 impl OutputSpec {
@@ -25,6 +29,20 @@ impl OutputSpec {
             .unwrap_or_else(|| PathBuf::from(self.dir.as_deref().unwrap_or("seepage-out")));
         std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
         Ok(dir)
+    }
+
+    /// Fails naming `output.face_fluxes` in `file` when it is set for a job
+    /// that writes no face fluxes.
+    pub fn no_face_fluxes(&self, file: &str, job: &str) -> Result<()> {
+        if self.face_fluxes {
+            return Err(Error::Scene {
+                file: file.into(),
+                message: format!(
+                    "output.face_fluxes: `seepage {job}` writes no face fluxes (only `seepage run` does)"
+                ),
+            });
+        }
+        Ok(())
     }
 
     /// `dir/name` without extension, `name` defaulting to `default_name`.

@@ -117,9 +117,9 @@ pub struct TensorSpec {
     /// Principal values; with `angle_deg` (2D) or `angles_deg` = [z, y, x] (3D,
     /// axes = columns of Rz Ry Rx).
     pub principal: Option<Spanned<Vec<f64>>>,
-    /// 2D: angle of the first principal axis [degrees].
+    /// 2D: angle of the first principal axis \[degrees].
     pub angle_deg: Option<Spanned<f64>>,
-    /// 3D: the angles of Rz Ry Rx [degrees].
+    /// 3D: the angles of Rz Ry Rx \[degrees].
     pub angles_deg: Option<Spanned<[f64; 3]>>,
 }
 
@@ -155,7 +155,7 @@ pub struct PnmSpec {
     pub mean_radius: Option<crate::pnm::MeanRadius>,
     pub bacon_n: Option<f64>,
     pub bacon_beta_deg: Option<f64>,
-    /// "eq22" (default, the paper) or "network": the tensor's shape [N12].
+    /// "eq22" (default, the paper) or "network": the tensor's shape \[N12].
     pub model: Option<crate::pnm::TensorModel>,
     /// "kozeny-carman" (default, the paper) or "network": its magnitude.
     pub magnitude: Option<crate::pnm::Magnitude>,
@@ -178,12 +178,12 @@ pub struct BoundarySpec {
     /// Boundary tag (box sides xmin ... zmax, or a Gmsh physical name); each
     /// tag at most once.
     pub tag: Spanned<String>,
-    /// Pressure [Pa].
+    /// Pressure \[Pa].
     pub pressure: Option<f64>,
     /// Outward flux density [m/s] (negative: inflow).
     pub flux: Option<f64>,
-    /// Hydraulic head h [m]: p(x) = rho (|g| h + g . x), i.e. rho |g| (h - z)
-    /// for gravity along -z [E1]. Needs fluid.density and fluid.gravity.
+    /// Hydraulic head h \[m]: p(x) = rho (|g| h + g . x), i.e. rho |g| (h - z)
+    /// for gravity along -z \[E1]. Needs fluid.density and fluid.gravity.
     pub head: Option<f64>,
     /// `[[lower], [upper]]`: only the faces of the tag whose centroid lies
     /// in this box get the condition (e.g. an outlet hole); the others stay
@@ -251,9 +251,9 @@ pub struct RunSummary {
     pub solve: SolveInfo,
     /// Warnings for people: what `solve.warnings` counts, in words.
     pub warnings: Vec<String>,
-    /// Smallest and largest cell pressure [Pa].
+    /// Smallest and largest cell pressure \[Pa].
     pub pressure_min: f64,
-    /// Largest cell pressure [Pa].
+    /// Largest cell pressure \[Pa].
     pub pressure_max: f64,
     /// Largest cell velocity magnitude [m/s].
     pub velocity_max: f64,
@@ -261,6 +261,9 @@ pub struct RunSummary {
     pub boundary_outflow: BTreeMap<String, f64>,
     /// The VTU file written.
     pub vtu: String,
+    /// The faces' VTU with their fluxes, when `output.face_fluxes` asked for it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub faces_vtu: Option<String>,
     /// The pore-network report when the tensors came from `[permeability.pnm]`.
     pub pnm: Option<crate::pnm::PnmReport>,
 }
@@ -999,6 +1002,18 @@ impl LoadedScene {
         }
         let vtu = stem.with_extension("vtu");
         write_vtu(&vtu, &mesh, &fields)?;
+        let faces_vtu = if self.scene.output.face_fluxes {
+            let path = dir.join(format!(
+                "{}_faces.vtu",
+                stem.file_name()
+                    .and_then(|n| n.to_str())
+                    .unwrap_or("solution")
+            ));
+            crate::vtu::write_face_vtu(&path, &mesh, &sol.flux)?;
+            Some(path.display().to_string())
+        } else {
+            None
+        };
         let outflow = crate::postprocess::outflow_per_tag(&mesh, &sol.flux);
         let summary = RunSummary {
             scene: self.name.clone(),
@@ -1018,6 +1033,7 @@ impl LoadedScene {
             velocity_max: vel.iter().map(|u| u.norm()).fold(0.0, f64::max),
             boundary_outflow: outflow,
             vtu: vtu.display().to_string(),
+            faces_vtu,
             solve: sol.info,
             pnm: self.pnm(&mesh)?.map(|(_, _, r)| r.clone()),
         };

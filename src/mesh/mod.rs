@@ -709,6 +709,10 @@ impl Mesh {
     pub fn cell_regions(&self) -> &[u32] {
         &self.cell_region
     }
+    /// (region number, name) of every named region, by number.
+    pub fn region_names(&self) -> impl Iterator<Item = (u32, &str)> + '_ {
+        self.region_names.iter().map(|(&r, n)| (r, n.as_str()))
+    }
     pub fn region_name(&self, r: u32) -> Option<&str> {
         self.region_names.get(&r).map(|s| s.as_str())
     }
