@@ -1,14 +1,16 @@
-//! Assembly of the symmetric saddle-point system [E2]
+//! Assembly of the symmetric saddle-point system \[E2]
 //!
-//!   [ M   -B^T ] [q]   [ g ]
-//!   [ -B   0   ] [p] = [ -f ]
+//! ```text
+//! [ M   -B^T ] [q]   [ g ]
+//! [ -B   0   ] [p] = [ -f ]
+//! ```
 //!
 //! with M_fg = sum_K s_Kf s_Kg (M_K)_fg, B_Kf = s_Kf (signed incidence: the
 //! discrete divergence), g_f = -s_f p_D(f) on pressure faces plus the gravity term
 //! sum_K s_Kf rho g . (x_f - x_K) (exact for hydrostatic states on every method),
 //! and f_K = int_K f. Faces with a prescribed flux are eliminated symmetrically:
 //! their row becomes the identity and their column moves to the right-hand side.
-//! A pure Neumann problem [E3] fixes the pressure of cell 0 at 0 the same
+//! A pure Neumann problem \[E3] fixes the pressure of cell 0 at 0 the same
 //! way (its balance row, implied by the others for compatible data, becomes
 //! p_0 = 0); the solver then shifts the pressures to zero mean.
 
@@ -25,7 +27,7 @@ pub struct SaddlePointSystem {
     pub n_faces: usize,
     pub n_cells: usize,
     pub warnings: LocalWarnings,
-    /// Pure Neumann [E3]: the cell whose pressure is fixed at 0 (its
+    /// Pure Neumann \[E3]: the cell whose pressure is fixed at 0 (its
     /// balance row replaced by p = 0).
     pub pinned_cell: Option<usize>,
 }
@@ -142,7 +144,7 @@ pub fn matvec(a: &SparseColMat<usize, f64>, x: &[f64]) -> Vec<f64> {
     y
 }
 
-/// ||b - A x|| and ||b|| of the saddle-point system [E2] for x = [q, p],
+/// ||b - A x|| and ||b|| of the saddle-point system \[E2] for x = [q, p],
 /// computed cell by cell without assembling A (same definition as
 /// `assemble`: known-flux columns moved to b, their rows q_f = g_f).
 pub fn residual_norms(
@@ -165,7 +167,7 @@ pub fn relative_residual(
     Ok(residual_parts(problem, method, flux, pressure)?.relative())
 }
 
-/// The residual of [E2] split by rows: the face rows of unknown fluxes
+/// The residual of \[E2] split by rows: the face rows of unknown fluxes
 /// (Darcy's law, in pressure units) and the cell rows with the rows of
 /// prescribed fluxes (balance, in flux units), ||b||, and each block's scale:
 /// the norm over its rows of |b_i| + sum_j |a_ij x_j| (the size of the terms
@@ -180,7 +182,7 @@ pub struct ResidualParts {
 }
 
 impl ResidualParts {
-    /// The residual relative to its terms, block by block [E2]:
+    /// The residual relative to its terms, block by block \[E2]:
     /// max(||r_face|| / scale_face, ||r_cell|| / scale_cell). Each ratio is
     /// dimensionless, so the measure does not depend on the units (||r|| /
     /// ||b|| mixes pressures with fluxes: in SI units with K ~ 1e-8 m^2 it

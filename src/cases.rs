@@ -1,4 +1,4 @@
-//! Catalogue of benchmark problems with exact solutions [C1]-[C5] on the unit
+//! Catalogue of benchmark problems with exact solutions \[C1]-\[C5] on the unit
 //! square or cube, Dirichlet data from the exact pressure on the whole boundary,
 //! source f = -div(K grad p) (K piecewise constant, so f = -tr(K H(p)) cellwise).
 
@@ -17,18 +17,18 @@ pub const CASE_NAMES: [&str; 5] = ["fvca5-1", "fvca6-1", "aniso-rot", "aniso-rot
 /// A benchmark case.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Case {
-    /// [C1] FVCA5 test 1: K = [[1.5,0.5],[0.5,1.5]], p = 16 x(1-x) y(1-y).
+    /// \[C1] FVCA5 test 1: K = [[1.5,0.5],[0.5,1.5]], p = 16 x(1-x) y(1-y).
     Fvca5Test1,
-    /// [C2] FVCA6 test 1: K = [[1,.5,0],[.5,1,.5],[0,.5,1]],
+    /// \[C2] FVCA6 test 1: K = [[1,.5,0],[.5,1,.5],[0,.5,1]],
     /// p = 1 + sin(pi x) sin(pi(y+1/2)) sin(pi(z+1/3)).
     Fvca6Test1,
-    /// [C3] K with eigenvalues 1 and 1/ratio (default ratio 1e3), principal
+    /// \[C3] K with eigenvalues 1 and 1/ratio (default ratio 1e3), principal
     /// axis at 30 degrees; p = sin(pi x) sin(pi y).
     AnisoRot { ratio: f64 },
-    /// [C4] K with eigenvalues 1, 1/ratio, 1/ratio (default 1e3) along a
+    /// \[C4] K with eigenvalues 1, 1/ratio, 1/ratio (default 1e3) along a
     /// rotated frame; p = sin(pi x) sin(pi y) sin(pi z).
     AnisoRot3d { ratio: f64 },
-    /// [C5] Two layers split at x = 1/2, K_1 = [[1,.5],[.5,1]], K_2 = [[jump,.5],[.5,10]]
+    /// \[C5] Two layers split at x = 1/2, K_1 = [[1,.5],[.5,1]], K_2 = [[jump,.5],[.5,10]]
     /// (default jump 1e3); p = sin(pi y) (1 + (x - 1/2)/K_xx,i): continuous
     /// pressure and normal flux.
     Layered { jump: f64 },

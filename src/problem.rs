@@ -1,9 +1,9 @@
-//! A steady Darcy problem on a mesh [E1]:
+//! A steady Darcy problem on a mesh \[E1]:
 //!   q = -(K/mu)(grad p - rho g),  div q = f,
 //!   p = p_D on Gamma_D,  q . n = g_N on Gamma_N.
 //! Boundary faces without a condition are no-flow (g_N = 0). Without any
 //! pressure condition (pure Neumann) the data must balance and the pressure
-//! is the one of zero mean [E3].
+//! is the one of zero mean \[E3].
 
 use crate::error::{Error, Result};
 use crate::mesh::Mesh;
@@ -36,13 +36,13 @@ impl Default for Fluid {
 /// Condition on one boundary face, in integrated form.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum FaceCondition {
-    /// Mean pressure on the face [Pa].
+    /// Mean pressure on the face \[Pa].
     Pressure(f64),
     /// Outward volumetric flux through the face [m^3/s] (flux density times area).
     OutwardFlux(f64),
 }
 
-/// How the level of the pressure is fixed [E3].
+/// How the level of the pressure is fixed \[E3].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum PressureLevel {
     /// Some boundary face carries a pressure condition.
@@ -54,7 +54,7 @@ pub enum PressureLevel {
 }
 
 /// A pure Neumann problem is refused when its sources and boundary outflow
-/// differ by more than this fraction of their summed magnitudes [E3]
+/// differ by more than this fraction of their summed magnitudes \[E3]
 /// (round-off in the sums is ~1e-16 per term).
 pub const NEUMANN_IMBALANCE_TOL: f64 = 1e-10;
 
@@ -155,14 +155,14 @@ impl<'m> Problem<'m> {
     }
 
     /// The gravity term of face `f` seen from cell `c` (local outward basis),
-    /// rho g . (x_f - x_c) [E2]: exact for hydrostatic states on every method.
+    /// rho g . (x_f - x_c) \[E2]: exact for hydrostatic states on every method.
     pub fn gravity_load(&self, c: usize, f: usize) -> f64 {
         let rho_g = Vec3::from(self.fluid.gravity) * self.fluid.density;
         rho_g.dot(&(self.mesh.face_centroid(f) - self.mesh.cell_centroid(c)))
     }
 
     /// How the pressure level is fixed: by pressure faces, or, for a pure
-    /// Neumann problem, by a zero mean [E3]. A pure Neumann problem is
+    /// Neumann problem, by a zero mean \[E3]. A pure Neumann problem is
     /// refused if its data are incompatible (`neumann_compatibility`) or its
     /// mesh falls apart into pieces not joined by faces (each would have a
     /// free pressure level).
@@ -199,7 +199,7 @@ impl<'m> Problem<'m> {
         (sources, outflow)
     }
 
-    /// Checks the compatibility condition of a pure Neumann problem [E3]:
+    /// Checks the compatibility condition of a pure Neumann problem \[E3]:
     /// the sources must equal the boundary outflow (to
     /// `NEUMANN_IMBALANCE_TOL` of their magnitudes), else no steady state
     /// exists; the error gives both sums and the imbalance.
@@ -253,7 +253,7 @@ impl<'m> Problem<'m> {
     }
 
     /// Shifts the pressures `p` (one per cell) to zero volume-weighted mean
-    /// [E3] and returns the shift subtracted.
+    /// \[E3] and returns the shift subtracted.
     pub fn shift_to_zero_mean(&self, p: &mut [f64]) -> f64 {
         let mesh = self.mesh;
         let (sum, vol) = (0..mesh.n_cells()).fold((0.0, 0.0), |(s, v), c| {

@@ -3,12 +3,12 @@
 //! including non-planar faces, is integrated over exactly the geometry the
 //! discretization uses.
 //!
-//! Rules (Stroud; see docs/theory.md, [Q1]-[Q3]):
+//! Rules (Stroud; see docs/theory.md, \[Q1]-\[Q3]):
 //! - segment: 2-point Gauss, degree 3;
 //! - triangle: 6-point Strang-Fix/Dunavant, degree 4;
 //! - tetrahedron: 11-point Keast, degree 4;
 //! - degree-2 variants (3-point triangle, 4-point tetrahedron) for smooth
-//!   integrands where the degree-4 cost is not needed ([Q4]).
+//!   integrands where the degree-4 cost is not needed (\[Q4]).
 
 use crate::mesh::{simplex_signed_volume, CellKind, Mesh};
 use crate::tensor::Vec3;
@@ -113,7 +113,7 @@ pub fn integrate_cell(mesh: &Mesh, c: usize, f: impl Fn(&Vec3) -> f64) -> f64 {
 }
 
 /// Integral of `f` over cell `c` with rules of `degree`: tensor Gauss rules on
-/// hexahedra with planar faces ([Q5]), rules on each simplex of the cell's
+/// hexahedra with planar faces (\[Q5]), rules on each simplex of the cell's
 /// decomposition otherwise.
 pub fn integrate_cell_with(mesh: &Mesh, c: usize, degree: Degree, f: impl Fn(&Vec3) -> f64) -> f64 {
     if mesh.cell_kind(c) == CellKind::Hex {

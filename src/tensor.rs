@@ -187,7 +187,7 @@ impl Permeability {
         }
         Self::new(dim, m)
     }
-    /// 2D: principal values (k1, k2) with the k1 axis at angle `theta` [rad] from x.
+    /// 2D: principal values (k1, k2) with the k1 axis at angle `theta` \[rad] from x.
     pub fn principal_2d(k1: f64, k2: f64, theta: f64) -> Result<Self, TensorError> {
         let (s, c) = theta.sin_cos();
         let r = Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 0.0);

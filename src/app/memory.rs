@@ -56,7 +56,7 @@ pub const PNM_BYTES_PER_CELL: f64 = 3.0e2;
 /// What a run would need: bytes and the sizes they come from (for the message).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Estimate {
-    /// Lower bound of the peak memory [bytes].
+    /// Lower bound of the peak memory \[bytes].
     pub bytes: f64,
     /// The sizes, in words ("6.0e9 hexahedra, amg-cg").
     pub what: String,
@@ -152,13 +152,13 @@ pub fn pnm(cells: f64, particles: f64, network_flow: bool) -> Estimate {
     }
 }
 
-/// `MemAvailable` of /proc/meminfo [bytes]; `None` where it cannot be read.
+/// `MemAvailable` of /proc/meminfo \[bytes]; `None` where it cannot be read.
 pub fn mem_available() -> Option<f64> {
     let text = std::fs::read_to_string("/proc/meminfo").ok()?;
     parse_mem_available(&text)
 }
 
-/// `MemAvailable` [bytes] from the text of /proc/meminfo.
+/// `MemAvailable` \[bytes] from the text of /proc/meminfo.
 pub fn parse_mem_available(meminfo: &str) -> Option<f64> {
     let line = meminfo.lines().find(|l| l.starts_with("MemAvailable:"))?;
     let mut it = line.split_whitespace().skip(1);

@@ -1,8 +1,8 @@
 //! The coupled loop of Cao et al. 2024 (section 3, Fig. 8) over any
-//! `ParticleBackend`: particles -> cell porosity [N8] -> cell permeability
-//! (Kozeny-Carman [N7], or the pore-network tensor [N9]-[N12]) -> steady
+//! `ParticleBackend`: particles -> cell porosity \[N8] -> cell permeability
+//! (Kozeny-Carman \[N7], or the pore-network tensor \[N9]-\[N12]) -> steady
 //! Darcy re-solve through a `solve::Session` -> cell fluxes and pressure
-//! gradients -> fluid forces [F1]-[F4] -> DEM steps. Forces are refreshed
+//! gradients -> fluid forces \[F1]-\[F4] -> DEM steps. Forces are refreshed
 //! every coupling interval; the Darcy problem is re-solved every
 //! `solve_every` intervals and the pore network rebuilt every `pnm_every`.
 
@@ -26,10 +26,10 @@ use std::time::Instant;
 /// Where the cell permeability comes from.
 #[derive(Debug, Clone)]
 pub enum PermeabilityModel {
-    /// Isotropic Kozeny-Carman per cell [N7], phi capped at `phi_cap` (as
+    /// Isotropic Kozeny-Carman per cell \[N7], phi capped at `phi_cap` (as
     /// PFC and FiPy couplings do), with the mean radius of all particles.
     Conventional,
-    /// The pore-network tensor per cell [N9]-[N12], built on the particles
+    /// The pore-network tensor per cell \[N9]-\[N12], built on the particles
     /// with radius >= `params.network_radius_min` and bounded by `walls`.
     PoreNetwork {
         params: PnmParams,
@@ -37,7 +37,7 @@ pub enum PermeabilityModel {
     },
 }
 
-/// The drag law [F1], [F3].
+/// The drag law \[F1], \[F3].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum DragLaw {
@@ -45,7 +45,7 @@ pub enum DragLaw {
     DarcyConsistent,
 }
 
-/// When the pore network is rebuilt (pore-network model) [F5].
+/// When the pore network is rebuilt (pore-network model) \[F5].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum RebuildPolicy {
@@ -57,14 +57,14 @@ pub enum RebuildPolicy {
     Drift,
 }
 
-/// Where the fluid velocity at a particle comes from [F7].
+/// Where the fluid velocity at a particle comes from \[F7].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum VelocityAt {
-    /// The cell's mean Darcy flux [P1].
+    /// The cell's mean Darcy flux \[P1].
     #[default]
     CellMean,
-    /// The RT0 field of the face fluxes at the particle's centre [P1]
+    /// The RT0 field of the face fluxes at the particle's centre \[P1]
     /// (simplex cells only).
     Rt0,
 }
@@ -79,7 +79,7 @@ pub struct CouplingParams {
     pub phi_cap: f64,
     pub porosity: PorosityMethod,
     pub velocity: VelocityAt,
-    /// Coupling interval [s]: the fluid forces are refreshed after each.
+    /// Coupling interval \[s]: the fluid forces are refreshed after each.
     pub interval: f64,
     /// Re-solve the Darcy problem every this many intervals.
     pub solve_every: usize,
@@ -133,13 +133,13 @@ pub struct FluidState {
 pub struct Costs {
     /// The back end's `advance` and the erosion removals.
     pub dem_s: f64,
-    /// Cell porosities from the particles [N8].
+    /// Cell porosities from the particles \[N8].
     pub porosity_s: f64,
-    /// Cell tensors: Kozeny-Carman [N7] or the pore network [N9]-[N12].
+    /// Cell tensors: Kozeny-Carman \[N7] or the pore network \[N9]-\[N12].
     pub permeability_s: f64,
     /// The Darcy re-solve and the per-cell fields.
     pub solve_s: f64,
-    /// The fluid forces [F1]-[F4].
+    /// The fluid forces \[F1]-\[F4].
     pub forces_s: f64,
 }
 
@@ -154,11 +154,11 @@ pub struct Drift {
     /// Pore networks built (the first re-solve's included).
     #[serde(default)]
     pub rebuilds: usize,
-    /// The largest displacement of a network particle since its rebuild [m] ...
+    /// The largest displacement of a network particle since its rebuild \[m] ...
     pub worst: f64,
-    /// ... at this time [s].
+    /// ... at this time \[s].
     pub worst_time: f64,
-    /// The threshold: `drift_fraction` x the smallest diameter [m].
+    /// The threshold: `drift_fraction` x the smallest diameter \[m].
     pub threshold: f64,
     /// The most cells of one rebuild whose pipes spanned fewer than three
     /// directions (singular Eq. 22 tensor) and took K = kbar I instead.
@@ -531,7 +531,7 @@ impl<'m> Coupler<'m> {
     }
 
     /// The fluid force on every particle of `backend` (in its order) from
-    /// the current fields [F4]; particles outside the cells feel none.
+    /// the current fields \[F4]; particles outside the cells feel none.
     pub fn forces(&self, backend: &dyn ParticleBackend) -> Vec<[f64; 3]> {
         self.forces_and_drag(backend).0
     }
@@ -595,7 +595,7 @@ impl<'m> Coupler<'m> {
         (per.into_iter().map(|(f, _)| f).collect(), drags)
     }
 
-    /// `intervals` coupling intervals [F5]: forces set, the back end advanced by
+    /// `intervals` coupling intervals \[F5]: forces set, the back end advanced by
     /// one interval, the particles that left the fluid cells removed through
     /// the trait (erosion), the Darcy problem re-solved every `solve_every`.
     pub fn advance(&mut self, backend: &mut dyn ParticleBackend, intervals: usize) -> Result<()> {
@@ -640,7 +640,7 @@ impl<'m> Coupler<'m> {
         &self.eroded
     }
 
-    /// (id, |drag| [N]) of every particle inside the cells at the last force
+    /// (id, |drag| \[N]) of every particle inside the cells at the last force
     /// refresh (at the start: the forces of the first solve).
     pub fn drag(&self) -> &[(u64, f64)] {
         &self.drag
@@ -673,7 +673,7 @@ impl<'m> Coupler<'m> {
     }
 
     /// The coupler's state with the back end's: `restore` continues from it
-    /// bit-identically [F6]. The session's warm start and reused preconditioner
+    /// bit-identically \[F6]. The session's warm start and reused preconditioner
     /// are dropped here, so that the next solve starts cold in this run as
     /// in a restored one.
     pub fn checkpoint(&mut self, backend: &dyn ParticleBackend) -> Result<Vec<u8>> {

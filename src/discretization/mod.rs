@@ -3,9 +3,9 @@
 //! cell-face incidence); they differ only in the local matrix M_K that
 //! approximates  int_K mu K^-1 u . v  for local outward face fluxes, ordered as
 //! `Mesh::cell_faces(c)`:
-//! - `rt0`: exact integral of the Raviart-Thomas basis (simplices only) [D1];
-//! - `mvem`: lowest-order mixed virtual element / mimetic matrix [D2];
-//! - `tpfa`: diagonal matrix of inverse half transmissibilities [D3], which
+//! - `rt0`: exact integral of the Raviart-Thomas basis (simplices only) \[D1];
+//! - `mvem`: lowest-order mixed virtual element / mimetic matrix \[D2];
+//! - `tpfa`: diagonal matrix of inverse half transmissibilities \[D3], which
 //!   turns the mixed system into the two-point flux finite volume scheme.
 
 pub mod mvem;
@@ -58,11 +58,11 @@ pub struct LocalWarnings {
     pub tpfa_nonpositive_half_transmissibilities: usize,
     /// TPFA only: faces that are not K-orthogonal, where on either side K n
     /// and the line between the cell centres (to the face centroid on the
-    /// boundary) are more than `tpfa::K_ORTHOGONALITY_WARN_DEG` apart [D3]:
+    /// boundary) are more than `tpfa::K_ORTHOGONALITY_WARN_DEG` apart \[D3]:
     /// TPFA is inconsistent there (its flux error does not vanish under
     /// refinement).
     pub tpfa_non_k_orthogonal_faces: usize,
-    /// TPFA only: the largest of those angles [degrees] over all faces ...
+    /// TPFA only: the largest of those angles \[degrees] over all faces ...
     pub tpfa_max_k_angle_deg: f64,
     /// ... and its face.
     pub tpfa_worst_k_angle_face: usize,

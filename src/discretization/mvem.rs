@@ -1,4 +1,4 @@
-//! Lowest-order mixed virtual element (mimetic) mass matrix [D2]
+//! Lowest-order mixed virtual element (mimetic) mass matrix \[D2]
 //! (Beirao da Veiga, Lipnikov, Manzini 2014, ch. 5; as PorePy's pp.MVEM):
 //!
 //!   M_K = (1/|K|) R A R^T + s (I - N (N^T N)^-1 N^T),

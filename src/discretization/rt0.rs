@@ -1,10 +1,10 @@
-//! RT0 x P0 on triangles and tetrahedra [D1].
+//! RT0 x P0 on triangles and tetrahedra \[D1].
 //!
 //! The basis function of local face i (opposite vertex a_i) with unit outward
 //! flux is psi_i(x) = (x - a_i) / (d |K|). Its mass matrix is integrated exactly:
 //!   int_K (x - a_i)^T A (x - a_j) dx = |K| [ (c - a_i)^T A (c - a_j) + tr(A S) ],
 //! with c the centroid and S = sum_k (a_k - c)(a_k - c)^T / ((d+1)(d+2)) the
-//! second-moment matrix of the simplex (Brezzi & Fortin 1991, ch. III; [D1]).
+//! second-moment matrix of the simplex (Brezzi & Fortin 1991, ch. III; \[D1]).
 
 use crate::error::{Error, Result};
 use crate::mesh::{CellKind, Mesh};

@@ -1,5 +1,5 @@
 //! Two-point flux approximation written as a mixed method with a diagonal
-//! local mass matrix [D3]: M_K = diag(mu / t_{K,f}) with the half transmissibility
+//! local mass matrix \[D3]: M_K = diag(mu / t_{K,f}) with the half transmissibility
 //!
 //!   t_{K,f} = |f| (n_f . K c_{K,f}) / |c_{K,f}|^2,   c_{K,f} = x_f - x_K.
 //!
@@ -17,10 +17,10 @@ use rayon::prelude::*;
 /// cell centres are more than this many degrees apart on either side.
 pub const K_ORTHOGONALITY_WARN_DEG: f64 = 1.0;
 
-/// The K-orthogonality angle of face `f` [degrees]: the larger over its
+/// The K-orthogonality angle of face `f` \[degrees]: the larger over its
 /// cells K of the angle between K_K n_f and d_f, where d_f joins the centres
 /// of the two cells (on the boundary, the cell centre and the face centroid),
-/// n_f and d_f pointing the same way. TPFA [D3] is consistent only where it is 0.
+/// n_f and d_f pointing the same way. TPFA \[D3] is consistent only where it is 0.
 pub fn k_angle_deg(mesh: &Mesh, permeability: &[Permeability], f: usize) -> f64 {
     let [a, b] = mesh.face_cells(f);
     let n = mesh.face_normal(f);

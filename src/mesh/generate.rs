@@ -331,7 +331,7 @@ pub fn unstructured_polygon(polygon: &[[f64; 2]], max_area: f64) -> Result<Mesh>
 /// (axis z, base centred on the origin), tagged `bottom` (z = 0), `top`
 /// (z = height) and `side`.
 ///
-/// The axis is the vertical line through (`axis`[0], `axis`[1]).
+/// The axis is the vertical line through (`axis[0]`, `axis[1]`).
 /// Cross-section: a centre node and `rings` concentric rings, ring k (k = 1
 /// ..= rings) holding 6k nodes at radius k h and angles 2 pi j / (6k), with
 /// h = radius / rings. Consecutive rings are joined by a strip of triangles,
@@ -358,8 +358,8 @@ pub fn unstructured_polygon(polygon: &[[f64; 2]], max_area: f64) -> Result<Mesh>
 /// 0.29 and the smallest dihedral angle 34.9 degrees over rings <= 8
 /// (tests/cylinder_mesh.rs).
 ///
-/// Tetrahedra, not prisms, so that RT0 [D1] and MVEM [D2] apply and are
-/// exact for linear pressures with a full tensor; TPFA [D3] is not
+/// Tetrahedra, not prisms, so that RT0 \[D1] and MVEM \[D2] apply and are
+/// exact for linear pressures with a full tensor; TPFA \[D3] is not
 /// consistent on them (their faces are not K-orthogonal in general).
 pub fn cylinder(
     axis: [f64; 2],

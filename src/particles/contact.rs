@@ -1,6 +1,6 @@
 //! Contact law: PFC's "rolling resistance linear" model (Itasca, PFC 6 manual,
 //! "Rolling Resistance Linear Model"; the linear model with dashpots, Cundall &
-//! Strack 1979) [M1]-[M4]:
+//! Strack 1979) \[M1]-\[M4]:
 //! - normal: linear spring k_n on the overlap, no tension in the spring;
 //!   a viscous dashpot c_n on the normal relative velocity (full dashpot);
 //! - shear: incremental linear spring k_s, rotated with the contact plane,
@@ -22,7 +22,7 @@ use super::vec3::*;
 pub enum Stiffness {
     /// k_n and k_s [N/m] given directly.
     Direct { kn: f64, ks: f64 },
-    /// Deformability method: effective modulus E* [Pa] and kappa* = k_n/k_s.
+    /// Deformability method: effective modulus E* \[Pa] and kappa* = k_n/k_s.
     Deformability { emod: f64, kratio: f64 },
 }
 
@@ -88,7 +88,7 @@ impl ContactParams {
         Ok(())
     }
 
-    /// Coefficients of one contact [M1]-[M4]: radii r1, r2 (r2 = None for a
+    /// Coefficients of one contact \[M1]-\[M4]: radii r1, r2 (r2 = None for a
     /// wall) and masses m1, m2 (None for a wall).
     pub fn coefficients(&self, r1: f64, r2: Option<f64>, m1: f64, m2: Option<f64>) -> Coefficients {
         let (kn, ks) = match self.stiffness {
@@ -167,7 +167,7 @@ pub struct Kinematics {
     pub wb: V3,
 }
 
-/// Evaluates the contact [M1]-[M4], updating its history; a separated contact
+/// Evaluates the contact \[M1]-\[M4], updating its history; a separated contact
 /// resets its history and exerts nothing.
 #[inline]
 pub fn evaluate(k: &Kinematics, c: &Coefficients, h: &mut History, dt: f64) -> ContactForce {

@@ -1,12 +1,12 @@
 //! The built-in soft-sphere DEM engine.
 //!
-//! Velocity Verlet [M5] (half kick, drift, forces, half kick; Allen &
+//! Velocity Verlet \[M5] (half kick, drift, forces, half kick; Allen &
 //! Tildesley 1987, sec. 3.2) for translation and rotation of spheres
-//! (I = 2/5 m r^2), contact forces by [M1]-[M4] on a Verlet list rebuilt when
+//! (I = 2/5 m r^2), contact forces by \[M1]-\[M4] on a Verlet list rebuilt when
 //! a particle has moved half the skin. Forces are computed per contact in
 //! parallel and summed per particle in a fixed order, so results do not
 //! depend on the number of threads. Time step: the critical estimate
-//! dt_c = sqrt(m_min / k_max) [M6] from the smallest mass and the stiffest
+//! dt_c = sqrt(m_min / k_max) \[M6] from the smallest mass and the stiffest
 //! possible contact; a requested dt above it is refused, and a state with an
 //! overlap above half a radius or a non-finite value stops the run.
 
@@ -97,13 +97,13 @@ pub struct EngineConfig {
     pub domain: Option<(V3, V3)>,
     /// Verlet skin; None: 0.2 times the smallest radius.
     pub skin: Option<f64>,
-    /// A plane wall driven as a servo to hold a confining stress [M8].
+    /// A plane wall driven as a servo to hold a confining stress \[M8].
     #[serde(default)]
     pub platen: Option<Platen>,
-    /// A cylinder wall whose radius is driven to hold a lateral stress [M10].
+    /// A cylinder wall whose radius is driven to hold a lateral stress \[M10].
     #[serde(default)]
     pub lateral: Option<LateralServo>,
-    /// PFC's local (non-viscous) damping coefficient alpha [M7]: each force
+    /// PFC's local (non-viscous) damping coefficient alpha \[M7]: each force
     /// and torque component is reduced by alpha |F| against the velocity.
     /// 0 (default) for dynamics; PFC uses 0.7 for quasi-static settling.
     #[serde(default)]
@@ -127,14 +127,14 @@ impl EngineConfig {
     }
 }
 
-/// Servo-controlled platen [M8] (PFC's wall servo): the plane wall
+/// Servo-controlled platen \[M8] (PFC's wall servo): the plane wall
 /// `walls[wall]` moves along its normal with speed
 /// v = gain (stress - measured), |v| <= max_speed, where the measured stress
 /// is the particles' force on it divided by `area`.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Platen {
     pub wall: usize,
-    /// Target compressive stress [Pa].
+    /// Target compressive stress \[Pa].
     pub stress: f64,
     pub area: f64,
     /// [m/s per Pa].
@@ -145,7 +145,7 @@ pub struct Platen {
     pub velocity: f64,
 }
 
-/// Servo-controlled cylinder [M10] (PFC's lateral servo): the radius of the
+/// Servo-controlled cylinder \[M10] (PFC's lateral servo): the radius of the
 /// cylinder wall `walls[wall]` (particles inside) changes with the inward
 /// speed v = gain (stress - measured), |v| <= max_speed, within
 /// `radius_range`; the measured stress is the particles' radial force on
@@ -155,12 +155,12 @@ pub struct Platen {
 #[serde(deny_unknown_fields)]
 pub struct LateralServo {
     pub wall: usize,
-    /// Target compressive stress [Pa].
+    /// Target compressive stress \[Pa].
     pub stress: f64,
     /// [m/s per Pa].
     pub gain: f64,
     pub max_speed: f64,
-    /// The radius stays within [min, max] [m].
+    /// The radius stays within [min, max] \[m].
     pub radius_range: [f64; 2],
     /// Current inward speed (state, saved in checkpoints).
     #[serde(default)]
@@ -397,7 +397,7 @@ impl Engine {
         Ok(e)
     }
 
-    /// Critical time step estimate [M6]: sqrt(m_min / k_max) over the
+    /// Critical time step estimate \[M6]: sqrt(m_min / k_max) over the
     /// stiffest particle-particle and particle-wall contacts possible.
     pub fn critical_dt(&self) -> f64 {
         if self.m.is_empty() {
@@ -712,7 +712,7 @@ impl Engine {
         Ok(())
     }
 
-    /// One velocity Verlet step [M5].
+    /// One velocity Verlet step \[M5].
     pub fn step(&mut self) -> Result<()> {
         let dt = self.dt;
         let half = 0.5 * dt;
@@ -841,8 +841,8 @@ impl Engine {
         self.cfg.lateral = Some(l);
     }
 
-    /// Lateral stress on the servo cylinder [Pa] from the last force
-    /// evaluation [M10]; None without a servo or without a contact on it.
+    /// Lateral stress on the servo cylinder \[Pa] from the last force
+    /// evaluation \[M10]; None without a servo or without a contact on it.
     pub fn lateral_stress(&self) -> Option<f64> {
         let l = self.cfg.lateral?;
         let Wall::Cylinder {
@@ -870,7 +870,7 @@ impl Engine {
         (hi > lo).then(|| push / (2.0 * std::f64::consts::PI * radius * (hi - lo)))
     }
 
-    /// Stress on the platen [Pa] from the last force evaluation [M8]: the
+    /// Stress on the platen \[Pa] from the last force evaluation \[M8]: the
     /// spring part of the normal contact forces over its area (the
     /// dashpot's part follows the platen's own speed and would feed the
     /// servo back on itself).

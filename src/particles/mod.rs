@@ -1,7 +1,7 @@
 //! Particle (DEM) back end: the `ParticleBackend` trait that a fluid coupler
 //! drives, and the built-in soft-sphere engine (`engine::Engine`) with PFC's
-//! rolling-resistance linear contact model [M1]-[M4], static walls, velocity
-//! Verlet integration [M5] and a size-ratio robust neighbour search.
+//! rolling-resistance linear contact model \[M1]-\[M4], static walls, velocity
+//! Verlet integration \[M5] and a size-ratio robust neighbour search.
 //!
 //! The coupler sees only the trait: read-only views of the particle arrays,
 //! fluid forces held constant over an interval, `advance`, removal by id and
@@ -32,15 +32,15 @@ use vec3::V3;
 pub struct Removed {
     /// The particle's id.
     pub id: u64,
-    /// Mass [kg].
+    /// Mass \[kg].
     pub mass: f64,
-    /// Radius [m].
+    /// Radius \[m].
     pub radius: f64,
-    /// Centre [m].
+    /// Centre \[m].
     pub position: V3,
     /// Velocity [m/s].
     pub velocity: V3,
-    /// Simulation time of the removal [s].
+    /// Simulation time of the removal \[s].
     pub time: f64,
 }
 
@@ -89,15 +89,15 @@ pub struct Contacts {
 pub trait ParticleBackend {
     /// Particle ids (unique, stable across removals).
     fn ids(&self) -> &[u64];
-    /// Centres [m].
+    /// Centres \[m].
     fn positions(&self) -> &[V3];
-    /// Radii [m].
+    /// Radii \[m].
     fn radii(&self) -> &[f64];
     /// Velocities [m/s].
     fn velocities(&self) -> &[V3];
-    /// Masses [kg].
+    /// Masses \[kg].
     fn masses(&self) -> &[f64];
-    /// Current simulation time [s].
+    /// Current simulation time \[s].
     fn time(&self) -> f64;
     /// Number of particles.
     fn len(&self) -> usize {

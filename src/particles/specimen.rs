@@ -9,7 +9,7 @@ use crate::error::{Error, Result};
 use crate::rng::Rng;
 use std::path::Path;
 
-/// Simple cubic lattice: n[0] x n[1] x n[2] spheres of radius `r`, spacing
+/// Simple cubic lattice: `n[0] x n[1] x n[2]` spheres of radius `r`, spacing
 /// `h`, the first centre at `origin` (the paper's validation packing).
 pub fn simple_cubic(n: [usize; 3], h: f64, r: f64, origin: V3, density: f64) -> Vec<ParticleInit> {
     let mut out = Vec::with_capacity(n[0] * n[1] * n[2]);
@@ -38,7 +38,7 @@ pub fn simple_cubic(n: [usize; 3], h: f64, r: f64, origin: V3, density: f64) -> 
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Container {
-    /// Box [0, size[0]] x [0, size[1]] x [0, size[2]].
+    /// Box `[0, size[0]] x [0, size[1]] x [0, size[2]]`.
     Box { size: V3 },
     /// Cylinder of `radius` around the z axis through (radius, radius), height `height`.
     Cylinder { radius: f64, height: f64 },

@@ -9,7 +9,7 @@ use super::vec3::*;
 #[serde(rename_all = "snake_case")]
 pub enum Wall {
     /// The plane through `point` with unit `normal`; with `half_extent`, only
-    /// the rectangle |(x - point) . e_k| <= half_extent[k] in the two in-plane
+    /// the rectangle `|(x - point) . e_k| <= half_extent[k]` in the two in-plane
     /// axes e_1 = normalize(normal x ref), e_2 = normal x e_1, ref = z unless
     /// the normal is along z (then x).
     Plane {
@@ -30,7 +30,7 @@ pub enum Wall {
     /// of x and y (a plate of zero thickness). A particle meets the plate
     /// surface where its centre is over solid plate and the hole's rim where
     /// it is over a hole: one smaller than the hole passes, a larger one
-    /// rests on the rim [M9].
+    /// rests on the rim \[M9].
     PerforatedPlate {
         z: f64,
         hole_radius: f64,

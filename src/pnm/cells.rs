@@ -1,7 +1,7 @@
 //! From the network to one permeability tensor per fluid cell (Cao et al.
 //! 2024, sections 2.3-2.4 and Eq. 25): pipes assigned to cells by their
 //! throat or centroid (the particle centroid method), cell porosity,
-//! Kozeny-Carman mean permeability [N7] and the pipe-weighted tensor [N9].
+//! Kozeny-Carman mean permeability \[N7] and the pipe-weighted tensor \[N9].
 
 use super::network::Pipe;
 use super::overlap::{ball_box, disk_rectangle};
@@ -103,11 +103,11 @@ pub struct CellTensor {
     /// the pipes fit the pores as paper Eq. 13 assumes.
     pub pipe_volume_ratio: f64,
     /// The cell's network-flow trace / d, when the model or magnitude uses
-    /// the network [N11].
+    /// the network \[N11].
     pub network_kbar: Option<f64>,
 }
 
-/// Kozeny-Carman mean permeability [N7] (paper Eq. 25d):
+/// Kozeny-Carman mean permeability \[N7] (paper Eq. 25d):
 /// kbar = phi^3 (2 r_e)^2 / (180 (1 - phi)^2), with phi capped at `cap`.
 pub fn kozeny_carman(phi: f64, r_e: f64, cap: f64) -> f64 {
     let p = phi.min(cap);
@@ -874,7 +874,7 @@ pub(crate) fn pipe_sums<const D: usize>(
     (v, vnn, count, outside)
 }
 
-/// Porosity and mean particle radius of every cell [N8]: phi = 1 - solid
+/// Porosity and mean particle radius of every cell \[N8]: phi = 1 - solid
 /// volume / cell volume (exact sphere-cell overlap on a grid, or the
 /// centroid rule), the mean radius of the particles centred in the cell
 /// (0 where none is). Fails naming the first cell with phi <= 0.

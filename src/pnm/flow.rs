@@ -1,4 +1,4 @@
-//! Network-flow permeability [N11] (beyond the paper; what YADE's PFV and
+//! Network-flow permeability \[N11] (beyond the paper; what YADE's PFV and
 //! OpenPNM compute): Poiseuille conductances on the pipes, pore pressures
 //! solved on the network, and the upscaled tensor from the mean flux.
 //!
@@ -7,8 +7,8 @@
 //! gradient" boundary condition of homogenization), the pores inside are
 //! solved for mass balance, sum_j g_ij (p_i - p_j) = 0, and the mean flux
 //! over the inner box is its volume average of the network's flux, each pipe
-//! a line carrying Q_ij: <q> = (1/V) sum_pipes Q_ij s_ij, s_ij the part of
-//! the segment from pore i to pore j inside the box. At unit viscosity <q> is
+//! a line carrying Q_ij: \<q> = (1/V) sum_pipes Q_ij s_ij, s_ij the part of
+//! the segment from pore i to pore j inside the box. At unit viscosity \<q> is
 //! column a of K (exact on a lattice: K = g / h for conductance g, spacing h).
 //! K is symmetrized; its asymmetry is reported.
 

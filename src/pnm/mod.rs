@@ -1,11 +1,11 @@
 //! Pore-network model: from particle centres and radii to one anisotropic
 //! permeability tensor per fluid cell (Cao et al. 2024, section 2, with the
-//! corrections listed in docs/theory.md, [N0]-[N9]).
+//! corrections listed in docs/theory.md, \[N0]-\[N9]).
 //!
 //! Pipeline: Delaunay simplices of the (selected) particle centres plus extra
 //! radius-0 points (given, and the particle-wall contact points of the
 //! walls) -> sphericity filter -> pore ball per simplex, bounded by the
-//! simplex, the other balls and the walls [N10] -> merge
+//! simplex, the other balls and the walls \[N10] -> merge
 //! nested and coincident pores -> pipes A/B between neighbouring pores ->
 //! pipes to cells by throat/centroid -> porosity, Kozeny-Carman kbar ->
 //! K = d kbar / (sum V) sum V n n^T per cell.
@@ -35,24 +35,24 @@ use crate::tensor::Permeability;
 use nalgebra::{Matrix3, SVector};
 
 /// Where the shape (the normalised tensor) of a cell's permeability comes
-/// from [N12].
+/// from \[N12].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum TensorModel {
     /// The paper's Eq. 22: pipe directions weighted by pipe volume.
     #[serde(rename = "eq22")]
     Eq22,
-    /// The network-flow tensor of the cell [N11].
+    /// The network-flow tensor of the cell \[N11].
     #[serde(rename = "network")]
     Network,
 }
 
-/// Where the magnitude (trace / d) of a cell's permeability comes from [N12].
+/// Where the magnitude (trace / d) of a cell's permeability comes from \[N12].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum Magnitude {
-    /// The paper's Kozeny-Carman kbar (Eq. 25d) [N7].
+    /// The paper's Kozeny-Carman kbar (Eq. 25d) \[N7].
     #[serde(rename = "kozeny-carman")]
     KozenyCarman,
-    /// The network-flow tensor's own trace / d [N11].
+    /// The network-flow tensor's own trace / d \[N11].
     #[serde(rename = "network")]
     Network,
 }
@@ -93,19 +93,19 @@ pub struct PnmParams {
     /// coarse skeleton of a gap-graded mixture); porosity still counts all.
     pub network_radius_min: Option<f64>,
     /// A network particle whose surface is within this fraction of its
-    /// radius from a wall gives a contact point on the wall [N10].
+    /// radius from a wall gives a contact point on the wall \[N10].
     pub wall_contact_gap: f64,
-    /// Shape and magnitude of the cell tensors [N12].
+    /// Shape and magnitude of the cell tensors \[N12].
     pub model: TensorModel,
     pub magnitude: Magnitude,
     /// Boundary layer of the network-flow solves where the network ends
-    /// (default: one mean network-particle diameter) [N11].
+    /// (default: one mean network-particle diameter) \[N11].
     pub flow_margin: Option<f64>,
 }
 
 impl PnmParams {
     /// The boundary layer of the network-flow solves: `flow_margin`, or one
-    /// mean network-particle diameter [N11].
+    /// mean network-particle diameter \[N11].
     pub fn flow_margin_for(&self, network_radius_mean: f64) -> f64 {
         self.flow_margin.unwrap_or(2.0 * network_radius_mean)
     }
@@ -178,7 +178,7 @@ pub struct PnmReport {
     pub flat_removed: usize,
     pub pore_failures: usize,
     /// Pores centred on a face of their simplex (the paper's tangent ball
-    /// lay outside it) [N10].
+    /// lay outside it) \[N10].
     pub pores_on_face: usize,
     pub pores_shrunk_by_particles: usize,
     pub pores_shrunk_by_walls: usize,
@@ -250,7 +250,7 @@ impl<const D: usize> PnmResult<D> {
 
 /// Runs the whole pipeline. `extra_points` join the network as radius-0
 /// points; `walls` bound the pores and add the contact points of the network
-/// particles that touch them [N10].
+/// particles that touch them \[N10].
 pub fn build<const D: usize>(
     packing: &Packing<D>,
     extra_points: &[SVector<f64, D>],

@@ -1,8 +1,8 @@
 //! The pore network of a packing (Cao et al. 2024, sections 2.1-2.2): Delaunay
-//! simplices of the particle centres, the sphericity filter [N0], one pore
-//! ball per simplex bounded by its simplex, its neighbours and the walls [N1],
-//! [N10], merging of nested and coincident pores, and one pipe per pair of
-//! neighbouring pores [N2]-[N6].
+//! simplices of the particle centres, the sphericity filter \[N0], one pore
+//! ball per simplex bounded by its simplex, its neighbours and the walls \[N1],
+//! \[N10], merging of nested and coincident pores, and one pipe per pair of
+//! neighbouring pores \[N2]-\[N6].
 
 use super::pipe::{
     bacon, classify, cylinder, facet_hydraulic_factor, BaconParams, PipeGeometry, PipeKind,
@@ -25,7 +25,7 @@ pub struct Pipe<const D: usize> {
     pub direction: SVector<f64, D>,
     /// Distance between the pore centres.
     pub length: f64,
-    /// Hydraulic conductance between the pore centres at viscosity 1 [N11]:
+    /// Hydraulic conductance between the pore centres at viscosity 1 \[N11]:
     /// the hydraulic factors of the facets between them over the pipe length
     /// (flow rate per pressure difference: m^4 in 3D, m^3 per unit depth in 2D).
     pub conductance: f64,
@@ -38,12 +38,12 @@ pub struct Pipe<const D: usize> {
 pub struct NetworkStats {
     /// Delaunay simplices (tetrahedra in 3D, triangles in 2D).
     pub simplices: usize,
-    /// Simplices below the sphericity threshold, dropped [N0].
+    /// Simplices below the sphericity threshold, dropped \[N0].
     pub flat_removed: usize,
     /// Simplices without an admissible tangent ball (overlapping particles).
     pub pore_failures: usize,
     /// Pores centred on a face of their simplex because the paper's tangent
-    /// ball lies outside it (flat simplices at the hull, at walls) [N10].
+    /// ball lies outside it (flat simplices at the hull, at walls) \[N10].
     pub pores_on_face: usize,
     /// Pores shrunk because a particle other than their simplex's vertices
     /// reached into them.
@@ -56,7 +56,7 @@ pub struct NetworkStats {
     /// Pipes longer than the distance between the centroids of the simplices
     /// they join plus the reach of their pores (the extent of each pore's
     /// simplex and its merge radius): 0 when every pore centre lies in its
-    /// simplex [N10]; reported as a check.
+    /// simplex \[N10]; reported as a check.
     pub pipes_too_long: usize,
     /// Pores merged into a larger one (type C pairs and coincident pores).
     pub merged_c: usize,
@@ -67,7 +67,7 @@ pub struct NetworkStats {
     pub t_delaunay_s: f64,
 }
 
-/// How a pore was bounded (VTU point data `bounded`) [N10].
+/// How a pore was bounded (VTU point data `bounded`) \[N10].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum PoreBound {
     /// The paper's tangent ball, inside its simplex and empty.
@@ -110,7 +110,7 @@ impl Default for NetworkParams {
     }
 }
 
-/// Sphericity of a simplex [N0] (paper Eq. 1): in 3D
+/// Sphericity of a simplex \[N0] (paper Eq. 1): in 3D
 /// theta = 4 pi (3V / 4 pi)^(2/3) / S (a regular tetrahedron gives 0.671); in
 /// 2D the analogue 2 sqrt(pi A) / P, the perimeter of the disk of equal area
 /// over the perimeter (an equilateral triangle gives 0.778).

@@ -1,4 +1,4 @@
-//! Exact overlap of a ball with an axis-aligned box, for cell porosity [N8].
+//! Exact overlap of a ball with an axis-aligned box, for cell porosity \[N8].
 //!
 //! 2D: the area of a disk inside a rectangle in closed form, by
 //! inclusion-exclusion over the four "corner" regions {x >= a, y >= b}.

@@ -1,6 +1,6 @@
 //! Pore pipes between neighbouring pores (Cao et al. 2024, section 2.2, after
 //! Gao 2012 and Acharya et al. 2004), with the corrections listed in
-//! docs/theory.md under [N2]-[N6].
+//! docs/theory.md under \[N2]-\[N6].
 //!
 //! With d the distance between the pore centres and r_i, r_j their radii:
 //! type A (separate pores, d >= r_i + r_j): a BACON bond;
@@ -8,7 +8,7 @@
 //! type C (one pore inside the other, d < |r_i - r_j|): no pipe, the pores
 //! are merged (see `network`).
 
-/// Pipe classification [N2].
+/// Pipe classification \[N2].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum PipeKind {
     A,
@@ -16,7 +16,7 @@ pub enum PipeKind {
     C,
 }
 
-/// Parameters of the BACON bond [N3].
+/// Parameters of the BACON bond \[N3].
 #[derive(Debug, Clone, Copy, serde::Serialize, serde::Deserialize)]
 pub struct BaconParams {
     /// Angle at which the bond meets a pore sphere (radians). The paper writes
@@ -40,7 +40,7 @@ impl Default for BaconParams {
 /// Relative tolerance under which two pore radii count as equal (n = 0).
 pub const EQUAL_RADII_TOL: f64 = 1e-9;
 
-/// Classifies the pair of pores [N2].
+/// Classifies the pair of pores \[N2].
 pub fn classify(d: f64, ri: f64, rj: f64) -> PipeKind {
     if d >= ri + rj {
         PipeKind::A
@@ -66,12 +66,12 @@ pub struct PipeGeometry {
 }
 
 /// The BACON end factor T (paper Eq. 4): r(xi_F) = Rbar sin(beta) at
-/// xi_F = Rbar cos(beta), for r(xi) = T (1 - xi)^n [N3].
+/// xi_F = Rbar cos(beta), for r(xi) = T (1 - xi)^n \[N3].
 pub fn bacon_t(rbar: f64, beta: f64, n: f64) -> f64 {
     rbar * beta.sin() / (1.0 - rbar * beta.cos()).powf(n)
 }
 
-/// Throat position xi_E [N4]: where T_i (1 - xi)^n = T_j xi^n, i.e.
+/// Throat position xi_E \[N4]: where T_i (1 - xi)^n = T_j xi^n, i.e.
 /// xi_E = T_i^(1/n) / (T_i^(1/n) + T_j^(1/n)); for n = 0 (paper Eq. 7b)
 /// xi_E = Rbar_i / (Rbar_i + Rbar_j). xi is measured from pore i towards j.
 pub fn bacon_throat(ti: f64, tj: f64, rbar_i: f64, rbar_j: f64, n: f64) -> f64 {
@@ -118,7 +118,7 @@ fn bacon_shape(d: f64, ri: f64, rj: f64, p: &BaconParams) -> BaconShape {
     }
 }
 
-/// Type A pipe: a BACON bond between separate pores, in dimension `dim` [N3]-[N5].
+/// Type A pipe: a BACON bond between separate pores, in dimension `dim` \[N3]-\[N5].
 ///
 /// Volume (paper Eq. 6, alpha_x = pi, integrated in closed form):
 /// V_BL = pi d^3 T_i^2 [(1-xi_F)^(2n+1) - (1-xi_E)^(2n+1)] / (2n+1),
@@ -157,7 +157,7 @@ pub fn bacon(dim: usize, d: f64, ri: f64, rj: f64, p: &BaconParams) -> PipeGeome
 /// The hydraulic factor of a Delaunay facet (the throat between the two
 /// simplices that share it) for the pores centred at `pi` and `pj` on either
 /// side, at viscosity 1: the conductance of the pipe through it is
-/// factor / |pj - pi| [N11].
+/// factor / |pj - pi| \[N11].
 ///
 /// 3D: alpha A R_h^2 (Chareyre et al. 2012, the conductance of YADE's PFV)
 /// with A the facet's void area (the triangle of the three centres less the
@@ -251,7 +251,7 @@ fn solid_angle(
     2.0 * num.atan2(den)
 }
 
-/// Type B pipe: a cylinder through the intersection of two pores [N6].
+/// Type B pipe: a cylinder through the intersection of two pores \[N6].
 /// Radius from Heron's formula on the triangle (r_i, r_j, d) (paper Eq. 8),
 /// length r_min / 10, volume pi r_ij^2 r_min / 10 (3D; the paper's Eq. 9 has
 /// r_j) or 2 r_ij r_min / 10 (2D). Centroid on the intersection plane, at the

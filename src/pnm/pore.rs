@@ -1,7 +1,7 @@
-//! The pore ball of a Delaunay simplex [N1]: the largest ball tangent to the
+//! The pore ball of a Delaunay simplex \[N1]: the largest ball tangent to the
 //! D+1 vertex balls (Cao et al. 2024, section 2.1(2), "largest standard
 //! tangent sphere inside each tetrahedron"; the paper iterates a nonlinear
-//! system, we solve it in closed form), bounded by the simplex [N10].
+//! system, we solve it in closed form), bounded by the simplex \[N10].
 //!
 //! |c - x_k| = r_k + rho for k = 0..D. Subtracting equation 0 from equation k
 //! leaves D linear equations, so c = x_0 + u - rho w; substituting into
@@ -96,7 +96,7 @@ fn outside<const D: usize>(x: &[SVector<f64, D>], c: &SVector<f64, D>) -> f64 {
         .unwrap_or(f64::INFINITY)
 }
 
-/// Largest ball tangent to the balls (x_k, r_k), k = 0..=D [N1].
+/// Largest ball tangent to the balls (x_k, r_k), k = 0..=D \[N1].
 /// `x` has D+1 points; radii may be zero (then this is the circumsphere).
 /// Returns None when no tangent ball with positive radius exists (the vertex
 /// balls overlap too much) or the simplex is degenerate.
@@ -146,7 +146,7 @@ pub fn pore_ball<const D: usize>(x: &[SVector<f64, D>], r: &[f64]) -> Option<Bal
     best.map(|(_, b)| b)
 }
 
-/// Where a pore's centre was found [N10].
+/// Where a pore's centre was found \[N10].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum PoreSite {
     /// The paper's tangent ball, its centre inside the simplex.
@@ -277,7 +277,7 @@ fn quadratic_roots(qa: f64, qb: f64, qc: f64) -> ([f64; 2], usize) {
     }
 }
 
-/// The pore of a simplex, bounded by it [N1], [N10]: the paper's tangent
+/// The pore of a simplex, bounded by it \[N1], \[N10]: the paper's tangent
 /// ball when its centre lies inside the simplex, else the largest empty ball
 /// (clearance from the D+1 vertex balls) centred in the closed simplex.
 /// Returns the tangent ball (wherever its centre lies; None if there is

@@ -1,5 +1,5 @@
 //! A uniform bucket grid over the network points, to find the balls near a
-//! pore (its emptiness check, [N10]).
+//! pore (its emptiness check, \[N10]).
 
 use nalgebra::SVector;
 

@@ -1,4 +1,4 @@
-//! Walls of a specimen as the pore network sees them [N10]: they bound the
+//! Walls of a specimen as the pore network sees them \[N10]: they bound the
 //! pores next to them (a pore ball may not cross a wall, a pore centre on the
 //! solid side is dropped), and they give the network its particle-wall
 //! contact points (Cao et al. 2024, section 4.1: the network of the
@@ -189,7 +189,7 @@ pub fn from_numbers<const D: usize>(
         .collect()
 }
 
-/// Particle-wall contact points [N10]: the foot on the wall of every particle
+/// Particle-wall contact points \[N10]: the foot on the wall of every particle
 /// whose surface is within `gap * r` of it (or overlaps it), one point per
 /// particle and wall. `gap` is relative to the particle's radius so that a
 /// settled specimen (contacts with overlaps ~1e-3 r) and a generated one

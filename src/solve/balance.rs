@@ -1,5 +1,5 @@
 //! Cell balance to round-off for a face solve that is only as accurate as its
-//! tolerance [S1b]. The averaged face fluxes of an inexact solve leave each
+//! tolerance \[S1b]. The averaged face fluxes of an inexact solve leave each
 //! cell out of balance by half the flux jumps on its faces. A spanning forest
 //! of the dual graph (cells joined by interior faces) rooted at the pressure
 //! faces carries each cell's imbalance through one face to its parent, leaves

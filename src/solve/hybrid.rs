@@ -1,9 +1,9 @@
-//! Hybridized mixed solve [S1]: fluxes are broken per cell and continuity is
+//! Hybridized mixed solve \[S1]: fluxes are broken per cell and continuity is
 //! enforced by face multipliers lambda (face pressures). Each cell's fluxes and
 //! pressure are eliminated locally, leaving an SPD system for lambda on the
 //! faces without a pressure condition, solved by sparse Cholesky or AMG-CG;
 //! fluxes and pressures are then recovered cell by cell. Gives the saddle-point solution
-//! of [E2] (to round-off; tested) at a fraction of the cost.
+//! of \[E2] (to round-off; tested) at a fraction of the cost.
 //!
 //! Per cell, with local outward fluxes F, M F - 1 p + lambda = G and 1^T F = f:
 //!   p = (f - 1^T a + w^T lambda) / alpha,   F = F0 - S lambda,
@@ -16,10 +16,10 @@
 //! lambda lose digits; iterative refinement on the full hybrid system (local
 //! equations, balance and continuity) restores the balance to round-off.
 //! After AMG-CG the balance is instead restored exactly by a correction along
-//! a spanning forest (`balance`, [S1b]), refined only if Darcy's law then
+//! a spanning forest (`balance`, \[S1b]), refined only if Darcy's law then
 //! misses `CORRECTED_RESIDUAL_TARGET`.
 //!
-//! A pure Neumann problem (no pressure face) [E3] fixes the face pressure of
+//! A pure Neumann problem (no pressure face) \[E3] fixes the face pressure of
 //! one boundary face at 0, which makes the face system SPD; its continuity
 //! row, left out, holds for compatible data because the rows sum to the
 //! compatibility condition. The pressures are then shifted to zero mean.
@@ -365,7 +365,7 @@ struct State {
 pub enum FaceSolverKind {
     /// Sparse Cholesky (fill-reducing ordering; symbolic part reused).
     Cholesky,
-    /// Conjugate gradients preconditioned by smoothed-aggregation AMG [S2], [S3].
+    /// Conjugate gradients preconditioned by smoothed-aggregation AMG \[S2], \[S3].
     AmgCg { rtol: f64, max_iter: usize },
 }
 
@@ -1185,7 +1185,7 @@ pub struct HybridOutput {
     pub refinement_steps: usize,
     /// Total CG iterations over the solve and its refinement steps (0 for Cholesky).
     pub cg_iterations: usize,
-    /// ||b - A x|| / ||b|| of the saddle-point system [E2] at the returned
+    /// ||b - A x|| / ||b|| of the saddle-point system \[E2] at the returned
     /// fluxes and pressures, where the solve computed it (AMG-CG, whose
     /// refinement it decides); `None` after a factorization.
     pub relative_residual: Option<f64>,

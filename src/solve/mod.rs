@@ -3,7 +3,7 @@
 //! A solve never returns garbage silently: the relative residual is computed
 //! from the assembled matrix and the solve fails if it exceeds the tolerance or
 //! anything is not finite; per-cell mass balance is reported. Whatever the
-//! solver, the residual is that of the saddle-point system [E2], so solvers are
+//! solver, the residual is that of the saddle-point system \[E2], so solvers are
 //! judged on the same scale.
 
 pub mod balance;
@@ -27,9 +27,9 @@ pub enum LinearSolver {
     /// `sparse-lu`: faer's sparse LU with partial pivoting on the saddle-point system.
     SparseLu,
     /// `hybrid-cholesky`: hybridization to an SPD face-pressure system and
-    /// faer's sparse Cholesky [S1].
+    /// faer's sparse Cholesky \[S1].
     HybridCholesky,
-    /// `amg-cg`: hybridization and AMG-preconditioned conjugate gradients [S1]-[S3].
+    /// `amg-cg`: hybridization and AMG-preconditioned conjugate gradients \[S1]-\[S3].
     #[serde(rename = "amg-cg")]
     HybridAmgCg,
     /// `auto`: hybridized; Cholesky in 2D and for small 3D systems, AMG-CG for larger
@@ -125,7 +125,7 @@ pub struct SolveInfo {
     /// Unknowns and nonzeros of the system the solver factorized.
     pub unknowns: usize,
     pub nonzeros: usize,
-    /// ||A x - b|| / ||b|| of the saddle-point system [E2].
+    /// ||A x - b|| / ||b|| of the saddle-point system \[E2].
     pub relative_residual: f64,
     /// The solve is refused above this relative residual (the parameters'
     /// `max_relative_residual`, relaxed for an inexact session solve).

@@ -34,7 +34,7 @@ pub struct SessionOptions {
     /// Inexact solves for coupled steps: AMG-CG stops at this relative
     /// residual of the face system, without refinement to round-off, and the
     /// solve is accepted up to `INEXACT_RESIDUAL_FACTOR` x this residual of
-    /// [E2]. Cell mass balance stays at round-off (the balance forest of
+    /// \[E2]. Cell mass balance stays at round-off (the balance forest of
     /// `hybrid`). `None`: `params`' tolerances.
     pub inexact: Option<f64>,
 }
@@ -49,7 +49,7 @@ impl From<SolverParams> for SessionOptions {
 }
 
 /// An inexact solve at face tolerance t is accepted up to this multiple of t
-/// as the relative residual of [E2] (the two norms differ: FVCA6 test 1 on
+/// as the relative residual of \[E2] (the two norms differ: FVCA6 test 1 on
 /// 12^3 perturbed hexahedra, t = 1e-6, gives 1.8e-6 after 6 CG iterations;
 /// the margin covers the anisotropy that magnifies the balance correction).
 pub const INEXACT_RESIDUAL_FACTOR: f64 = 100.0;

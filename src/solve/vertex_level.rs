@@ -1,4 +1,4 @@
-//! The vertex level of the 3D face systems ([S2a] in docs/theory.md): an
+//! The vertex level of the 3D face systems (\[S2a] in docs/theory.md): an
 //! auxiliary coarse space for the AMG preconditioner (Xu, "The auxiliary
 //! space method and optimal multigrid preconditioning techniques for
 //! unstructured grids", Computing 56, 1996).

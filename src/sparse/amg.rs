@@ -1,5 +1,5 @@
-//! Smoothed-aggregation algebraic multigrid [S2] as a preconditioner for
-//! conjugate gradients [S3] on SPD systems (the hybridized face system).
+//! Smoothed-aggregation algebraic multigrid \[S2] as a preconditioner for
+//! conjugate gradients \[S3] on SPD systems (the hybridized face system).
 //!
 //! Setup (Vanek, Mandel & Brezina 1996): strength of connection
 //! |a_ij| >= theta sqrt(a_ii a_jj); greedy aggregation in three passes;

@@ -1,4 +1,4 @@
-//! Preconditioned conjugate gradients [S3] on `Csr` matrices.
+//! Preconditioned conjugate gradients \[S3] on `Csr` matrices.
 
 use super::csr::Csr;
 use crate::error::{Error, Result};
@@ -24,7 +24,7 @@ pub trait Preconditioner: Sync {
     }
 }
 
-/// Preconditioned conjugate gradients [S3] from x = 0, stopping at
+/// Preconditioned conjugate gradients \[S3] from x = 0, stopping at
 /// ||b - A x|| <= rtol ||b||. Fails with the reached residual after `max_iter`.
 pub fn pcg(
     a: &Csr,
