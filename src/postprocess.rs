@@ -6,7 +6,7 @@ use crate::quadrature;
 use crate::tensor::Vec3;
 use rayon::prelude::*;
 
-/// Cell Darcy velocity u_K = (1/|K|) sum_f s_Kf q_f (x_f - x_K) [P1]: the exact
+/// Cell Darcy velocity u_K = (1/|K|) sum_f s_Kf q_f (x_f - x_K) \[P1]: the exact
 /// cell mean of any RT0 or MVEM field with these fluxes and constant divergence
 /// (divergence theorem applied to u = grad(x) u).
 pub fn cell_velocities(mesh: &Mesh, flux: &[f64]) -> Vec<Vec3> {
@@ -22,7 +22,7 @@ pub fn cell_velocities(mesh: &Mesh, flux: &[f64]) -> Vec<Vec3> {
         .collect()
 }
 
-/// The RT0 velocity at a point x of a simplex cell c [P1]:
+/// The RT0 velocity at a point x of a simplex cell c \[P1]:
 /// u(x) = sum_f s_cf q_f (x - p_f) / (d |c|), p_f the vertex opposite face f
 /// (Raviart and Thomas 1977; Brezzi and Fortin 1991, section III.3.1): the
 /// lowest-order Raviart-Thomas field with these face fluxes, affine in the
@@ -59,17 +59,84 @@ pub(crate) fn rt0_in_simplex(mesh: &Mesh, flux: &[f64], c: usize, x: &Vec3) -> V
 
 /// Net outward volume flux [m^3/s] through the boundary faces of each tag
 /// (faces without one under "untagged"), from face fluxes along the
-/// boundary faces' outward normals.
+/// boundary faces' outward normals. Panics unless `flux` holds one value per
+/// face; `outflow_through_tag` checks its arguments.
 pub fn outflow_per_tag(mesh: &Mesh, flux: &[f64]) -> std::collections::BTreeMap<String, f64> {
     let mut out = std::collections::BTreeMap::new();
-    for f in mesh.boundary_faces() {
-        let tag = mesh.face_tag(f).unwrap_or("untagged").to_string();
-        *out.entry(tag).or_insert(0.0) += flux[f];
+    for (tag, q) in boundary_fluxes(mesh, flux) {
+        let key = tag.unwrap_or("untagged").to_string();
+        *out.entry(key).or_insert(0.0) += q;
     }
     out
 }
 
-/// Interstitial (pore) velocity u / phi [P2]; porosity must lie in (0, 1].
+/// Net outward volume flux [m^3/s] through the boundary faces tagged `tag`:
+/// the sum of their face fluxes, each along the face's outward normal
+/// (positive out of the domain). Refuses a flux vector that is not one
+/// value per face, a tag the mesh does not have (naming the tags it has) and
+/// a tag with no boundary face.
+///
+/// The uniform Darcy flux q = (1, 2, 3) m/s through the unit cube leaves by
+/// x = 1 at 1 m^3/s and enters by y = 0 at 2 m^3/s:
+///
+/// ```
+/// use seepage::mesh::generate::{structured, Distortion, Filling};
+/// use seepage::postprocess::outflow_through_tag;
+/// use seepage::Vector3;
+///
+/// let mesh = structured(&[3, 3, 3], &[0.0; 3], &[1.0; 3], Filling::Simplices, Distortion::None)?;
+/// let q = Vector3::new(1.0, 2.0, 3.0);
+/// let flux: Vec<f64> = (0..mesh.n_faces())
+///     .map(|f| mesh.face_area(f) * q.dot(&mesh.face_normal(f)))
+///     .collect();
+/// assert!((outflow_through_tag(&mesh, &flux, "xmax")? - 1.0).abs() < 1e-14);
+/// assert!((outflow_through_tag(&mesh, &flux, "ymin")? + 2.0).abs() < 1e-14);
+/// assert!(outflow_through_tag(&mesh, &flux, "top").is_err());
+/// assert!(outflow_through_tag(&mesh, &flux[1..], "xmax").is_err());
+/// # Ok::<(), seepage::Error>(())
+/// ```
+pub fn outflow_through_tag(mesh: &Mesh, flux: &[f64], tag: &str) -> Result<f64> {
+    if flux.len() != mesh.n_faces() {
+        return Err(Error::problem(format!(
+            "{} face fluxes for {} faces",
+            flux.len(),
+            mesh.n_faces()
+        )));
+    }
+    if !mesh.tag_names().iter().any(|n| n == tag) {
+        return Err(Error::problem(format!(
+            "the mesh has no boundary tag '{tag}' (tags: {:?})",
+            mesh.tag_names()
+        )));
+    }
+    let mut faces = 0;
+    let mut sum = 0.0;
+    for (t, q) in boundary_fluxes(mesh, flux) {
+        if t == Some(tag) {
+            faces += 1;
+            sum += q;
+        }
+    }
+    if faces == 0 {
+        return Err(Error::problem(format!(
+            "tag '{tag}' is on no boundary face"
+        )));
+    }
+    Ok(sum)
+}
+
+/// (tag, outward flux) of every boundary face: the one place where the
+/// boundary outflow is read from face fluxes (a boundary face's normal
+/// points out of its only cell, docs/conventions.md).
+fn boundary_fluxes<'a>(
+    mesh: &'a Mesh,
+    flux: &'a [f64],
+) -> impl Iterator<Item = (Option<&'a str>, f64)> + 'a {
+    mesh.boundary_faces()
+        .map(move |f| (mesh.face_tag(f), flux[f]))
+}
+
+/// Interstitial (pore) velocity u / phi \[P2]; porosity must lie in (0, 1].
 pub fn interstitial_velocities(velocity: &[Vec3], porosity: &[f64]) -> Result<Vec<Vec3>> {
     if velocity.len() != porosity.len() {
         return Err(Error::problem(format!(

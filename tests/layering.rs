@@ -200,6 +200,8 @@ fn the_path_scanner_sees_grouped_and_inline_paths() {
     assert_eq!(found, ["error", "mesh", "solve", "pnm", "Result"]);
 }
 
+/// Labels are cited as `[E2]`, in doc comments as `\[E2]` (the backslash
+/// keeps rustdoc from reading a link; an escaped `\]` is read as `]`).
 #[test]
 fn cited_equation_labels_exist_in_theory() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
@@ -214,6 +216,7 @@ fn cited_equation_labels_exist_in_theory() {
             if !line.trim_start().starts_with("//") {
                 continue;
             }
+            let line = line.replace("\\]", "]");
             let b = line.as_bytes();
             for k in 0..b.len().saturating_sub(3) {
                 if b[k] == b'[' && b"EDPQCSNMF".contains(&b[k + 1]) && b[k + 2].is_ascii_digit() {
