@@ -436,7 +436,7 @@ fn main() -> ExitCode {
                 .parent()
                 .map(std::path::Path::to_path_buf)
                 .unwrap_or_default();
-            let s = sc.run(&base, out.as_deref(), resume)?;
+            let s = sc.run(&base, out.as_deref(), resume, true)?;
             println!(
                 "{}: {} particles settled to t = {:.3} s ({} steps of {:.3e} s{}), kinetic energy {:.3e} J, coordination number {:.3}",
                 scene.display(),
@@ -448,7 +448,7 @@ fn main() -> ExitCode {
                 s.kinetic_energy,
                 s.coordination_number
             );
-            println!("wrote {}", s.vtu);
+            println!("wrote {} and the series {}", s.vtu, s.pvd);
             Ok(())
         }
         Command::Couple {

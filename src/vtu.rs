@@ -192,6 +192,19 @@ pub fn write_face_vtu(path: impl AsRef<Path>, mesh: &Mesh, flux: &[f64]) -> Resu
     )
 }
 
+/// Writes a ParaView collection (.pvd): (time, part, file) per data set,
+/// the files relative to the collection's directory.
+pub fn write_pvd(path: impl AsRef<Path>, sets: &[(f64, usize, &str)]) -> Result<()> {
+    let mut xml = String::from(
+        "<?xml version=\"1.0\"?>\n<VTKFile type=\"Collection\" version=\"0.1\">\n  <Collection>\n",
+    );
+    for (t, part, file) in sets {
+        xml += &format!("    <DataSet timestep=\"{t:e}\" part=\"{part}\" file=\"{file}\"/>\n");
+    }
+    xml += "  </Collection>\n</VTKFile>\n";
+    write_atomic(path.as_ref(), xml.as_bytes())
+}
+
 /// `<FieldData>` with one two-component Int64 array per (name, values),
 /// names escaped for an XML attribute.
 fn field_data_xml(field: &[(String, [i64; 2])]) -> String {

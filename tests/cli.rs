@@ -427,6 +427,25 @@ fn settle_writes_particles_and_resumes_from_its_checkpoint() {
     );
     assert_eq!(straight["particles"], 27);
     assert!(straight["coordination_number"].as_f64().unwrap() > 0.0);
+    // The ParaView series: chunks 0000 (the start) to 0004 at 0.025 s
+    // intervals, each file present, the same after the resume, and the
+    // last chunk's particles the final ones.
+    let pvd_a = std::fs::read_to_string(dir.join("a/lat.pvd")).unwrap();
+    assert_eq!(
+        pvd_a,
+        std::fs::read_to_string(dir.join("b/lat.pvd")).unwrap()
+    );
+    for k in 0..=4 {
+        let file = format!("lat_{k:04}.vtu");
+        let t = format!("timestep=\"{:e}\"", 0.025 * k as f64);
+        assert!(pvd_a.contains(&file) && pvd_a.contains(&t), "{k}: {pvd_a}");
+        assert!(dir.join("a").join(&file).exists() && dir.join("b").join(&file).exists());
+    }
+    assert!(!pvd_a.contains("lat_0005.vtu"), "{pvd_a}");
+    assert_eq!(
+        std::fs::read(dir.join("a/lat_0004.vtu")).unwrap(),
+        std::fs::read(dir.join("a/lat.vtu")).unwrap()
+    );
     if std::env::var_os("SEEPAGE_SKIP_MESHIO").is_none() {
         let r = Command::new("python3")
             .arg("-c")

@@ -12,6 +12,7 @@
 
 use super::dem_scene::{ContactSpec, SpecimenSpec};
 use super::output::OutputSpec;
+use super::progress::Progress;
 use super::scene::{
     BoundarySpec, FluidSpec, LoadedScene, MediumSpec, MeshSpec, PermeabilitySpec, Scene,
     SolverSpec, TensorSpec,
@@ -30,10 +31,9 @@ use crate::pnm::{Magnitude, PnmParams, PorosityMethod, TensorModel};
 use crate::solve::SessionOptions;
 use crate::tensor::Vec3;
 use crate::textio::write_atomic;
-use crate::vtu::{write_particles_vtu, write_vtu, CellField};
+use crate::vtu::{write_particles_vtu, write_pvd, write_vtu, CellField};
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
-use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -736,7 +736,13 @@ impl CoupledScene {
                 rec.t_output_s += t.elapsed().as_secs_f64();
                 checkpointed = true;
             }
-            progress.tick(k - done0, engine.time(), coupler.eroded().len());
+            progress.tick(k - done0, || {
+                format!(
+                    "t = {:.4e} s  eroded {}",
+                    engine.time(),
+                    coupler.eroded().len()
+                )
+            });
         }
         progress.finish();
         if !checkpointed {
@@ -1124,18 +1130,15 @@ impl CoupledScene {
     /// The ParaView collection: particles (part 0) and fluid cells (part 1)
     /// at every VTU step, the pore network (part 2) at its rebuilds.
     fn write_pvd(&self, rec: &RunImage, stem: &Path) -> Result<()> {
-        let mut xml = String::from(
-            "<?xml version=\"1.0\"?>\n<VTKFile type=\"Collection\" version=\"0.1\">\n  <Collection>\n",
-        );
+        let mut sets: Vec<(f64, usize, &str)> = Vec::new();
         for (t, p, f) in &rec.pvd {
-            xml += &format!("    <DataSet timestep=\"{t:e}\" part=\"0\" file=\"{p}\"/>\n");
-            xml += &format!("    <DataSet timestep=\"{t:e}\" part=\"1\" file=\"{f}\"/>\n");
+            sets.push((*t, 0, p));
+            sets.push((*t, 1, f));
         }
         for (t, n) in &rec.networks {
-            xml += &format!("    <DataSet timestep=\"{t:e}\" part=\"2\" file=\"{n}\"/>\n");
+            sets.push((*t, 2, n));
         }
-        xml += "  </Collection>\n</VTKFile>\n";
-        write_atomic(stem.with_extension("pvd"), xml.as_bytes())
+        write_pvd(stem.with_extension("pvd"), &sets)
     }
 }
 
@@ -1248,48 +1251,4 @@ fn split_checkpoint(bytes: &[u8]) -> std::result::Result<(RunImage, &[u8]), Stri
     }
     let image: RunImage = serde_json::from_slice(parts[0]).map_err(|e| e.to_string())?;
     Ok((image, parts[1]))
-}
-
-/// A progress bar with ETA on stderr, drawn only when stderr is a terminal.
-struct Progress {
-    on: bool,
-    total: usize,
-    t0: Instant,
-    last: Option<Instant>,
-}
-
-impl Progress {
-    fn new(wanted: bool, total: usize) -> Self {
-        Progress {
-            on: wanted && std::io::stderr().is_terminal() && total > 0,
-            total,
-            t0: Instant::now(),
-            last: None,
-        }
-    }
-    fn tick(&mut self, done: usize, t: f64, eroded: usize) {
-        if !self.on
-            || self.last.is_some_and(|l| l.elapsed().as_secs_f64() < 0.2) && done < self.total
-        {
-            return;
-        }
-        self.last = Some(Instant::now());
-        let frac = done as f64 / self.total as f64;
-        let elapsed = self.t0.elapsed().as_secs_f64();
-        let eta = elapsed / frac.max(1e-12) * (1.0 - frac);
-        let width = 30;
-        let filled = (frac * width as f64).round() as usize;
-        eprint!(
-            "\r[{}{}] {:5.1} %  t = {t:.4e} s  eroded {eroded}  ETA {:.0} s ",
-            "#".repeat(filled),
-            ".".repeat(width - filled),
-            100.0 * frac,
-            eta
-        );
-    }
-    fn finish(&self) {
-        if self.on {
-            eprintln!();
-        }
-    }
 }

@@ -5,6 +5,7 @@
 //! See `scenes/specimen_gap_graded.toml`.
 
 use super::output::OutputSpec;
+use super::progress::Progress;
 use crate::error::{Error, Result};
 use crate::particles::specimen::{self, Container, Mixture};
 use crate::particles::{
@@ -12,7 +13,7 @@ use crate::particles::{
     EngineConfig, ParticleBackend, ParticleInit, Stiffness, Wall,
 };
 use crate::textio::write_atomic;
-use crate::vtu::{write_particles_vtu, CellField};
+use crate::vtu::{write_particles_vtu, write_pvd, CellField};
 use serde::Deserialize;
 use std::path::Path;
 
@@ -167,6 +168,8 @@ pub struct SettleSummary {
     pub max_overlap_ratio: f64,
     pub resumed_from: Option<f64>,
     pub vtu: String,
+    /// The ParaView collection of the chunks' particle VTUs.
+    pub pvd: String,
     /// Cost of the last chunk (the most settled state): CPU and wall
     /// microseconds per particle-step, and the threads used.
     pub us_per_particle_step_cpu: f64,
@@ -269,8 +272,18 @@ impl SpecimenScene {
         Ok(scene)
     }
 
-    /// Runs (or resumes) the settling and writes the outputs.
-    pub fn run(&self, base: &Path, out: Option<&Path>, resume: bool) -> Result<SettleSummary> {
+    /// Runs (or resumes) the settling and writes the outputs: after every
+    /// chunk the checkpoint, the particles as `NAME_NNNN.vtu` (chunk NNNN,
+    /// 0000 the start) and the ParaView collection `NAME.pvd`; at the end
+    /// `NAME.vtu`, `NAME.csv` and `NAME.json`. `progress`: a bar with ETA
+    /// on a terminal.
+    pub fn run(
+        &self,
+        base: &Path,
+        out: Option<&Path>,
+        resume: bool,
+        progress: bool,
+    ) -> Result<SettleSummary> {
         let dir = self.output.directory(out)?;
         let stem = self.output.stem(&dir, "specimen");
         let ckpt = stem.with_extension("ckpt");
@@ -298,6 +311,22 @@ impl SpecimenScene {
             ));
         }
         let (mut cpu, mut wall) = (f64::NAN, f64::NAN);
+        // The chunks done (a resumed run has its earlier files already) and
+        // the collection's data sets, at their chunks' nominal times.
+        let chunks = (self.run.duration / self.run.chunk).ceil() as usize;
+        let mut done = (engine.time() / self.run.chunk * (1.0 + 1e-9)).floor() as usize;
+        let name = stem
+            .file_name()
+            .and_then(|n| n.to_str())
+            .unwrap_or("specimen")
+            .to_string();
+        let chunk_file = |k: usize| format!("{name}_{k:04}.vtu");
+        let chunk_time = |k: usize| (k as f64 * self.run.chunk).min(self.run.duration);
+        if resumed_from.is_none() {
+            self.write_particles(&engine, &dir.join(chunk_file(0)))?;
+        }
+        let mut bar = Progress::new(progress, chunks.saturating_sub(done));
+        let done0 = done;
         while engine.time() < self.run.duration * (1.0 - 1e-12) {
             let step = self.run.chunk.min(self.run.duration - engine.time());
             let (c0, w0) = (
@@ -308,32 +337,27 @@ impl SpecimenScene {
             let ps = (rep.steps as f64 * engine.len() as f64).max(1.0);
             cpu = (crate::cputime::process_cpu_seconds() - c0) / ps * 1e6;
             wall = w0.elapsed().as_secs_f64() / ps * 1e6;
+            done += 1;
+            self.write_particles(&engine, &dir.join(chunk_file(done)))?;
+            let files: Vec<String> = (0..=done).map(chunk_file).collect();
+            let sets: Vec<(f64, usize, &str)> = files
+                .iter()
+                .enumerate()
+                .map(|(k, f)| (chunk_time(k), 0, f.as_str()))
+                .collect();
+            write_pvd(stem.with_extension("pvd"), &sets)?;
             write_atomic(&ckpt, &engine.checkpoint()?)?;
+            bar.tick(done - done0, || {
+                format!(
+                    "t = {:.3} s  kinetic energy {:.2e} J",
+                    engine.time(),
+                    engine.kinetic_energy()
+                )
+            });
         }
+        bar.finish();
         let vtu = stem.with_extension("vtu");
-        let contacts = engine.contacts();
-        let z: Vec<f64> = contacts_per_particle(&engine, &contacts)
-            .into_iter()
-            .map(|k| k as f64)
-            .collect();
-        let vel: Vec<f64> = engine.velocities().iter().flatten().copied().collect();
-        let ids: Vec<f64> = engine.ids().iter().map(|&i| i as f64).collect();
-        let mat: Vec<f64> = engine.materials().iter().map(|&m| m as f64).collect();
-        write_particles_vtu(
-            &vtu,
-            engine.positions(),
-            engine.radii(),
-            &[
-                CellField {
-                    name: "velocity".into(),
-                    components: 3,
-                    values: vel,
-                },
-                CellField::scalar("coordination", z),
-                CellField::scalar("id", ids),
-                CellField::scalar("material", mat),
-            ],
-        )?;
+        self.write_particles(&engine, &vtu)?;
         specimen::write_csv(
             stem.with_extension("csv"),
             engine.positions(),
@@ -352,6 +376,7 @@ impl SpecimenScene {
             max_overlap_ratio: engine.max_overlap_ratio().0,
             resumed_from,
             vtu: vtu.display().to_string(),
+            pvd: stem.with_extension("pvd").display().to_string(),
             us_per_particle_step_cpu: cpu,
             us_per_particle_step_wall: wall,
             threads: rayon::current_num_threads(),
@@ -360,5 +385,33 @@ impl SpecimenScene {
             serde_json::to_string_pretty(&summary).map_err(|e| Error::problem(e.to_string()))?;
         write_atomic(stem.with_extension("json"), json.as_bytes())?;
         Ok(summary)
+    }
+
+    /// The particles as VTU: velocity, coordination (particle contacts), id
+    /// and material per particle.
+    fn write_particles(&self, engine: &Engine, path: &Path) -> Result<()> {
+        let contacts = engine.contacts();
+        let z: Vec<f64> = contacts_per_particle(engine, &contacts)
+            .into_iter()
+            .map(|k| k as f64)
+            .collect();
+        let vel: Vec<f64> = engine.velocities().iter().flatten().copied().collect();
+        let ids: Vec<f64> = engine.ids().iter().map(|&i| i as f64).collect();
+        let mat: Vec<f64> = engine.materials().iter().map(|&m| m as f64).collect();
+        write_particles_vtu(
+            path,
+            engine.positions(),
+            engine.radii(),
+            &[
+                CellField {
+                    name: "velocity".into(),
+                    components: 3,
+                    values: vel,
+                },
+                CellField::scalar("coordination", z),
+                CellField::scalar("id", ids),
+                CellField::scalar("material", mat),
+            ],
+        )
     }
 }
