@@ -79,7 +79,8 @@ fn validate_spd(dim: usize, m: &Matrix3<f64>) -> Result<Matrix3<f64>, TensorErro
         });
     }
     // Symmetrize exactly so that downstream matrices are symmetric to the bit.
-    let b = (b + b.transpose()) * 0.5;
+    // Halves first: the sum of two entries near f64::MAX would overflow.
+    let b = b * 0.5 + b.transpose() * 0.5;
     if clearly_well_conditioned_spd(dim, &b) {
         return Ok(b);
     }

@@ -79,8 +79,37 @@ pub fn read(path: impl AsRef<Path>) -> Result<Mesh> {
     read_bytes(&bytes, &p.display().to_string())
 }
 
+/// The data size of the `$MeshFormat` line, checked before `mshio` reads
+/// the file (it panics on a size it has no number parser for).
+fn check_format(bytes: &[u8], path: &str) -> Result<()> {
+    let head = String::from_utf8_lossy(&bytes[..bytes.len().min(4096)]);
+    let mut lines = head.lines().enumerate();
+    while let Some((_, l)) = lines.next() {
+        if l.trim() != "$MeshFormat" {
+            continue;
+        }
+        let Some((i, l)) = lines.next() else {
+            return Ok(());
+        };
+        if let Some(size) = l.split_whitespace().nth(2) {
+            if !matches!(size.parse::<u64>(), Ok(4 | 8)) {
+                return Err(Error::Parse {
+                    file: path.into(),
+                    line: Some(i + 1),
+                    message: format!(
+                        "$MeshFormat: data size '{size}' is not 4 or 8 (the bytes of a size_t)"
+                    ),
+                });
+            }
+        }
+        return Ok(());
+    }
+    Ok(())
+}
+
 /// Reads MSH 4.1 content; `name` is used in error messages.
 pub fn read_bytes(bytes: &[u8], name: &str) -> Result<Mesh> {
+    check_format(bytes, name)?;
     let msh = mshio::parse_msh_bytes(bytes)
         .map_err(|e| parse_err(name, format!("not a readable MSH 4.1 file: {e}")))?;
     let names = physical_names(bytes, name)?;
@@ -112,10 +141,12 @@ pub fn read_bytes(bytes: &[u8], name: &str) -> Result<Mesh> {
         }
     }
 
-    // Node tags -> dense indices.
+    // Node tags -> dense indices. The header's node count is the file's
+    // word, not memory to reserve: the blocks hold the nodes.
+    let n_nodes: usize = nodes_sec.node_blocks.iter().map(|b| b.nodes.len()).sum();
     let mut tag_to_index: HashMap<u64, usize> = HashMap::new();
-    let mut nodes: Vec<Vec3> = Vec::with_capacity(nodes_sec.num_nodes as usize);
-    let mut node_tags: Vec<u64> = Vec::with_capacity(nodes_sec.num_nodes as usize);
+    let mut nodes: Vec<Vec3> = Vec::with_capacity(n_nodes);
+    let mut node_tags: Vec<u64> = Vec::with_capacity(n_nodes);
     let mut next_dense_tag = nodes_sec.min_node_tag;
     for block in &nodes_sec.node_blocks {
         let tags: Vec<u64> = match &block.node_tags {
