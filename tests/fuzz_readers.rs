@@ -551,12 +551,6 @@ fn estimated_cells(text: &str) -> Option<f64> {
                 .sum::<f64>()
                 .abs()
                 * 0.5;
-            // Not built: polygons beyond 1e6 (spade's refinement of a
-            // 2 x 9e18 sliver ran for minutes; not yet refused, see the
-            // fuzz report of 2026-12-17).
-            if pts.iter().flatten().any(|x| x.abs() > 1e6) {
-                return None;
-            }
             // A NaN area or max_area is the reader's to refuse: built.
             let est = area / num("max_area")?.abs();
             Some(if est.is_nan() {
@@ -961,4 +955,34 @@ proptest! {
     fn fuzz_particles(bytes in input(particle_seeds())) {
         no_panic("particle readers", &bytes, || drive_particles(&bytes));
     }
+}
+
+#[test]
+fn a_polygon_whose_refinement_runs_away_is_refused_in_seconds() {
+    // Found by the fuzzer: a 2 x 9e18 sliver that spade refined for minutes
+    // under the old fixed budget of 50 million vertices. The budget now
+    // follows the triangle count the area bound asks for (here under one).
+    use seepage::mesh::generate::unstructured_polygon;
+    let sliver = [
+        [0.0, 0.0],
+        [2.0, -9223372036854775808.0],
+        [2.0, -7481871763451365176.0],
+        [1.0, 1.0],
+        [1.0, 2.0],
+        [0.0, 2.0],
+    ];
+    let t = std::time::Instant::now();
+    let e = unstructured_polygon(&sliver, 8654389285386968486.0).unwrap_err();
+    assert!(e.to_string().contains("refinement did not complete"), "{e}");
+    assert!(t.elapsed().as_secs_f64() < 10.0, "{:?}", t.elapsed());
+    // A polygon that asks for more triangles than the machine holds.
+    let square = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]];
+    let e = unstructured_polygon(&square, 1e-12).unwrap_err();
+    assert!(matches!(e, seepage::Error::TooLarge(_)), "{e}");
+    assert!(e.to_string().contains("about 1.000e12 triangles"), "{e}");
+    // An ordinary one still meshes to its area bound.
+    let m = unstructured_polygon(&square, 1e-3).unwrap();
+    assert!(
+        m.n_cells() >= 1000 && (0..m.n_cells()).all(|c| m.cell_volume(c) <= 1e-3 * (1.0 + 1e-9))
+    );
 }

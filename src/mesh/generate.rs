@@ -270,16 +270,36 @@ pub fn unstructured_polygon(polygon: &[[f64; 2]], max_area: f64) -> Result<Mesh>
     if cdt.num_vertices() != m {
         return Err(Error::mesh("polygon has duplicate vertices"));
     }
+    // The triangles the area bound asks for (shoelace area / max_area): a
+    // polygon that needs more than the machine holds is refused before
+    // refining, and the refinement's vertex budget follows the count, so that
+    // sliver corners (refined for their angles) fail in seconds, not hours.
+    let area = 0.5
+        * (0..m)
+            .map(|i| {
+                let (p, q) = (polygon[i], polygon[(i + 1) % m]);
+                p[0] * q[1] - q[0] * p[1]
+            })
+            .sum::<f64>()
+            .abs();
+    let expected = area / max_area;
+    const MAX_TRIANGLES: f64 = 2.0e7;
+    if !(expected <= MAX_TRIANGLES) {
+        return Err(Error::TooLarge(format!(
+            "polygon of area {area:.4e} in triangles of at most {max_area:.4e}: about {expected:.3e} triangles, more than {MAX_TRIANGLES:.0e}"
+        )));
+    }
+    let budget = (4.0 * expected + 1.0e5) as usize;
     let result = cdt.refine(
         RefinementParameters::<f64>::new()
             .with_max_allowed_area(max_area)
             .exclude_outer_faces(true)
-            .with_max_additional_vertices(50_000_000),
+            .with_max_additional_vertices(budget),
     );
     if !result.refinement_complete {
-        return Err(Error::mesh(
-            "mesh refinement did not complete (vertex budget exhausted)",
-        ));
+        return Err(Error::mesh(format!(
+            "mesh refinement did not complete: {budget} vertices added for about {expected:.0} triangles of area <= {max_area:.4e} (a sliver corner of the polygon?)"
+        )));
     }
     let excluded: std::collections::HashSet<usize> =
         result.excluded_faces.iter().map(|f| f.index()).collect();
