@@ -986,3 +986,22 @@ fn a_polygon_whose_refinement_runs_away_is_refused_in_seconds() {
         m.n_cells() >= 1000 && (0..m.n_cells()).all(|c| m.cell_volume(c) <= 1e-3 * (1.0 + 1e-9))
     );
 }
+
+#[test]
+fn a_particle_material_that_is_no_u16_is_refused_by_line() {
+    // Was cast silently: 70000 -> 65535, 1.5 -> 1, -1 -> 0.
+    for bad in ["70000", "1.5", "-1"] {
+        let f =
+            TempFile::new(format!("x y z r material\n0 0 0 0.1 0\n1 0 0 0.1 {bad}\n").as_bytes());
+        let e = specimen::read_csv(f.path(), 2650.0)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains(":3") && e.contains(&format!("material {bad}")),
+            "{bad}: {e}"
+        );
+    }
+    let f = TempFile::new(b"0 0 0 0.1 65535\n1 0 0 0.1\n");
+    let p = specimen::read_csv(f.path(), 2650.0).unwrap();
+    assert_eq!((p[0].material, p[1].material), (65535, 0));
+}

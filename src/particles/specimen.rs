@@ -232,12 +232,22 @@ pub fn read_csv(path: impl AsRef<Path>, density: f64) -> Result<Vec<ParticleInit
         if !(v[3] > 0.0) {
             return Err(bad(format!("radius {} is not positive", v[3])));
         }
+        let material = match v.get(4) {
+            None => 0,
+            Some(&m) if m >= 0.0 && m <= u16::MAX as f64 && m.fract() == 0.0 => m as u16,
+            Some(&m) => {
+                return Err(bad(format!(
+                    "material {m} is not a whole number in 0..={}",
+                    u16::MAX
+                )))
+            }
+        };
         out.push(ParticleInit {
             id: out.len() as u64,
             position: [v[0], v[1], v[2]],
             radius: v[3],
             density,
-            material: v.get(4).map_or(0, |&m| m as u16),
+            material,
             velocity: [0.0; 3],
         });
     }
