@@ -14,15 +14,21 @@ fn tmpdir(name: &str) -> PathBuf {
     d
 }
 
-/// `seepage run SCENE --out DIR`.
-fn run_scene(scene: &Path, out: &Path) -> std::process::Output {
+/// `seepage run SCENE --out DIR [EXTRA...]`.
+fn run_scene_with(scene: &Path, out: &Path, extra: &[&str]) -> std::process::Output {
     bin()
         .arg("run")
         .arg(scene)
         .arg("--out")
         .arg(out)
+        .args(extra)
         .output()
         .unwrap()
+}
+
+/// `seepage run SCENE --out DIR`.
+fn run_scene(scene: &Path, out: &Path) -> std::process::Output {
+    run_scene_with(scene, out, &[])
 }
 
 /// The JSON that a successful command printed.
@@ -1083,15 +1089,7 @@ fn face_fluxes_are_written_on_request_and_refused_where_there_are_none() {
         format!("{GOOD}\n[output]\nname = \"s\"\nface_fluxes = true\n"),
     )
     .unwrap();
-    let out = bin()
-        .arg("run")
-        .arg(&f)
-        .arg("--out")
-        .arg(&dir)
-        .arg("--json")
-        .output()
-        .unwrap();
-    let v = json_of(&out);
+    let v = json_of(&run_scene_with(&f, &dir, &["--json"]));
     let faces = v["faces_vtu"].as_str().expect("faces_vtu in the JSON");
     assert!(faces.ends_with("s_faces.vtu"), "{faces}");
     let xml = std::fs::read_to_string(faces).unwrap();
@@ -1101,7 +1099,7 @@ fn face_fluxes_are_written_on_request_and_refused_where_there_are_none() {
     );
     // Without the key: no faces file and no key.
     std::fs::write(&f, GOOD).unwrap();
-    let v = json_of(&run_scene_json(&f, &dir));
+    let v = json_of(&run_scene_with(&f, &dir, &["--json"]));
     assert!(v.get("faces_vtu").is_none(), "{v}");
     // The settling and the coupled run have no face fluxes: refused by key.
     for (job, scene) in [
@@ -1125,16 +1123,4 @@ fn face_fluxes_are_written_on_request_and_refused_where_there_are_none() {
         assert!(e.contains("output.face_fluxes"), "{job}: {e}");
     }
     std::fs::remove_dir_all(&dir).ok();
-}
-
-/// `seepage run SCENE --out DIR --json`.
-fn run_scene_json(scene: &Path, out: &Path) -> std::process::Output {
-    bin()
-        .arg("run")
-        .arg(scene)
-        .arg("--out")
-        .arg(out)
-        .arg("--json")
-        .output()
-        .unwrap()
 }

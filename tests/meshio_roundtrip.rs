@@ -40,18 +40,7 @@ fn roundtrip(mesh: &Mesh, method: Method, vtk_type: &str, dir: &std::path::Path)
         ],
     )
     .unwrap();
-    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/meshio_read.py");
-    let out = Command::new("python3")
-        .arg(script)
-        .arg(&file)
-        .output()
-        .expect("python3 must be installed");
-    assert!(
-        out.status.success(),
-        "meshio failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let read: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let read = meshio_read(&file);
     let pts = read["points"].as_array().unwrap();
     assert_eq!(pts.len(), mesh.n_nodes());
     for (p, q) in pts.iter().zip(mesh.nodes()) {
