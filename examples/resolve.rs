@@ -31,15 +31,17 @@ fn main() {
     let pb = Case::Fvca6Test1.problem(&mesh).unwrap();
     let mut pb2 = pb.clone();
     let centre = Vec3::new(0.5, 0.5, 0.5);
-    for (c, k) in pb2.permeability.iter_mut().enumerate() {
-        let factor = match change {
-            "scattered" => 1.0 + 0.5 * ((c % 7) as f64) / 7.0,
-            _ if (mesh.cell_centroid(c) - centre).norm() < 0.15 => 1.2,
-            _ => 1.0,
-        };
-        *k = Permeability::new(3, *k.matrix() * factor).unwrap();
-    }
-    let k2 = pb2.permeability.clone();
+    let k2: Vec<Permeability> = (pb.permeability().iter().enumerate())
+        .map(|(c, k)| {
+            let factor = match change {
+                "scattered" => 1.0 + 0.5 * ((c % 7) as f64) / 7.0,
+                _ if (mesh.cell_centroid(c) - centre).norm() < 0.15 => 1.2,
+                _ => 1.0,
+            };
+            Permeability::new(3, *k.matrix() * factor).unwrap()
+        })
+        .collect();
+    pb2.set_permeability(k2.clone()).unwrap();
     for (name, solver) in [
         ("cholesky", LinearSolver::HybridCholesky),
         ("amg-cg", LinearSolver::HybridAmgCg),

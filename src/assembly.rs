@@ -37,10 +37,10 @@ pub struct SaddlePointSystem {
 /// essential and must be imposed explicitly, else the face would silently get
 /// p = 0); `None` elsewhere.
 pub fn known_fluxes(problem: &Problem) -> Result<Vec<Option<f64>>> {
-    let mesh = problem.mesh;
+    let mesh = problem.mesh();
     (0..mesh.n_faces())
         .map(
-            |f| match (problem.face_condition[f], mesh.is_boundary_face(f)) {
+            |f| match (problem.face_conditions()[f], mesh.is_boundary_face(f)) {
                 (Some(FaceCondition::OutwardFlux(g)), true) => Ok(Some(g)),
                 (Some(FaceCondition::OutwardFlux(_)), false) => Err(Error::problem(format!(
                     "flux condition on interior face {f}"
@@ -54,22 +54,28 @@ pub fn known_fluxes(problem: &Problem) -> Result<Vec<Option<f64>>> {
 
 /// Assembles the mixed system for `problem` with `method`.
 pub fn assemble(problem: &Problem, method: Method) -> Result<SaddlePointSystem> {
-    let mesh = problem.mesh;
+    let mesh = problem.mesh();
     let (nf, nc) = (mesh.n_faces(), mesh.n_cells());
-    problem.validate()?;
     let pinned_cell = match problem.pressure_level()? {
         PressureLevel::Boundary => None,
         PressureLevel::ZeroMean => Some(0),
     };
     let known_flux = known_fluxes(problem)?;
-    let mu = problem.fluid.viscosity;
+    let mu = problem.fluid().viscosity;
     let mut warnings = LocalWarnings::default();
     let mut rhs = vec![0.0; nf + nc];
     let mut trip: Vec<Triplet<usize, usize, f64>> = Vec::with_capacity(nc * 48);
 
     for c in 0..nc {
         let faces = mesh.cell_faces(c);
-        let m = local_mass(mesh, c, &problem.permeability[c], mu, method, &mut warnings)?;
+        let m = local_mass(
+            mesh,
+            c,
+            &problem.permeability()[c],
+            mu,
+            method,
+            &mut warnings,
+        )?;
         for (i, &(f, sf)) in faces.iter().enumerate() {
             if known_flux[f].is_some() {
                 continue;
@@ -87,7 +93,7 @@ pub fn assemble(problem: &Problem, method: Method) -> Result<SaddlePointSystem> 
                 trip.push(Triplet::new(nf + c, f, -sf));
             }
         }
-        rhs[nf + c] -= problem.cell_source[c];
+        rhs[nf + c] -= problem.cell_sources()[c];
         for &(g, sg) in faces {
             if let Some(q) = known_flux[g] {
                 rhs[nf + c] += sg * q;
@@ -99,7 +105,7 @@ pub fn assemble(problem: &Problem, method: Method) -> Result<SaddlePointSystem> 
         rhs[nf + c] = 0.0;
     }
     for f in 0..nf {
-        match (problem.face_condition[f], known_flux[f]) {
+        match (problem.face_conditions()[f], known_flux[f]) {
             (_, Some(q)) => {
                 trip.push(Triplet::new(f, f, 1.0));
                 rhs[f] = q;
@@ -200,11 +206,11 @@ pub fn residual_parts(
     flux: &[f64],
     pressure: &[f64],
 ) -> Result<ResidualParts> {
-    let mesh = problem.mesh;
-    let mu = problem.fluid.viscosity;
+    let mesh = problem.mesh();
+    let mu = problem.fluid().viscosity;
     residual_parts_with(problem, flux, pressure, |c, m| {
         let mut w = LocalWarnings::default();
-        local_mass_into(mesh, c, &problem.permeability[c], mu, method, &mut w, m)
+        local_mass_into(mesh, c, &problem.permeability()[c], mu, method, &mut w, m)
     })
 }
 
@@ -219,7 +225,7 @@ pub fn residual_parts_with(
     local: impl Fn(usize, &mut [f64]) -> Result<()> + Sync,
 ) -> Result<ResidualParts> {
     use rayon::prelude::*;
-    let mesh = problem.mesh;
+    let mesh = problem.mesh();
     let (nf, nc) = (mesh.n_faces(), mesh.n_cells());
     let known = known_fluxes(problem)?;
     // Per slot (cell, local face): the cell's contribution to the face row,
@@ -286,7 +292,7 @@ pub fn residual_parts_with(
         .into_par_iter()
         .with_min_len(4096)
         .map(|c| {
-            let (mut a, mut bb) = (0.0, -problem.cell_source[c]);
+            let (mut a, mut bb) = (0.0, -problem.cell_sources()[c]);
             let mut size = bb.abs();
             for &(g, sg) in mesh.cell_faces(c) {
                 match known[g] {
@@ -302,7 +308,7 @@ pub fn residual_parts_with(
     // Rows of prescribed fluxes are flux rows: they join the balance block.
     let mut prescribed = vec![false; nf];
     for f in 0..nf {
-        match (problem.face_condition[f], known[f]) {
+        match (problem.face_conditions()[f], known[f]) {
             (_, Some(q)) => {
                 rows[f] = (flux[f], q, flux[f].abs() + q.abs());
                 prescribed[f] = true;

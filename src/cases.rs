@@ -251,8 +251,8 @@ impl Case {
             .collect();
         let mut pb = Problem::new(mesh, perm, Fluid::default())?;
         pb.set_pressure_everywhere(|x| self.pressure(x))?;
-        let perm = &pb.permeability;
-        pb.cell_source = (0..mesh.n_cells())
+        let perm = pb.permeability();
+        let sources = (0..mesh.n_cells())
             .into_par_iter()
             .map(|c| {
                 let kc = *perm[c].matrix();
@@ -264,6 +264,7 @@ impl Case {
                 })
             })
             .collect();
+        pb.set_cell_sources(sources)?;
         Ok(pb)
     }
 }

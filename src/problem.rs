@@ -59,98 +59,135 @@ pub enum PressureLevel {
 pub const NEUMANN_IMBALANCE_TOL: f64 = 1e-10;
 
 /// A problem ready to be discretized.
+///
+/// The fields are private: every way to change a problem goes through a
+/// setter that validates its input before it changes anything, so a
+/// `Problem` is always consistent with its mesh (one tensor of the mesh's
+/// dimension per cell, finite sources, conditions only on boundary faces,
+/// a physical fluid) and a failed setter leaves it as it was.
 #[derive(Debug, Clone)]
 pub struct Problem<'m> {
-    pub mesh: &'m Mesh,
-    pub permeability: Vec<Permeability>,
-    pub fluid: Fluid,
+    mesh: &'m Mesh,
+    permeability: Vec<Permeability>,
+    fluid: Fluid,
     /// Per face; `None` on interior faces and no-flow boundary faces.
-    pub face_condition: Vec<Option<FaceCondition>>,
+    face_condition: Vec<Option<FaceCondition>>,
     /// Integrated source per cell, int_K f [m^3/s].
-    pub cell_source: Vec<f64>,
+    cell_source: Vec<f64>,
 }
 
 impl<'m> Problem<'m> {
-    /// Checks that the tensor field matches the mesh and the fluid is physical.
+    /// A problem without sources and with no-flow boundaries; checks that
+    /// the tensor field matches the mesh and the fluid is physical.
     pub fn new(mesh: &'m Mesh, permeability: Vec<Permeability>, fluid: Fluid) -> Result<Self> {
-        let problem = Problem {
+        check_permeability(mesh, &permeability)?;
+        check_fluid(mesh, &fluid)?;
+        Ok(Problem {
             mesh,
             permeability,
             fluid,
             face_condition: vec![None; mesh.n_faces()],
             cell_source: vec![0.0; mesh.n_cells()],
-        };
-        problem.validate()?;
-        Ok(problem)
+        })
     }
 
-    /// Checks the sizes against the mesh, the tensors' dimension, the fluid,
-    /// and that every boundary value and source is finite.
-    pub fn validate(&self) -> Result<()> {
-        let (mesh, permeability, fluid) = (self.mesh, &self.permeability, &self.fluid);
-        if permeability.len() != mesh.n_cells() {
+    /// The mesh.
+    pub fn mesh(&self) -> &'m Mesh {
+        self.mesh
+    }
+    /// One permeability tensor per cell.
+    pub fn permeability(&self) -> &[Permeability] {
+        &self.permeability
+    }
+    /// The fluid.
+    pub fn fluid(&self) -> &Fluid {
+        &self.fluid
+    }
+    /// The condition of each face (`None` on interior and no-flow faces).
+    pub fn face_conditions(&self) -> &[Option<FaceCondition>] {
+        &self.face_condition
+    }
+    /// The integrated source of each cell, int_K f [m^3/s].
+    pub fn cell_sources(&self) -> &[f64] {
+        &self.cell_source
+    }
+
+    /// Replaces the tensor field (one per cell, of the mesh's dimension);
+    /// on an error the problem is unchanged.
+    pub fn set_permeability(&mut self, permeability: Vec<Permeability>) -> Result<()> {
+        check_permeability(self.mesh, &permeability)?;
+        self.permeability = permeability;
+        Ok(())
+    }
+    /// Replaces the fluid; on an error the problem is unchanged.
+    pub fn set_fluid(&mut self, fluid: Fluid) -> Result<()> {
+        check_fluid(self.mesh, &fluid)?;
+        self.fluid = fluid;
+        Ok(())
+    }
+    /// Sets (or with `None` removes) the condition of boundary face `f`.
+    /// Refused, leaving the problem unchanged, for a face that does not
+    /// exist or is interior, and for a value that is not finite.
+    pub fn set_face_condition(&mut self, f: usize, condition: Option<FaceCondition>) -> Result<()> {
+        if f >= self.mesh.n_faces() {
             return Err(Error::problem(format!(
-                "{} permeability tensors for {} cells",
-                permeability.len(),
-                mesh.n_cells()
+                "face {f} does not exist (the mesh has {} faces)",
+                self.mesh.n_faces()
             )));
         }
-        if let Some(c) = permeability.iter().position(|k| k.dim() != mesh.dim()) {
-            return Err(Error::Permeability {
-                cell: c,
-                reason: format!(
-                    "{}D tensor in a {}D mesh",
-                    permeability[c].dim(),
-                    mesh.dim()
-                ),
-            });
-        }
-        if !(fluid.viscosity > 0.0 && fluid.viscosity.is_finite()) {
-            return Err(Error::problem(format!(
-                "viscosity must be positive, got {}",
-                fluid.viscosity
-            )));
-        }
-        if !fluid.density.is_finite() || fluid.gravity.iter().any(|g| !g.is_finite()) {
-            return Err(Error::problem("density and gravity must be finite"));
-        }
-        if mesh.dim() == 2 && fluid.gravity[2] != 0.0 {
-            return Err(Error::problem(
-                "a 2D problem cannot have a z component of gravity",
-            ));
-        }
-        if self.face_condition.len() != mesh.n_faces() || self.cell_source.len() != mesh.n_cells() {
-            return Err(Error::problem(format!(
-                "{} face conditions and {} sources for {} faces and {} cells",
-                self.face_condition.len(),
-                self.cell_source.len(),
-                mesh.n_faces(),
-                mesh.n_cells()
-            )));
-        }
-        for (f, c) in self.face_condition.iter().enumerate() {
-            match c {
-                Some(FaceCondition::Pressure(v)) | Some(FaceCondition::OutwardFlux(v))
-                    if !v.is_finite() =>
-                {
-                    return Err(Error::problem(format!(
-                        "boundary value {v} on face {f} is not finite"
-                    )));
-                }
-                Some(_) if !mesh.is_boundary_face(f) => {
-                    return Err(Error::problem(format!(
-                        "face {f} carries a boundary condition but is interior"
-                    )));
-                }
-                _ => {}
+        match condition {
+            Some(FaceCondition::Pressure(v)) | Some(FaceCondition::OutwardFlux(v))
+                if !v.is_finite() =>
+            {
+                return Err(Error::problem(format!(
+                    "boundary value {v} on face {f} is not finite"
+                )));
             }
+            Some(_) if !self.mesh.is_boundary_face(f) => {
+                return Err(Error::problem(format!(
+                    "face {f} is interior and cannot carry a boundary condition"
+                )));
+            }
+            _ => {}
         }
-        if let Some(c) = self.cell_source.iter().position(|s| !s.is_finite()) {
+        self.face_condition[f] = condition;
+        Ok(())
+    }
+    /// Sets the integrated source of cell `c`, int_K f [m^3/s]; refused
+    /// (problem unchanged) for a cell that does not exist or a value that is
+    /// not finite.
+    pub fn set_cell_source(&mut self, c: usize, total: f64) -> Result<()> {
+        if c >= self.mesh.n_cells() {
             return Err(Error::problem(format!(
-                "source in cell {c} is not finite ({})",
-                self.cell_source[c]
+                "cell {c} does not exist (the mesh has {} cells)",
+                self.mesh.n_cells()
             )));
         }
+        if !total.is_finite() {
+            return Err(Error::problem(format!(
+                "source in cell {c} is not finite ({total})"
+            )));
+        }
+        self.cell_source[c] = total;
+        Ok(())
+    }
+    /// Replaces all integrated cell sources (one per cell, all finite); on
+    /// an error the problem is unchanged.
+    pub fn set_cell_sources(&mut self, totals: Vec<f64>) -> Result<()> {
+        if totals.len() != self.mesh.n_cells() {
+            return Err(Error::problem(format!(
+                "{} sources for {} cells",
+                totals.len(),
+                self.mesh.n_cells()
+            )));
+        }
+        if let Some(c) = totals.iter().position(|s| !s.is_finite()) {
+            return Err(Error::problem(format!(
+                "source in cell {c} is not finite ({}; no source was changed)",
+                totals[c]
+            )));
+        }
+        self.cell_source = totals;
         Ok(())
     }
 
@@ -362,4 +399,46 @@ impl<'m> Problem<'m> {
         self.cell_source = v;
         Ok(())
     }
+}
+
+/// One tensor per cell, each of the mesh's dimension.
+fn check_permeability(mesh: &Mesh, permeability: &[Permeability]) -> Result<()> {
+    if permeability.len() != mesh.n_cells() {
+        return Err(Error::problem(format!(
+            "{} permeability tensors for {} cells",
+            permeability.len(),
+            mesh.n_cells()
+        )));
+    }
+    if let Some(c) = permeability.iter().position(|k| k.dim() != mesh.dim()) {
+        return Err(Error::Permeability {
+            cell: c,
+            reason: format!(
+                "{}D tensor in a {}D mesh",
+                permeability[c].dim(),
+                mesh.dim()
+            ),
+        });
+    }
+    Ok(())
+}
+
+/// A positive finite viscosity, finite density and gravity, no vertical
+/// gravity in 2D.
+fn check_fluid(mesh: &Mesh, fluid: &Fluid) -> Result<()> {
+    if !(fluid.viscosity > 0.0 && fluid.viscosity.is_finite()) {
+        return Err(Error::problem(format!(
+            "viscosity must be positive, got {}",
+            fluid.viscosity
+        )));
+    }
+    if !fluid.density.is_finite() || fluid.gravity.iter().any(|g| !g.is_finite()) {
+        return Err(Error::problem("density and gravity must be finite"));
+    }
+    if mesh.dim() == 2 && fluid.gravity[2] != 0.0 {
+        return Err(Error::problem(
+            "a 2D problem cannot have a z component of gravity",
+        ));
+    }
+    Ok(())
 }

@@ -4,8 +4,8 @@
 mod common;
 use seepage::discretization::Method;
 use seepage::mesh::{generate, Mesh};
-use seepage::problem::{Fluid, Problem};
-use seepage::solve::{solve, LinearSolver, SolverParams};
+use seepage::problem::{FaceCondition, Fluid, Problem};
+use seepage::solve::{solve, SolverParams};
 use seepage::tensor::{Permeability, Vec3};
 
 /// Per-cell tensors with contrasts of 1e6 and random frames (deterministic).
@@ -54,15 +54,15 @@ fn check(mesh: &Mesh, method: Method) {
     let mut worst: f64 = 0.0;
     for c in 0..mesh.n_cells() {
         let mut div = 0.0;
-        let mut scale: f64 = pb.cell_source[c].abs();
+        let mut scale: f64 = pb.cell_sources()[c].abs();
         for &(f, sign) in mesh.cell_faces(c) {
             div += sign * s.flux[f];
             scale = scale.max(s.flux[f].abs());
         }
-        worst = worst.max((div - pb.cell_source[c]).abs() / scale);
+        worst = worst.max((div - pb.cell_sources()[c]).abs() / scale);
     }
     let outflow: f64 = mesh.boundary_faces().map(|f| s.flux[f]).sum();
-    let source: f64 = pb.cell_source.iter().sum();
+    let source: f64 = pb.cell_sources().iter().sum();
     let qscale = mesh.boundary_faces().map(|f| s.flux[f].abs()).sum::<f64>();
     println!(
         "{method:?} {} cells: worst cell imbalance {worst:.2e}, global {:.2e}",
@@ -192,16 +192,16 @@ fn setters_validate_before_they_mutate() {
     let half_nan = |x: &Vec3| if x.y > 0.5 { f64::NAN } else { 1.0 };
     let e = pb.set_pressure("xmin", half_nan).unwrap_err().to_string();
     assert!(e.contains("tag 'xmin'") && e.contains("not finite"), "{e}");
-    assert_eq!(pb.face_condition, before.face_condition);
+    assert_eq!(pb.face_conditions(), before.face_conditions());
     let e = pb
         .set_pressure_everywhere(half_nan)
         .unwrap_err()
         .to_string();
     assert!(e.contains("not finite"), "{e}");
-    assert_eq!(pb.face_condition, before.face_condition);
+    assert_eq!(pb.face_conditions(), before.face_conditions());
     let e = pb.set_flux("xmin", 1e308 * 10.0).unwrap_err().to_string();
     assert!(e.contains("flux inf on tag 'xmin'"), "{e}");
-    assert_eq!(pb.face_condition, before.face_condition);
+    assert_eq!(pb.face_conditions(), before.face_conditions());
     // A finite flux density that overflows on faces of area 2.5.
     let big = generate::structured(
         &[4, 4],
@@ -215,24 +215,41 @@ fn setters_validate_before_they_mutate() {
     let mut pbig = Problem::new(&big, kb, Fluid::default()).unwrap();
     let e = pbig.set_flux("xmin", f64::MAX).unwrap_err().to_string();
     assert!(e.contains("overflows on face"), "{e}");
-    assert!(pbig.face_condition.iter().all(|c| c.is_none()));
+    assert!(pbig.face_conditions().iter().all(|c| c.is_none()));
     let e = pb
         .set_source(|x| if x.x > 0.6 { f64::NAN } else { 1.0 })
         .unwrap_err()
         .to_string();
     assert!(e.contains("in cell") && e.contains("not finite"), "{e}");
-    assert_eq!(pb.cell_source, before.cell_source);
+    assert_eq!(pb.cell_sources(), before.cell_sources());
     // The problem as it was still solves.
     solve(&pb, Method::Mvem, &SolverParams::default()).unwrap();
-    // A NaN written into the public source field: refused at the solve,
-    // naming the cell (not "the solution is not finite").
-    pb.cell_source[5] = f64::NAN;
-    for solver in [LinearSolver::HybridCholesky, LinearSolver::SparseLu] {
-        let params = SolverParams {
-            solver,
-            ..Default::default()
-        };
-        let e = solve(&pb, Method::Mvem, &params).unwrap_err().to_string();
-        assert!(e.contains("source in cell 5 is not finite (NaN)"), "{e}");
-    }
+    // The fields are private: a NaN source can only come through a setter,
+    // which refuses it naming the cell and changes nothing, so no solver
+    // ever sees it.
+    let e = pb.set_cell_source(5, f64::NAN).unwrap_err().to_string();
+    assert!(e.contains("source in cell 5 is not finite (NaN)"), "{e}");
+    let e = pb
+        .set_cell_sources(vec![1.0; pb.mesh().n_cells() + 1])
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("sources for"), "{e}");
+    assert_eq!(pb.cell_sources(), before.cell_sources());
+    let e = pb.set_face_condition(0, Some(FaceCondition::Pressure(f64::NAN)));
+    assert!(e
+        .unwrap_err()
+        .to_string()
+        .contains("on face 0 is not finite"));
+    let interior = (0..pb.mesh().n_faces())
+        .find(|&f| !pb.mesh().is_boundary_face(f))
+        .unwrap();
+    let e = pb.set_face_condition(interior, Some(FaceCondition::Pressure(0.0)));
+    assert!(e.unwrap_err().to_string().contains("is interior"));
+    let e = pb
+        .set_face_condition(usize::MAX, None)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("does not exist"), "{e}");
+    assert_eq!(pb.face_conditions(), before.face_conditions());
+    solve(&pb, Method::Mvem, &SolverParams::default()).unwrap();
 }

@@ -226,9 +226,10 @@ fn pure_neumann_problem_converges_to_the_zero_mean_solution() {
             let hi = xs
                 .iter()
                 .fold(Vec3::repeat(f64::NEG_INFINITY), |a, b| a.sup(b));
-            pb.cell_source[c] = 2.0
+            let total = 2.0
                 * ((PI * hi.x).sin() - (PI * lo.x).sin())
                 * ((PI * hi.y).sin() - (PI * lo.y).sin());
+            pb.set_cell_source(c, total).unwrap();
         }
         assert_eq!(pb.pressure_level().unwrap(), PressureLevel::ZeroMean);
         let mut reference: Option<Vec<f64>> = None;
@@ -329,6 +330,6 @@ fn incompatible_pure_neumann_problem_is_refused_with_the_imbalance() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("imbalance of 1.0000e0 m^3/s"), "{e}");
-    assert_eq!(session.problem().face_condition, pb.face_condition);
+    assert_eq!(session.problem().face_conditions(), pb.face_conditions());
     assert_eq!(session.solve().unwrap().pressure, first.pressure);
 }

@@ -85,7 +85,8 @@ fn pfc_problem(mesh: &Mesh) -> Problem<'_> {
     let mut pb = Problem::new(mesh, vec![k; mesh.n_cells()], fluid).unwrap();
     pb.set_flux("ymin", -INFLOW / (0.1 * 0.1)).unwrap();
     for f in outlet_faces(mesh) {
-        pb.face_condition[f] = Some(FaceCondition::Pressure(0.0));
+        pb.set_face_condition(f, Some(FaceCondition::Pressure(0.0)))
+            .unwrap();
     }
     pb
 }
@@ -145,7 +146,7 @@ fn the_pfc_box_at_t0() {
                 (phi - (1.0 - PI / 6.0)).abs() < 1e-12,
                 "cell {c}: phi {phi}"
             );
-            let k = coupler.session().problem().permeability[c].matrix()[(0, 0)];
+            let k = coupler.session().problem().permeability()[c].matrix()[(0, 0)];
             assert!((k - 5.478e-8).abs() < 0.001e-8, "cell {c}: K {k:e}");
         }
         // Inflow = outflow.
@@ -355,7 +356,7 @@ fn the_pfc_box_in_pore_network_mode_at_t0() {
         )
         .unwrap();
         let s = coupler.state().clone();
-        let k = coupler.session().problem().permeability.clone();
+        let k = coupler.session().problem().permeability().to_vec();
         fields.push((s, k));
     }
     let (conv, net) = (&fields[0], &fields[1]);
@@ -493,13 +494,13 @@ fn between_rebuilds_the_shapes_stay_and_the_magnitude_follows_the_porosity() {
         // Per re-solve: porosity and tensors.
         let mut states = vec![(
             coupler.state().porosity.clone(),
-            coupler.session().problem().permeability.clone(),
+            coupler.session().problem().permeability().to_vec(),
         )];
         for _ in 0..intervals {
             coupler.advance(&mut balls, 1).unwrap();
             states.push((
                 coupler.state().porosity.clone(),
-                coupler.session().problem().permeability.clone(),
+                coupler.session().problem().permeability().to_vec(),
             ));
         }
         (states, *coupler.drift())
@@ -622,14 +623,14 @@ fn the_rt0_velocity_option_evaluates_the_field_at_the_particle() {
     let s = rt0.state();
     let x = Vec3::from(off);
     let q = rt0_velocity_at(&mesh, &s.face_flux, near, &x).unwrap();
-    let fluid = rt0.session().problem().fluid;
-    let k_inv = rt0.session().problem().permeability[near].inverse();
+    let fluid = rt0.session().problem().fluid();
+    let k_inv = rt0.session().problem().permeability()[near].inverse();
     let n = s.porosity[near];
     let w = params().slip.of(&q, n, &Vec3::zeros());
     let expected = fluid_force(
-        &di_felice_drag(1e-3, &w, n, &fluid),
+        &di_felice_drag(1e-3, &w, n, fluid),
         1e-3,
-        &pressure_gradient(&q, &k_inv, &fluid),
+        &pressure_gradient(&q, &k_inv, fluid),
     );
     assert!(
         rel(expected.into(), fr[b]) < 1e-12,

@@ -167,7 +167,7 @@ fn boundary_tags_cover_the_boundary_once() {
 /// centroids, the cell means of a linear p) and the face fluxes against
 /// q . n |f| for the uniform Darcy flux q; returns the solution's fluxes.
 fn check_exact(pb: &Problem, method: Method, p: impl Fn(&Vec3) -> f64, q: Vec3) -> Vec<f64> {
-    let m = pb.mesh;
+    let m = pb.mesh();
     let s = solve(pb, method, &SolverParams::default()).unwrap();
     let scale = (0..m.n_faces()).map(|f| m.face_area(f)).fold(0.0, f64::max) * q.norm();
     let err_q = (0..m.n_faces())

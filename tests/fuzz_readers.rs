@@ -608,13 +608,13 @@ fn drive_scene(text: &str) -> Result<(), String> {
     match s.problem(&mesh) {
         Ok(pb) => {
             if pb
-                .permeability
+                .permeability()
                 .iter()
                 .any(|k| k.matrix().iter().any(|x| !x.is_finite()))
             {
                 return Err("a non-finite tensor accepted".into());
             }
-            if pb.cell_source.iter().any(|x| !x.is_finite()) {
+            if pb.cell_sources().iter().any(|x| !x.is_finite()) {
                 return Err("a non-finite source accepted".into());
             }
             Ok(())

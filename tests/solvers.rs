@@ -185,8 +185,8 @@ fn session_resolves_match_one_shot_solves() {
     assert!(e.contains("not finite"), "{e}");
     let e = session
         .update(|p| {
-            p.cell_source[3] = f64::INFINITY;
-            Ok(())
+            p.set_cell_source(2, 1.0)?;
+            p.set_cell_source(3, f64::INFINITY)
         })
         .unwrap_err()
         .to_string();
@@ -208,7 +208,7 @@ fn session_resolves_match_one_shot_solves() {
         .solve()
         .unwrap();
     assert!(zero.pressure.iter().chain(&zero.flux).all(|&v| v == 0.0));
-    free.cell_source[0] = 1.0;
+    free.set_cell_source(0, 1.0).unwrap();
     let e = Session::new(free, Method::Mvem, chol.into())
         .err()
         .expect("refused")
@@ -230,14 +230,14 @@ fn partial_session_update_matches_a_fresh_solve() {
     pb.set_pressure("xmin", |_| 1.0).unwrap();
     pb.set_pressure("xmax", |_| 0.0).unwrap();
     // An erosion-like step: K grows in a few cells only (a partial update).
-    let mut k2 = pb.permeability.clone();
+    let mut k2 = pb.permeability().to_vec();
     let changed: Vec<usize> = (0..mesh.n_cells()).step_by(17).collect();
     for &c in &changed {
         k2[c] = k(4.0).unwrap();
     }
     assert!(changed.len() * 10 < mesh.n_cells());
     let mut pb2 = pb.clone();
-    pb2.permeability = k2.clone();
+    pb2.set_permeability(k2.clone()).unwrap();
     for solver in [LinearSolver::HybridCholesky, LinearSolver::HybridAmgCg] {
         let p = params(solver);
         let fresh = solve(&pb2, Method::Rt0, &p).unwrap();
@@ -275,7 +275,9 @@ fn partial_session_update_matches_a_fresh_solve() {
             );
         }
         // Back to the first tensors (refactorized): the first solve's bits.
-        session.set_permeability(pb.permeability.clone()).unwrap();
+        session
+            .set_permeability(pb.permeability().to_vec())
+            .unwrap();
         let back = session.solve().unwrap();
         let again = solve(&pb, Method::Rt0, &p).unwrap();
         assert_eq!(back.pressure, again.pressure, "{solver:?}");

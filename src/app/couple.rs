@@ -863,7 +863,7 @@ impl CoupledScene {
         let t_start = Instant::now();
         let run = &self.spec.run;
         let s = coupler.state();
-        let k = &coupler.session().problem().permeability;
+        let k = &coupler.session().problem().permeability();
         let n_cells = mesh.n_cells() as f64;
         let start: HashMap<u64, [f64; 3]> = rec.start.iter().copied().collect();
         let max_displacement = e
@@ -1036,7 +1036,7 @@ impl CoupledScene {
         stem: &Path,
     ) -> Result<()> {
         let s = coupler.state();
-        let k = &coupler.session().problem().permeability;
+        let k = &coupler.session().problem().permeability();
         let i = rec.pvd.len();
         let base = stem
             .file_name()

@@ -861,8 +861,8 @@ impl LoadedScene {
                     ),
                 );
             }
-            let rho = pb.fluid.density;
-            let g = crate::tensor::Vec3::from(pb.fluid.gravity);
+            let rho = pb.fluid().density;
+            let g = crate::tensor::Vec3::from(pb.fluid().gravity);
             let r = match (b.pressure, b.flux, b.head) {
                 (Some(p), None, None) => pb.set_pressure(b.tag.get_ref(), |_| p),
                 (None, Some(q), None) => pb.set_flux(b.tag.get_ref(), q),
@@ -904,7 +904,9 @@ impl LoadedScene {
                 None => (0..mesh.n_cells()).collect(),
             };
             for c in cells {
-                pb.cell_source[c] += rate * mesh.cell_volume(c);
+                let total = pb.cell_sources()[c] + rate * mesh.cell_volume(c);
+                pb.set_cell_source(c, total)
+                    .or_else(|e| self.err(src.rate.span(), &format!("{key}.rate"), e))?;
             }
         }
         Ok(pb)
@@ -918,7 +920,7 @@ impl LoadedScene {
         within: &Spanned<Vec<Vec<f64>>>,
         key: &str,
     ) -> Result<()> {
-        let dim = pb.mesh.dim();
+        let dim = pb.mesh().dim();
         let corners = within.get_ref();
         if corners.len() != 2 || corners.iter().any(|c| c.len() != dim) {
             return self.err(
@@ -936,12 +938,12 @@ impl LoadedScene {
             );
         }
         let mut inside = 0;
-        for f in pb.mesh.faces_with_tag(tag) {
-            let c = pb.mesh.face_centroid(f);
+        for f in pb.mesh().faces_with_tag(tag) {
+            let c = pb.mesh().face_centroid(f);
             if (0..dim).all(|k| lo[k] <= c[k] && c[k] <= hi[k]) {
                 inside += 1;
             } else {
-                pb.face_condition[f] = None;
+                pb.set_face_condition(f, None)?;
             }
         }
         if inside == 0 {
@@ -983,7 +985,7 @@ impl LoadedScene {
         let mut fields = vec![
             CellField::scalar("pressure", sol.pressure.clone()),
             CellField::vector("velocity", &vel),
-            CellField::tensor("permeability", &pb.permeability),
+            CellField::tensor("permeability", pb.permeability()),
         ];
         if let Some((_, phi, _)) = self.pnm(&mesh)? {
             // The pore-network porosity per cell, unless medium.porosity overrides it.
@@ -1021,7 +1023,7 @@ impl LoadedScene {
             cells: mesh.n_cells(),
             faces: mesh.n_faces(),
             method,
-            fluid: pb.fluid,
+            fluid: *pb.fluid(),
             viscosity_source,
             warnings: sol.info.warnings.messages(),
             pressure_min: sol.pressure.iter().copied().fold(f64::INFINITY, f64::min),

@@ -270,7 +270,7 @@ impl<'m> Coupler<'m> {
         cells: &FluidCells<'m>,
         params: &CouplingParams,
     ) -> Result<Option<MeshLocator>> {
-        let mesh = problem.mesh;
+        let mesh = problem.mesh();
         if mesh.dim() != 3 {
             return Err(Error::NotImplemented(
                 "the coupled loop in 2D (the particle back ends are 3D)".into(),
@@ -408,13 +408,13 @@ impl<'m> Coupler<'m> {
         self.inverse = k.iter().map(|k| k.inverse()).collect();
         self.session.set_permeability(k)?;
         let sol = self.session.solve()?;
-        let mesh = self.session.problem().mesh;
-        let fluid = self.session.problem().fluid;
+        let mesh = self.session.problem().mesh();
+        let fluid = self.session.problem().fluid();
         let flux = cell_velocities(mesh, &sol.flux);
         let pressure_gradient = flux
             .iter()
             .zip(&self.inverse)
-            .map(|(q, ki)| pressure_gradient(q, ki, &fluid))
+            .map(|(q, ki)| pressure_gradient(q, ki, fluid))
             .collect();
         self.state = Some(FluidState {
             porosity,
@@ -538,8 +538,8 @@ impl<'m> Coupler<'m> {
 
     /// The forces of `forces` and (id, |drag|) of the particles inside the cells.
     fn forces_and_drag(&self, backend: &dyn ParticleBackend) -> (Vec<[f64; 3]>, Vec<(u64, f64)>) {
-        let fluid = self.session.problem().fluid;
-        let mesh = self.session.problem().mesh;
+        let fluid = self.session.problem().fluid();
+        let mesh = self.session.problem().mesh();
         let s = self.state();
         let (x, r, v, ids) = (
             backend.positions(),
@@ -568,13 +568,13 @@ impl<'m> Coupler<'m> {
                         VelocityAt::CellMean => (s.flux[c], s.pressure_gradient[c]),
                         VelocityAt::Rt0 => {
                             let q = rt0_in_simplex(mesh, &s.face_flux, c, &Vec3::from(x[i]));
-                            (q, pressure_gradient(&q, &self.inverse[c], &fluid))
+                            (q, pressure_gradient(&q, &self.inverse[c], fluid))
                         }
                     };
                     let (q, n) = (&q, s.porosity[c]);
                     let drag = match self.params.drag {
                         DragLaw::DiFelice => {
-                            di_felice_drag(r, &self.params.slip.of(q, n, &v), n, &fluid)
+                            di_felice_drag(r, &self.params.slip.of(q, n, &v), n, fluid)
                         }
                         DragLaw::DarcyConsistent => {
                             // The porosity the cell's K was computed with
@@ -582,7 +582,7 @@ impl<'m> Coupler<'m> {
                             // load its whole exchange onto its few particles
                             // (n^2 / (1 - n) -> infinity).
                             let nk = n.min(self.params.phi_cap);
-                            darcy_drag(r, &(q / nk - v), nk, &self.inverse[c], &fluid)
+                            darcy_drag(r, &(q / nk - v), nk, &self.inverse[c], fluid)
                         }
                     };
                     f += fluid_force(&drag, r, &grad_p) * w;
@@ -691,7 +691,7 @@ impl<'m> Coupler<'m> {
             permeability: self
                 .session
                 .problem()
-                .permeability
+                .permeability()
                 .iter()
                 .map(|k| {
                     let m = k.matrix();
@@ -752,8 +752,8 @@ impl<'m> Coupler<'m> {
             return Err(bad("trailing bytes"));
         }
         let image: Image = serde_json::from_slice(parts[0]).map_err(|e| bad(&e.to_string()))?;
-        let n = problem.mesh.n_cells();
-        let nf = problem.mesh.n_faces();
+        let n = problem.mesh().n_cells();
+        let nf = problem.mesh().n_faces();
         if [
             image.permeability.len(),
             image.porosity.len(),
@@ -781,13 +781,13 @@ impl<'m> Coupler<'m> {
             })
             .collect::<Result<Vec<_>>>()?;
         let mut problem = problem;
-        problem.permeability = permeability;
+        problem.set_permeability(permeability)?;
         let locator = Self::checked(&problem, &cells, &params)?;
         let mut session = Session::new(problem, method, options)?;
         backend.restore(parts[1])?;
         let inverse = session
             .problem()
-            .permeability
+            .permeability()
             .iter()
             .map(|k| k.inverse())
             .collect();

@@ -230,13 +230,13 @@ fn cell_locals(
     wc: &mut [f64],
     ac: &mut f64,
 ) -> Result<CellStats> {
-    let mesh = problem.mesh;
+    let mesh = problem.mesh();
     let mut warn = LocalWarnings::default();
     local_mass_into(
         mesh,
         c,
-        &problem.permeability[c],
-        problem.fluid.viscosity,
+        &problem.permeability()[c],
+        problem.fluid().viscosity,
         method,
         &mut warn,
         mc,
@@ -272,7 +272,7 @@ fn local_matrices(
     method: Method,
     layout: &Layout,
 ) -> Result<(Locals, Vec<CellStats>)> {
-    let nc = problem.mesh.n_cells();
+    let nc = problem.mesh().n_cells();
     let mut m = vec![0.0; *layout.square.last().unwrap_or(&0)];
     let mut minv = vec![0.0; m.len()];
     let mut w = vec![0.0; layout.n_slots()];
@@ -614,8 +614,7 @@ fn vertex_level(mesh: &Mesh, face_of: &[usize], kind: FaceSolverKind) -> Option<
 impl HybridSolver {
     /// Builds the pattern, eliminates all cells and factorizes.
     pub fn new(problem: &Problem, method: Method, kind: FaceSolverKind) -> Result<HybridSolver> {
-        let mesh = problem.mesh;
-        problem.validate()?;
+        let mesh = problem.mesh();
         let pinned = match problem.pressure_level()? {
             PressureLevel::Boundary => None,
             PressureLevel::ZeroMean => mesh.boundary_faces().next(),
@@ -623,8 +622,10 @@ impl HybridSolver {
         let mut index = vec![NONE; mesh.n_faces()];
         let mut face_of = Vec::new();
         for (f, slot) in index.iter_mut().enumerate() {
-            let fixed = matches!(problem.face_condition[f], Some(FaceCondition::Pressure(_)))
-                || Some(f) == pinned;
+            let fixed = matches!(
+                problem.face_conditions()[f],
+                Some(FaceCondition::Pressure(_))
+            ) || Some(f) == pinned;
             if !fixed {
                 *slot = face_of.len();
                 face_of.push(f);
@@ -666,8 +667,8 @@ impl HybridSolver {
             layout,
             locals,
             stats,
-            tensors: problem.permeability.clone(),
-            viscosity: problem.fluid.viscosity,
+            tensors: problem.permeability().to_vec(),
+            viscosity: problem.fluid().viscosity,
             face: None,
             forest,
             pinned,
@@ -777,8 +778,8 @@ impl HybridSolver {
         let rows = self.refresh_locals(problem)?;
         let face = self.face.take().expect("checked above");
         let (mut matrix, symbolic) = face.into_parts();
-        self.refill_rows(problem.mesh, &mut matrix, rows.as_deref());
-        let vertices = vertex_level(problem.mesh, &self.face_of, kind);
+        self.refill_rows(problem.mesh(), &mut matrix, rows.as_deref());
+        let vertices = vertex_level(problem.mesh(), &self.face_of, kind);
         self.face = Some(FaceSolver::build(kind, matrix, symbolic, None, vertices)?);
         Ok(())
     }
@@ -803,7 +804,7 @@ impl HybridSolver {
                 operator.get_or_insert_with(|| amg.fine_matrix().clone())
             }
         };
-        self.refill_rows(problem.mesh, matrix, rows.as_deref());
+        self.refill_rows(problem.mesh(), matrix, rows.as_deref());
         self.face = Some(face);
         Ok(())
     }
@@ -812,7 +813,7 @@ impl HybridSolver {
     /// faces), recomputes the local matrices of the changed cells and returns
     /// the face-system rows to refill (`None`: all of them).
     fn refresh_locals(&mut self, problem: &Problem) -> Result<Option<Vec<usize>>> {
-        let mesh = problem.mesh;
+        let mesh = problem.mesh();
         if mesh.n_cells() != self.tensors.len() || mesh.n_faces() != self.index.len() {
             return Err(Error::problem(format!(
                 "problem has {} cells and {} faces, the solver was built for {} and {}",
@@ -823,21 +824,23 @@ impl HybridSolver {
             )));
         }
         if let Some(f) = (0..mesh.n_faces()).find(|&f| {
-            let is_p = matches!(problem.face_condition[f], Some(FaceCondition::Pressure(_)))
-                || Some(f) == self.pinned;
+            let is_p = matches!(
+                problem.face_conditions()[f],
+                Some(FaceCondition::Pressure(_))
+            ) || Some(f) == self.pinned;
             is_p != (self.index[f] == NONE)
         }) {
             return Err(Error::problem(format!(
                 "face {f} changed between pressure and flux condition: build a new solver"
             )));
         }
-        let changed: Vec<usize> = if problem.fluid.viscosity != self.viscosity {
+        let changed: Vec<usize> = if problem.fluid().viscosity != self.viscosity {
             (0..mesh.n_cells()).collect()
         } else {
             (0..mesh.n_cells())
                 .into_par_iter()
                 .with_min_len(4096)
-                .filter(|&c| problem.permeability[c] != self.tensors[c])
+                .filter(|&c| problem.permeability()[c] != self.tensors[c])
                 .collect()
         };
         let full = changed.len() as f64 > PARTIAL_UPDATE_MAX_FRACTION * mesh.n_cells() as f64;
@@ -865,13 +868,14 @@ impl HybridSolver {
             Some(rows)
         };
         if full {
-            self.tensors.clone_from(&problem.permeability);
+            self.tensors.clear();
+            self.tensors.extend_from_slice(problem.permeability());
         } else {
             for &c in &changed {
-                self.tensors[c] = problem.permeability[c];
+                self.tensors[c] = problem.permeability()[c];
             }
         }
-        self.viscosity = problem.fluid.viscosity;
+        self.viscosity = problem.fluid().viscosity;
         Ok(rows)
     }
 
@@ -1053,13 +1057,13 @@ impl HybridSolver {
     /// Largest relative cell imbalance that averaging the broken fluxes of `s`
     /// would leave, given its residual `r`.
     fn imbalance(&self, problem: &Problem, r: &Rhs, s: &State) -> f64 {
-        let mesh = problem.mesh;
+        let mesh = problem.mesh();
         (0..mesh.n_cells())
             .into_par_iter()
             .with_min_len(1024)
             .map(|c| {
                 let mut err = r.f[c].abs();
-                let mut scale = problem.cell_source[c].abs();
+                let mut scale = problem.cell_sources()[c].abs();
                 let s0 = self.layout.slot[c];
                 for (i, &(f, _)) in mesh.cell_faces(c).iter().enumerate() {
                     if self.index[f] != NONE && !mesh.is_boundary_face(f) {
@@ -1093,7 +1097,7 @@ impl HybridSolver {
         if refinement_steps == 0 {
             return Ok(0);
         }
-        let mesh = problem.mesh;
+        let mesh = problem.mesh();
         let mut steps = 0;
         let (mut r, mut berr) = self.residual(mesh, rhs, state);
         let mut imbalance = self.imbalance(problem, &r, state);
@@ -1232,7 +1236,7 @@ impl HybridSolver {
         guess: Option<&[f64]>,
     ) -> Result<HybridOutput> {
         let h = self;
-        let mesh = problem.mesh;
+        let mesh = problem.mesh();
         if h.pinned.is_some() {
             problem.neumann_compatibility()?;
         }
@@ -1258,7 +1262,7 @@ impl HybridSolver {
         let mut g_face = vec![0.0; mesh.n_faces()];
         let mut lambda_d = vec![0.0; mesh.n_faces()];
         for f in 0..mesh.n_faces() {
-            match problem.face_condition[f] {
+            match problem.face_conditions()[f] {
                 Some(FaceCondition::Pressure(p)) => lambda_d[f] = p,
                 Some(FaceCondition::OutwardFlux(q)) => g_face[f] = q,
                 None => {}
@@ -1266,7 +1270,7 @@ impl HybridSolver {
         }
         let rhs = Rhs {
             g_local,
-            f: problem.cell_source.clone(),
+            f: problem.cell_sources().to_vec(),
             g_face,
             lambda_d,
         };
@@ -1288,7 +1292,7 @@ impl HybridSolver {
         let mut accepted = None;
         if let Some(forest) = forest {
             let mut flux = h.averaged_flux(mesh, &rhs, &state);
-            forest.correct(mesh, &problem.cell_source, &mut flux);
+            forest.correct(mesh, problem.cell_sources(), &mut flux);
             let r = h.residual_parts(problem, &flux, &state.p)?;
             let darcy = if r.flux_scale > 0.0 {
                 r.flux_rows / r.flux_scale

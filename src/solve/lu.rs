@@ -27,7 +27,7 @@ pub(super) fn solve_lu(
     params: &SolverParams,
 ) -> Result<LuOutput> {
     let t0 = Instant::now();
-    let nf = problem.mesh.n_faces();
+    let nf = problem.mesh().n_faces();
     let max_mb = |x: &[f64]| {
         mass_balance(problem, &x[..nf])
             .into_iter()

@@ -167,13 +167,13 @@ fn norm(v: &[f64]) -> f64 {
 
 /// Per-cell relative mass imbalance of a flux field (see `SolveInfo::mass_balance_max`).
 pub fn mass_balance(problem: &Problem, flux: &[f64]) -> Vec<f64> {
-    let mesh = problem.mesh;
+    let mesh = problem.mesh();
     (0..mesh.n_cells())
         .into_par_iter()
         .with_min_len(4096)
         .map(|c| {
             let mut div = 0.0;
-            let mut scale: f64 = problem.cell_source[c].abs();
+            let mut scale: f64 = problem.cell_sources()[c].abs();
             let mut sum_abs = 0.0;
             for &(f, s) in mesh.cell_faces(c) {
                 div += s * flux[f];
@@ -183,7 +183,7 @@ pub fn mass_balance(problem: &Problem, flux: &[f64]) -> Vec<f64> {
             if scale == 0.0 {
                 0.0
             } else {
-                (div - problem.cell_source[c]).abs() / scale
+                (div - problem.cell_sources()[c]).abs() / scale
             }
         })
         .collect()
@@ -193,7 +193,7 @@ pub fn mass_balance(problem: &Problem, flux: &[f64]) -> Vec<f64> {
 pub fn resolve(solver: LinearSolver, problem: &Problem) -> LinearSolver {
     match solver {
         LinearSolver::Auto => {
-            let mesh = problem.mesh;
+            let mesh = problem.mesh();
             if mesh.dim() == 2 || mesh.n_faces() <= AUTO_AMG_MIN_3D {
                 LinearSolver::HybridCholesky
             } else {

@@ -105,7 +105,6 @@ impl<'a> Session<'a> {
                 )));
             }
         }
-        problem.validate()?;
         let level = problem.pressure_level()?;
         let solver = resolve(options.params.solver, &problem);
         Ok(Session {
@@ -139,8 +138,8 @@ impl<'a> Session<'a> {
         let mut next = self.problem.as_ref().clone();
         change(&mut next)?;
         self.check_compatible(&next)?;
-        let tensors_changed = next.permeability != self.problem.permeability
-            || next.fluid.viscosity != self.problem.fluid.viscosity;
+        let tensors_changed = next.permeability() != self.problem.permeability()
+            || next.fluid().viscosity != self.problem.fluid().viscosity;
         self.tensors_changed |= tensors_changed;
         self.problem = Cow::Owned(next);
         Ok(())
@@ -148,17 +147,7 @@ impl<'a> Session<'a> {
 
     /// New cell tensors (one per cell), all or nothing.
     pub fn set_permeability(&mut self, k: Vec<Permeability>) -> Result<()> {
-        let n = self.problem.mesh.n_cells();
-        if k.len() != n {
-            return Err(Error::problem(format!(
-                "{} permeability tensors for {n} cells",
-                k.len()
-            )));
-        }
-        self.update(|p| {
-            p.permeability = k;
-            Ok(())
-        })
+        self.update(|p| p.set_permeability(k))
     }
 
     /// Forgets what earlier solves left for later ones (the factorization or
@@ -179,7 +168,7 @@ impl<'a> Session<'a> {
     pub fn solve(&mut self) -> Result<Solution> {
         let t0 = Instant::now();
         let params = self.options.params;
-        let nf = self.problem.mesh.n_faces();
+        let nf = self.problem.mesh().n_faces();
         let Raw {
             x,
             relative_residual: rel,
@@ -188,7 +177,7 @@ impl<'a> Session<'a> {
             LinearSolver::SparseLu => {
                 let out = solve_lu(&self.problem, self.method, &params)?;
                 // Judged like the other solvers (its refinement used ||r|| / ||b||).
-                let nf = self.problem.mesh.n_faces();
+                let nf = self.problem.mesh().n_faces();
                 let rel =
                     relative_residual(&self.problem, self.method, &out.x[..nf], &out.x[nf..])?;
                 let stats = Stats {
@@ -213,8 +202,8 @@ impl<'a> Session<'a> {
         let t_solve_s = t0.elapsed().as_secs_f64() - stats.t_assemble_s;
         if self.method == Method::Tpfa {
             crate::discretization::tpfa::record_k_orthogonality(
-                self.problem.mesh,
-                &self.problem.permeability,
+                self.problem.mesh(),
+                self.problem.permeability(),
                 &mut stats.warnings,
             );
         }
@@ -278,7 +267,7 @@ impl<'a> Session<'a> {
         let params = self.options.params;
         let fallback = params.solver == LinearSolver::Auto
             && self.solver == LinearSolver::HybridAmgCg
-            && self.problem.mesh.n_faces() <= AUTO_DIRECT_MAX_3D;
+            && self.problem.mesh().n_faces() <= AUTO_DIRECT_MAX_3D;
         match self.solve_hybridized_once(fallback) {
             Err(Error::NotConverged(msg)) if fallback => {
                 self.solver = LinearSolver::HybridCholesky;
@@ -373,19 +362,18 @@ impl<'a> Session<'a> {
 
     /// `next` keeps what the session was built for.
     fn check_compatible(&self, next: &Problem) -> Result<()> {
-        let mesh = self.problem.mesh;
-        if !std::ptr::eq(next.mesh, mesh) {
+        let mesh = self.problem.mesh();
+        if !std::ptr::eq(next.mesh(), mesh) {
             return Err(Error::problem(
                 "the update replaced the mesh: build a new session",
             ));
         }
-        next.validate()?;
         if self.level == PressureLevel::ZeroMean {
             next.neumann_compatibility()?;
         }
         let pressure = |c: &Option<FaceCondition>| matches!(c, Some(FaceCondition::Pressure(_)));
         if let Some(f) = (0..mesh.n_faces()).find(|&f| {
-            pressure(&next.face_condition[f]) != pressure(&self.problem.face_condition[f])
+            pressure(&next.face_conditions()[f]) != pressure(&self.problem.face_conditions()[f])
         }) {
             return Err(Error::problem(format!(
                 "face {f} changed between pressure and flux condition: build a new session"
