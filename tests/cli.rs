@@ -940,6 +940,40 @@ fn pnm_refuses_an_empty_box_and_reports_particles_outside() {
             .output()
             .unwrap()
     };
+    // Parameters outside their meaning are refused by name.
+    for (flag, value, message) in [
+        (
+            "--sphericity",
+            "2",
+            "sphericity_min (--sphericity) = 2: a sphericity lies in [0, 1]",
+        ),
+        ("--sphericity", "-1", "sphericity_min (--sphericity) = -1"),
+        (
+            "--bacon-beta-deg",
+            "95",
+            "bacon.beta (--bacon-beta-deg) = 95",
+        ),
+        ("--bacon-n", "-1", "bacon.n (--bacon-n) = -1"),
+    ] {
+        let out = bin()
+            .args(["pnm", "--particles"])
+            .arg(dir.join("p.xyzr"))
+            .args([
+                "--box",
+                "0,0,0,4,4,4",
+                "--cells",
+                "1,1,1",
+                flag,
+                value,
+                "--out",
+            ])
+            .arg(dir.join("out"))
+            .output()
+            .unwrap();
+        assert!(!out.status.success(), "{flag} {value}");
+        let e = String::from_utf8_lossy(&out.stderr);
+        assert!(e.contains(message), "{e}");
+    }
     let out = pnm("10,10,10,11,11,11");
     assert!(!out.status.success());
     let e = String::from_utf8_lossy(&out.stderr);
@@ -1075,6 +1109,28 @@ fn settle_errors_are_written_for_people() {
         e.contains("fines_content = 1.5: the fines' mass fraction must lie in [0, 1)")
             && !e.contains("Mixture"),
         "{e}"
+    );
+    // A specimen of no particles is refused (it used to loop for ever,
+    // writing an empty VTU per pass): a zero lattice count, a box of zero
+    // or negative size.
+    let e = settle(&lattice.replace("n = [2, 2, 2]", "n = [0, 2, 2]"));
+    assert!(
+        e.contains("[specimen] n = [0, 2, 2]: every count must be at least 1"),
+        "{e}"
+    );
+    let e = settle(&graded.replace("size = [0.05, 0.05, 0.05]", "size = [0.05, -0.05, 0.05]"));
+    assert!(
+        e.contains("[specimen] container size[1] = -0.05: must be positive and finite"),
+        "{e}"
+    );
+    let e = settle(&lattice.replace("spacing = 0.011", "spacing = -0.011"));
+    assert!(
+        e.contains("[specimen] spacing = -0.011: must be positive and finite"),
+        "{e}"
+    );
+    assert!(
+        !dir.join("specimen_0001.vtu").exists(),
+        "nothing is settled"
     );
     std::fs::remove_dir_all(&dir).ok();
 }

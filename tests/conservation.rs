@@ -179,8 +179,8 @@ fn hydrostatic_state_has_no_flow() {
 
 /// Every setter checks everything before it changes anything: a pressure
 /// that is NaN on some faces of a tag (or of the boundary), a flux that
-/// overflows, a NaN source leave the problem as it was, and a NaN written
-/// into the public fields is refused by the solve naming its face or cell.
+/// overflows, a NaN source leave the problem as it was; the fields are
+/// private, so no NaN reaches a solver another way.
 #[test]
 fn setters_validate_before_they_mutate() {
     let m = generate::named("quad", 2, 4).unwrap();

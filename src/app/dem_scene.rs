@@ -198,7 +198,58 @@ fn walls_for(c: &Container, height: f64) -> Vec<Wall> {
 
 impl SpecimenSpec {
     /// Particles and walls of the specimen.
+    /// A specimen without particles is refused (a settle of nothing would
+    /// never advance: the critical time step of no particles is infinite).
     pub(crate) fn build(&self, base: &Path) -> Result<(Vec<ParticleInit>, Vec<Wall>)> {
+        let built = self.build_unchecked(base)?;
+        if built.0.is_empty() {
+            return Err(Error::Particles(
+                "[specimen] holds no particles: nothing to settle".into(),
+            ));
+        }
+        Ok(built)
+    }
+
+    fn build_unchecked(&self, base: &Path) -> Result<(Vec<ParticleInit>, Vec<Wall>)> {
+        let positive = |key: &str, v: f64| {
+            if v > 0.0 && v.is_finite() {
+                Ok(())
+            } else {
+                Err(Error::Particles(format!(
+                    "[specimen] {key} = {v}: must be positive and finite"
+                )))
+            }
+        };
+        match self {
+            SpecimenSpec::Lattice {
+                n,
+                spacing,
+                radius,
+                density,
+            } => {
+                if n.contains(&0) {
+                    return Err(Error::Particles(format!(
+                        "[specimen] n = {n:?}: every count must be at least 1"
+                    )));
+                }
+                positive("spacing", *spacing)?;
+                positive("radius", *radius)?;
+                positive("density", *density)?;
+            }
+            SpecimenSpec::GapGraded { container, .. } | SpecimenSpec::File { container, .. } => {
+                match container {
+                    Container::Box { size } => {
+                        for (k, v) in size.iter().enumerate() {
+                            positive(&format!("container size[{k}]"), *v)?;
+                        }
+                    }
+                    Container::Cylinder { radius, height } => {
+                        positive("container radius", *radius)?;
+                        positive("container height", *height)?;
+                    }
+                }
+            }
+        }
         Ok(match self {
             SpecimenSpec::Lattice {
                 n,

@@ -11,7 +11,7 @@ use super::pore::{simplex_pore, Ball, PoreSite};
 use super::spatial::BallGrid;
 use super::walls::Wall;
 use crate::delaunay::{planar, tetrahedralize, NONE};
-use crate::error::Result;
+use crate::error::{Error, Result};
 use nalgebra::SVector;
 use rayon::prelude::*;
 
@@ -98,6 +98,41 @@ pub struct NetworkParams {
     pub bacon: BaconParams,
     /// Relative tolerance for coincident pores (same centre and radius).
     pub merge_tol: f64,
+}
+
+impl NetworkParams {
+    /// Refuses values outside their meaning: a sphericity (1 for the regular
+    /// simplex) outside [0, 1], a BACON angle outside (0, pi/2) or a negative
+    /// curvature exponent \[N3], a negative merge tolerance.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |m: String| Err(Error::Pnm(m));
+        if !(0.0..=1.0).contains(&self.sphericity_min) {
+            return bad(format!(
+                "sphericity_min (--sphericity) = {}: a sphericity lies in [0, 1]",
+                self.sphericity_min
+            ));
+        }
+        let beta = self.bacon.beta;
+        if !(beta > 0.0 && beta < std::f64::consts::FRAC_PI_2) {
+            return bad(format!(
+                "bacon.beta (--bacon-beta-deg) = {} deg: the angle at which a bond meets its pore lies in (0, 90) deg",
+                beta.to_degrees()
+            ));
+        }
+        if !(self.bacon.n >= 0.0 && self.bacon.n.is_finite()) {
+            return bad(format!(
+                "bacon.n (--bacon-n) = {}: the curvature exponent must be finite and >= 0",
+                self.bacon.n
+            ));
+        }
+        if !(self.merge_tol >= 0.0 && self.merge_tol.is_finite()) {
+            return bad(format!(
+                "merge_tol = {}: must be finite and >= 0",
+                self.merge_tol
+            ));
+        }
+        Ok(())
+    }
 }
 
 impl Default for NetworkParams {
@@ -220,6 +255,7 @@ pub fn build<const D: usize>(
     params: &NetworkParams,
     walls: &[Wall<D>],
 ) -> Result<Network<D>> {
+    params.validate()?;
     let t0 = std::time::Instant::now();
     let (verts, nbrs) = simplices(x)?;
     let t_delaunay_s = t0.elapsed().as_secs_f64();
