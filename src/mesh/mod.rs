@@ -11,6 +11,7 @@
 //! same fan, so that sum_f |f| n_f (x_f - x_K)^T = |K| I holds exactly for planar
 //! faces, and the discrete geometry is closed (sum_f |f| n_f = 0) always.
 
+pub mod fvca;
 pub mod generate;
 pub mod gmsh;
 
