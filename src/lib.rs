@@ -8,6 +8,7 @@
 //! `particles` meet) and `app` (scenes, jobs, benchmarks) sit on top; the CLI
 //! in `main.rs` only parses arguments. `sparse` (matrices, Cholesky, AMG, CG)
 //! sits below `solve` and `pnm`; `pnm` and `particles` never import each other.
+//! `fvca` (the FVCA5 / FVCA6 benchmark tests as data) uses only `tensor`.
 //!
 //! # Quick start
 //!
@@ -135,6 +136,7 @@ pub mod cputime;
 pub mod delaunay;
 pub mod discretization;
 pub mod error;
+pub mod fvca;
 pub mod mesh;
 pub mod parallel;
 pub mod particles;

@@ -6,7 +6,7 @@ use std::path::Path;
 /// Layer rank of each top-level module: a module may use only lower ranks.
 /// `pnm` and `particles` share a rank, so neither can use the other; they
 /// meet only in `coupling`, above both and below the application layer.
-const RANKS: [(&str, u32); 24] = [
+const RANKS: [(&str, u32); 25] = [
     ("error", 0),
     // Not modules: `crate::Error` / `crate::Result` re-exported by lib.rs.
     ("Error", 0),
@@ -16,6 +16,7 @@ const RANKS: [(&str, u32); 24] = [
     ("textio", 1),
     ("parallel", 1),
     ("rng", 0),
+    ("fvca", 2),
     ("mesh", 2),
     ("delaunay", 2),
     ("sparse", 2),
