@@ -1078,3 +1078,43 @@ fn fvca5_tests_8_and_9_cell_numbers() {
         assert_eq!(containing(x, y), n);
     }
 }
+
+/// The rotated tensors of tests 3 and 9 against the entries the notes print
+/// to 6 decimals (section 2.3), and test 6's principal axes along and
+/// across the drain. Two printed entries are one unit off in the 6th
+/// decimal: test 3's K12 = 0.999 cos 40° sin 40° = 0.49191147 (printed
+/// 0.491912) and test 9's K11 = cos² 67.5° + 1e-3 sin² 67.5° = 0.14730016
+/// (printed 0.147301).
+#[test]
+fn rotated_tensors_match_the_notes_entries() {
+    let x = Vec3::new(0.5, 0.5, 0.0);
+    let k3 = FvcaTest::Fvca5Test3.permeability(&x);
+    let k9 = FvcaTest::Fvca5Test9.permeability(&x);
+    let entries = [
+        ("test 3 K11", k3[(0, 0)], 0.587237, true),
+        ("test 3 K12", k3[(0, 1)], 0.491912, false),
+        ("test 3 K22", k3[(1, 1)], 0.413763, true),
+        ("test 9 K11", k9[(0, 0)], 0.147301, false),
+        ("test 9 K12", k9[(0, 1)], 0.353200, true),
+        ("test 9 K22", k9[(1, 1)], 0.853700, true),
+    ];
+    for (what, k, printed, correct) in entries {
+        let d = (k - printed).abs();
+        if correct {
+            assert!(d <= 5e-7, "{what}: {k:.8} vs printed {printed}");
+        } else {
+            assert!(
+                d > 5e-7 && d < 1e-6,
+                "{what}: {k:.8} vs printed {printed} (known one unit off)"
+            );
+        }
+    }
+    let t6 = FvcaTest::Fvca5Test6;
+    let along = Vec3::new(1.0, 0.2, 0.0).normalize();
+    let across = Vec3::new(-0.2, 1.0, 0.0).normalize();
+    for (y, a, b) in [(0.5, 100.0, 10.0), (0.2, 1.0, 0.1), (0.9, 1.0, 0.1)] {
+        let k = t6.permeability(&Vec3::new(0.5, y, 0.0));
+        assert!((k * along - along * a).norm() < 1e-13 * a);
+        assert!((k * across - across * b).norm() < 1e-13 * a);
+    }
+}
