@@ -218,6 +218,36 @@ enum Bench {
         #[arg(long)]
         json: bool,
     },
+    /// One FVCA5 / FVCA6 benchmark test on an official mesh family: every
+    /// level, the benchmark's output table (docs/fvca.md).
+    Fvca {
+        /// fvca5-1.1, fvca5-1.2, fvca5-2-1e5, fvca5-2-1e6, fvca5-3 .. fvca5-9,
+        /// fvca6-1, fvca6-2, fvca6-3, fvca6-5
+        #[arg(long)]
+        test: String,
+        /// Mesh family, e.g. mesh1, mesh4_1, mesh3 (read from .typ2), tet,
+        /// hexa, dkershaw, bls, dbls (default: the test's first family).
+        #[arg(long)]
+        family: Option<String>,
+        /// rt0 (simplices only), mvem or tpfa
+        #[arg(long, default_value = "mvem")]
+        method: String,
+        /// Folder holding FVCA5/ and FVCA6/ (the small levels ship in meshes/fvca).
+        #[arg(long, default_value = "meshes/fvca")]
+        mesh_dir: PathBuf,
+        /// Levels to run, e.g. 1-4 or 3 (default: all the folder has).
+        #[arg(long)]
+        levels: Option<String>,
+        /// Also run the fine reference mesh the benchmark names (test 4: mesh5_ref).
+        #[arg(long)]
+        reference: bool,
+        /// Write the table as CSV to this file.
+        #[arg(long)]
+        csv: Option<PathBuf>,
+        /// Print one JSON object (default: the markdown table).
+        #[arg(long)]
+        json: bool,
+    },
     /// Time the built-in DEM engine on a settled bed with the reference model
     /// of shared/data/README.md (kn = 2e4 N/m, dt = 2e-5 s, open box).
     #[command(allow_negative_numbers = true)]
@@ -342,6 +372,35 @@ fn main() -> ExitCode {
                     println!("warning: {w}");
                 }
             }
+            Ok(())
+        }
+        Command::Bench {
+            which:
+                Bench::Fvca {
+                    test,
+                    family,
+                    method,
+                    mesh_dir,
+                    levels,
+                    reference,
+                    csv,
+                    json,
+                },
+        } => {
+            let job = seepage::app::fvca::Job {
+                test: &test,
+                family: family.as_deref(),
+                method: method.parse()?,
+                mesh_dir: &mesh_dir,
+                levels: levels.as_deref(),
+                reference,
+                csv: csv.as_deref(),
+            };
+            let table = job.run()?;
+            if json {
+                return print_json(&table);
+            }
+            print!("{}", table.markdown());
             Ok(())
         }
         Command::Bench {

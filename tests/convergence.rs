@@ -95,10 +95,15 @@ fn strong_anisotropy_and_discontinuous_layers() {
         0.9,
         0.9,
     );
+    // One level finer than the others since MVEM's per-face stabilisation
+    // (theory [D2], 2026-12-22): its errors are ~40 % smaller than the scalar
+    // one's (pressure 0.341 / 0.103 / 0.0297 against 0.588 / 0.167 / 0.0466 at
+    // n = 32 / 64 / 128) but n = 32 is pre-asymptotic (fitted rate 1.76 on
+    // 32..128; 1.80 and 1.91 between 64, 128 and 256).
     check(
         "aniso-rot",
         "quad-distorted",
-        &[32, 64, 128],
+        &[64, 128, 256],
         Method::Mvem,
         1.8,
         0.9,

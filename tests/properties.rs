@@ -232,3 +232,72 @@ fn tensor_errors_convert_into_the_crate_error_with_question_mark() {
     let boxed: Box<dyn std::error::Error> = Box::new(TensorError::NotFinite);
     assert_eq!(boxed.to_string(), "entries are not all finite");
 }
+
+/// MVEM's stabilisation (2/3 of the consistency term's diagonal, per face,
+/// theory [D2]) makes its mass matrix the RT0 one on a box with a diagonal
+/// K: for the pair of faces normal to axis k, in outward fluxes,
+/// (a_k L_k / A_k) [[1/3, -1/6], [-1/6, 1/3]] (L_k the edge length, A_k the
+/// face area, a_k = 1/K_kk), and no coupling between pairs. The
+/// scalar stabilisation it replaced gave the weak direction's pair the
+/// strong direction's scale (a factor ~300 off for K = diag(1, 1, 1e-3)).
+#[test]
+fn mvem_on_a_box_with_a_diagonal_tensor_is_the_rt0_box_matrix() {
+    let (lx, ly, lz) = (0.3, 0.5, 0.7);
+    let nodes = vec![
+        Vec3::new(0.0, 0.0, 0.0),
+        Vec3::new(lx, 0.0, 0.0),
+        Vec3::new(lx, ly, 0.0),
+        Vec3::new(0.0, ly, 0.0),
+        Vec3::new(0.0, 0.0, lz),
+        Vec3::new(lx, 0.0, lz),
+        Vec3::new(lx, ly, lz),
+        Vec3::new(0.0, ly, lz),
+    ];
+    let mesh = Mesh::new(
+        3,
+        nodes,
+        vec![CellSpec::new(CellKind::Hex, (0..8).collect())],
+    )
+    .unwrap();
+    let kd = [2.0, 0.5, 1e3];
+    let k = Permeability::diagonal(&kd).unwrap();
+    let m = local_mass(
+        &mesh,
+        0,
+        &k,
+        1.0,
+        Method::Mvem,
+        &mut LocalWarnings::default(),
+    )
+    .unwrap();
+    let faces = mesh.cell_faces(0);
+    let lengths = [lx, ly, lz];
+    let vol = lx * ly * lz;
+    let axis_of = |i: usize| {
+        let n = mesh.face_normal(faces[i].0);
+        (0..3)
+            .max_by(|&a, &b| n[a].abs().total_cmp(&n[b].abs()))
+            .unwrap()
+    };
+    for i in 0..6 {
+        for j in 0..6 {
+            let (ai, aj) = (axis_of(i), axis_of(j));
+            // m is in the face-normal basis: outward = the cell's sign times it.
+            let (si, sj) = (faces[i].1, faces[j].1);
+            let expected = if ai != aj {
+                0.0
+            } else {
+                let l = lengths[ai];
+                let area = vol / l;
+                let scale = l / (kd[ai] * area);
+                let outward = if i == j { 1.0 / 3.0 } else { -1.0 / 6.0 };
+                outward * scale * si * sj
+            };
+            let got = m[(i, j)];
+            assert!(
+                (got - expected).abs() <= 1e-12 * m[(i, i)].abs().max(1e-300),
+                "entry ({i}, {j}): {got} vs {expected}"
+            );
+        }
+    }
+}

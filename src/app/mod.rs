@@ -9,6 +9,7 @@
 pub mod bench;
 pub mod couple;
 pub mod dem_scene;
+pub mod fvca;
 pub mod memory;
 pub mod output;
 pub mod pnm_job;
