@@ -1,8 +1,9 @@
 #!/usr/bin/env python3
-"""Work-precision and scaling sweeps on FVCA6 test 1 (3D).
+"""Work-precision and scaling sweeps on FVCA6 test 1 (3D), and FVCA5 test 1
+on structured triangles beside the stored PorePy / PyGeoN measurements.
 
     cargo build --release
-    python3 benchmarks/workprecision.py [--quick]          # CSVs into benchmarks/out/
+    python3 benchmarks/workprecision.py [--quick] [--fvca5-only]   # CSVs into benchmarks/out/
     cargo run --release --manifest-path benchmarks/charts/Cargo.toml   # charts into docs/
 
 Each run is one `seepage bench darcy --json` process under GNU time, so that
@@ -20,6 +21,12 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 BIN = os.path.join(ROOT, "target", "release", "seepage")
 OUT = os.path.join(ROOT, "benchmarks", "out")
 
+# FVCA5 test 1.1 on the structured right triangles (2 n^2 cells) that the
+# peers' points in benchmarks/peers/fvca5_test1.csv were measured on.
+FVCA5_TRI = [
+    ("fvca5-1", "rt0", "hybrid-cholesky", "tri", [64, 128, 256, 512]),
+    ("fvca5-1", "mvem", "hybrid-cholesky", "tri", [64, 128, 256, 512]),
+]
 WORK_PRECISION = [
     ("rt0", "hybrid-cholesky", "tet", [4, 8, 16, 24]),
     ("rt0", "amg-cg", "tet", [4, 8, 16, 24]),
@@ -42,8 +49,8 @@ KEYS = ["case", "method", "solver", "mesh", "n", "cells", "faces", "dofs", "err_
         "peak_rss_mb"]
 
 
-def run(method, solver, mesh, n):
-    cmd = ["/usr/bin/time", "-f", "PEAK_RSS_KB %M", BIN, "bench", "darcy", "--case", "fvca6-1", "--mesh", mesh,
+def run(method, solver, mesh, n, case="fvca6-1"):
+    cmd = ["/usr/bin/time", "-f", "PEAK_RSS_KB %M", BIN, "bench", "darcy", "--case", case, "--mesh", mesh,
            "--n", str(n), "--method", method, "--solver", solver, "--json"]
     p = subprocess.run(cmd, capture_output=True, text=True)
     if p.returncode != 0:
@@ -58,9 +65,10 @@ def run(method, solver, mesh, n):
 
 def sweep(spec, name, quick):
     rows = []
-    for method, solver, mesh, ns in spec:
+    for entry in spec:
+        case, (method, solver, mesh, ns) = ("fvca6-1", entry) if len(entry) == 4 else (entry[0], entry[1:])
         for n in (ns[:2] if quick else ns):
-            r = run(method, solver, mesh, n)
+            r = run(method, solver, mesh, n, case)
             if "failed" in r:
                 print("%s %s %s n=%d FAILED: %s" % (method, solver, mesh, n, r["failed"]), flush=True)
                 continue
@@ -77,6 +85,9 @@ def sweep(spec, name, quick):
 def main():
     quick = "--quick" in sys.argv
     os.makedirs(OUT, exist_ok=True)
+    sweep(FVCA5_TRI, "fvca5_tri.csv", quick)
+    if "--fvca5-only" in sys.argv:
+        return
     sweep(WORK_PRECISION, "workprecision.csv", quick)
     sweep(SCALING, "scaling.csv", quick)
 

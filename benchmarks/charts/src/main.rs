@@ -72,20 +72,20 @@ fn bounds(s: &[&Series]) -> ((f64, f64), (f64, f64)) {
     ((b.0 .0 / 1.5, b.0 .1 * 1.5), (b.1 .0 / 1.5, b.1 .1 * 1.5))
 }
 
-/// One log-log panel.
-fn panel<DB: DrawingBackend>(
-    area: &DrawingArea<DB, plotters::coord::Shift>,
-    s: &Series,
-    title: &str,
-    xlabel: &str,
-    ylabel: &str,
-    legend: SeriesLabelPosition,
-) -> Res<()>
+/// One log-log panel, its legend below the axes (off the data): the series'
+/// names in two columns (one if they are long).
+fn panel<DB: DrawingBackend>(area: &DrawingArea<DB, plotters::coord::Shift>, s: &Series, title: &str, xlabel: &str, ylabel: &str) -> Res<()>
 where
     DB::ErrorType: 'static,
 {
+    let (w, h) = area.dim_in_pixel();
+    // Two columns unless a name is too long for half a panel.
+    let cols = if s.keys().any(|k| k.len() > 40) { 1 } else { 2 };
+    let rows = s.len().div_ceil(cols) as u32;
+    let legend_h = 18 * rows + 16;
+    let (plot, legend) = area.split_vertically(h.saturating_sub(legend_h));
     let ((x0, x1), (y0, y1)) = bounds(&[s]);
-    let mut chart = ChartBuilder::on(area)
+    let mut chart = ChartBuilder::on(&plot)
         .caption(title, ("DejaVu Sans", 22))
         .margin(12)
         .x_label_area_size(45)
@@ -101,46 +101,35 @@ where
         .draw()?;
     for (i, (name, pts)) in s.iter().enumerate() {
         let color = Palette99::pick(i).to_rgba();
-        chart
-            .draw_series(LineSeries::new(pts.iter().copied(), color.stroke_width(2)))?
-            .label(name.clone())
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2)));
+        chart.draw_series(LineSeries::new(pts.iter().copied(), color.stroke_width(2)))?;
         chart.draw_series(pts.iter().map(|&p| Circle::new(p, 3, color.filled())))?;
+        let (col, row) = ((i % cols) as i32, (i / cols) as i32);
+        let (x, y) = (80 + col * (w as i32 - 80) / 2, 8 + row * 18);
+        legend.draw(&PathElement::new(vec![(x, y + 7), (x + 22, y + 7)], color.stroke_width(3)))?;
+        legend.draw(&Text::new(name.clone(), (x + 28, y), ("DejaVu Sans", 13)))?;
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(("DejaVu Sans", 13))
-        .position(legend)
-        .draw()?;
     Ok(())
 }
 
 type PanelSpec<'a> = (&'a Series, &'a str, &'a str, &'a str);
 
-fn draw_pair<DB: DrawingBackend>(
-    root: DrawingArea<DB, plotters::coord::Shift>,
-    a: PanelSpec,
-    b: PanelSpec,
-    legend: SeriesLabelPosition,
-) -> Res<()>
+fn draw_pair<DB: DrawingBackend>(root: DrawingArea<DB, plotters::coord::Shift>, a: PanelSpec, b: PanelSpec) -> Res<()>
 where
     DB::ErrorType: 'static,
 {
     root.fill(&WHITE)?;
     let halves = root.split_evenly((1, 2));
-    panel(&halves[0], a.0, a.1, a.2, a.3, legend.clone())?;
-    panel(&halves[1], b.0, b.1, b.2, b.3, legend)?;
+    panel(&halves[0], a.0, a.1, a.2, a.3)?;
+    panel(&halves[1], b.0, b.1, b.2, b.3)?;
     root.present()?;
     Ok(())
 }
 
-fn both(name: &str, docs: &Path, a: PanelSpec, b: PanelSpec, legend: SeriesLabelPosition) -> Res<()> {
+fn both(name: &str, docs: &Path, a: PanelSpec, b: PanelSpec) -> Res<()> {
     let svg = docs.join(format!("{name}.svg"));
-    draw_pair(SVGBackend::new(&svg, (1400, 600)).into_drawing_area(), a, b, legend.clone())?;
+    draw_pair(SVGBackend::new(&svg, (1400, 700)).into_drawing_area(), a, b)?;
     let png = docs.join(format!("{name}.png"));
-    draw_pair(BitMapBackend::new(&png, (1400, 600)).into_drawing_area(), a, b, legend)?;
+    draw_pair(BitMapBackend::new(&png, (1400, 700)).into_drawing_area(), a, b)?;
     println!("wrote {} and {}", svg.display(), png.display());
     Ok(())
 }
@@ -182,7 +171,6 @@ fn benchmarks(root: &Path, docs: &Path) -> Res<()> {
         docs,
         (&sp, "FVCA6 test 1: pressure error vs time", "wall time, mesh to velocities [s]", "relative L2 pressure error"),
         (&sf, "FVCA6 test 1: flux error vs time", "wall time, mesh to velocities [s]", "relative L2 flux error"),
-        SeriesLabelPosition::LowerLeft,
     )?;
     let sc = Table::read(&root.join("benchmarks/out/scaling.csv"))?;
     let st = series(&sc, &["method", "solver", "mesh"], "cells", "t_end_to_end_s")?;
@@ -192,7 +180,48 @@ fn benchmarks(root: &Path, docs: &Path) -> Res<()> {
         docs,
         (&st, "FVCA6 test 1: time vs size", "cells", "wall time, mesh to velocities [s]"),
         (&sm, "FVCA6 test 1: peak memory vs size", "cells", "peak resident memory [MB]"),
-        SeriesLabelPosition::UpperLeft,
     )?;
-    Ok(())
+    fvca5_with_peers(root, docs)
+}
+
+/// FVCA5 test 1 on structured triangles: our runs (benchmarks/out/fvca5_tri.csv)
+/// beside the stored PorePy and PyGeoN measurements (benchmarks/peers/).
+fn fvca5_with_peers(root: &Path, docs: &Path) -> Res<()> {
+    let ours = Table::read(&root.join("benchmarks/out/fvca5_tri.csv"))?;
+    std::fs::copy(root.join("benchmarks/out/fvca5_tri.csv"), docs.join("data/fvca5_tri.csv"))?;
+    let peers = Table::read(&root.join("benchmarks/peers/fvca5_test1.csv"))?;
+    let mut sp = series(&ours, &["method", "solver"], "t_end_to_end_s", "err_p")?;
+    let mut sf = series(&ours, &["method", "solver"], "t_end_to_end_s", "err_flux")?;
+    let date = std::fs::metadata(root.join("benchmarks/out/fvca5_tri.csv"))?.modified()?;
+    let days = date.duration_since(std::time::UNIX_EPOCH)?.as_secs() / 86_400;
+    let run_date = civil_date(days);
+    let rename = |s: Series| -> Series { s.into_iter().map(|(k, v)| (format!("seepage {k} (run {run_date})"), v)).collect() };
+    sp = rename(sp);
+    sf = rename(sf);
+    let label = |s: Series| -> Series {
+        s.into_iter().map(|(k, v)| (format!("{k} (stored peer measurement, filed before 2026-12-22)"), v)).collect()
+    };
+    sp.extend(label(series(&peers, &["peer", "method"], "t_s", "err_p")?));
+    sf.extend(label(series(&peers, &["peer", "method"], "t_s", "err_flux")?));
+    both(
+        "work-precision-fvca5",
+        docs,
+        (&sp, "FVCA5 test 1, structured triangles: pressure", "wall time [s]", "relative L2 pressure error"),
+        (&sf, "FVCA5 test 1, structured triangles: flux", "wall time [s]", "relative L2 flux error"),
+    )
+}
+
+/// Days since 1970-01-01 as YYYY-MM-DD (proleptic Gregorian; Howard Hinnant's
+/// days-to-civil algorithm).
+fn civil_date(days: u64) -> String {
+    let z = days as i64 + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    format!("{y:04}-{m:02}-{d:02}")
 }

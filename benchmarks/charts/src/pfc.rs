@@ -27,9 +27,27 @@ pub fn charts(conventional: &Path, pnm: &Path, docs: &Path) -> Res<()> {
             .collect()
     };
     let plots = vec![
-        Plot { title: "balls out through the hole".into(), x: "time [s]", y: "eroded balls", log_y: false, lines: quantity("eroded_count", 1.0)? },
-        Plot { title: "largest ball displacement".into(), x: "time [s]", y: "max displacement [mm]", log_y: false, lines: quantity("max_displacement", 1e3)? },
-        Plot { title: "largest Darcy flux".into(), x: "time [s]", y: "max |q| [mm/s]", log_y: false, lines: quantity("max_velocity", 1e3)? },
+        Plot {
+            title: "balls out through the hole".into(),
+            x: "time [s]",
+            y: "eroded balls",
+            log_y: false,
+            lines: quantity("eroded_count", 1.0)?,
+        },
+        Plot {
+            title: "largest ball displacement".into(),
+            x: "time [s]",
+            y: "max displacement [mm]",
+            log_y: false,
+            lines: quantity("max_displacement", 1e3)?,
+        },
+        Plot {
+            title: "largest Darcy flux".into(),
+            x: "time [s]",
+            y: "max |q| [mm/s]",
+            log_y: false,
+            lines: quantity("max_velocity", 1e3)?,
+        },
         Plot { title: "largest pressure".into(), x: "time [s]", y: "max p [Pa]", log_y: false, lines: quantity("max_pressure", 1.0)? },
     ];
     write(docs, "pfc-box", &plots, 1, panels(1, 4))
