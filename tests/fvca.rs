@@ -116,6 +116,8 @@ fn fvca5_test2_flux_error_is_independent_of_delta() {
             )
         };
         let (a, b) = (flux_error(1e5), flux_error(1e6));
+        // Guards the Neumann data's sign too: flipped, the error is O(1).
+        assert!(a.flux < 0.5, "{}: flux error {}", file.display(), a.flux);
         assert!(
             (a.flux / b.flux - 1.0).abs() < 0.05,
             "{}: flux error {:.4e} at 1e5, {:.4e} at 1e6",
@@ -154,9 +156,12 @@ fn fvca5_test6_is_exact_with_mvem() {
 fn maximum_principle_is_reported_and_test9_fixes_its_cells() {
     let t3 = run("fvca5-3", "mesh2", Method::Mvem);
     assert_eq!(t3.bounds, Some((0.0, 1.0)));
-    assert!(t3.levels.iter().all(|l| l.dmp_violated.is_some()));
+    // MVEM respects [0, 1] on 16 and 64 cells, not on 256 and 1,024
+    // (umin -3.6e-3 and -1.15e-2).
+    let verdicts: Vec<Option<bool>> = t3.levels.iter().map(|l| l.dmp_violated).collect();
+    assert_eq!(verdicts, [Some(false), Some(false), Some(true), Some(true)]);
     // Mixed methods violate u >= 0 on the perturbed parallelograms of test 8
-    // (measured umin -0.158 with MVEM): the table must say so.
+    // (measured umin -0.148 with MVEM): the table must say so.
     let t8 = run("fvca5-8", "mesh8", Method::Mvem);
     let l8 = &t8.levels[0];
     assert!(l8.umin < 0.0 && l8.dmp_violated == Some(true), "{l8:?}");
@@ -166,6 +171,14 @@ fn maximum_principle_is_reported_and_test9_fixes_its_cells() {
     let file = &family_files(&mesh_dir(), t, "mesh9").unwrap()[0];
     let mesh = reader::read(file).unwrap();
     let (pb, sol) = solve_test(t, &mesh, Method::Mvem, &SolverParams::default()).unwrap();
+    // The file's cells 59 and 63 are cells (4, 6) and (8, 6) of the 11 x 11 grid.
+    for (c, x) in [(58, 3.5 / 11.0), (62, 7.5 / 11.0)] {
+        let centre = mesh.cell_centroid(c);
+        assert!(
+            (centre - Vec3::new(x, 0.5, 0.0)).norm() < 1e-3,
+            "cell {c} at {centre:?}"
+        );
+    }
     assert_eq!(sol.pressure[58], 0.0);
     assert!(
         (sol.pressure[62] - 1.0).abs() < 1e-14,
@@ -222,14 +235,14 @@ fn the_command_writes_tables_and_refuses_by_name() {
     let levels = v["levels"].as_array().unwrap();
     assert_eq!(levels.len(), 2);
     for key in [
-        "nunkw", "nnmat", "sumflux", "umin", "umax", "erl2", "ergrad", "erflm", "cells", "t_s",
+        "nunkw", "nnmat", "sumflux", "umin", "umax", "erl2", "ergrad", "erflm", "cells", "h", "t_s",
     ] {
         assert!(levels[1].get(key).is_some(), "{key}");
     }
     assert_eq!(levels[1]["cells"], 224);
     let text = std::fs::read_to_string(&csv).unwrap();
     assert!(
-        text.starts_with("level,mesh,cells,nunkw,nnmat,sumflux"),
+        text.starts_with("level,mesh,cells,h,nunkw,nnmat,sumflux"),
         "{text}"
     );
     assert_eq!(text.lines().count(), 3);
@@ -270,4 +283,24 @@ fn the_command_writes_tables_and_refuses_by_name() {
         "{e}"
     );
     std::fs::remove_dir_all(&dir).ok();
+}
+
+/// The official Kershaw hexahedra have planar faces, so MVEM reproduces a
+/// linear pressure under FVCA6 test 1's full tensor exactly there: the slow
+/// convergence on dkershaw (docs/fvca.md) is not a consistency defect.
+#[test]
+fn mvem_is_exact_for_linear_pressures_on_the_kershaw_mesh() {
+    use seepage::problem::{Fluid, Problem};
+    use seepage::tensor::Permeability;
+    let mesh = reader::read(mesh_dir().join("FVCA6/dkershaw08.msh.bz2")).unwrap();
+    let t = FvcaTest::Fvca6Test1;
+    let k = Permeability::new(3, t.permeability(&Vec3::zeros())).unwrap();
+    let mut pb = Problem::new(&mesh, vec![k; mesh.n_cells()], Fluid::default()).unwrap();
+    let p = |x: &Vec3| 1.0 + 2.0 * x.x - 3.0 * x.y + 0.5 * x.z;
+    pb.set_pressure_everywhere(p).unwrap();
+    let sol = seepage::solve::solve(&pb, Method::Mvem, &SolverParams::default()).unwrap();
+    let worst = (0..mesh.n_cells())
+        .map(|c| (sol.pressure[c] - p(&mesh.cell_centroid(c))).abs())
+        .fold(0.0, f64::max);
+    assert!(worst < 1e-10, "max pressure error {worst:e}");
 }

@@ -78,7 +78,7 @@ pub struct Level {
     pub eren: Option<f64>,
     /// umin < lower or umax > upper bound of the test's maximum principle.
     pub dmp_violated: Option<bool>,
-    /// Problem set-up and solve [s].
+    /// Problem set-up and solve, seconds.
     pub t_s: f64,
     pub solver: String,
 }
@@ -144,6 +144,8 @@ pub fn family_files(dir: &Path, test: FvcaTest, family: &str) -> Result<Vec<Path
         levels.push(((value, -(digits.len() as i64)), entry.path()));
     }
     levels.sort();
+    // `x.typ1` beside `x.typ1.bz2` (what `bunzip2 -k` leaves) is one level.
+    levels.dedup_by(|a, b| a.0 == b.0);
     let mut files: Vec<PathBuf> = levels.into_iter().map(|(_, p)| p).collect();
     if files.is_empty() {
         files.extend(single);
@@ -514,6 +516,7 @@ impl Table {
             "level",
             "mesh",
             "cells",
+            "h",
             "nunkw",
             "nnmat",
             "sumflux",
@@ -543,6 +546,7 @@ impl Table {
                 label,
                 l.mesh.clone(),
                 l.cells.to_string(),
+                e92(Some(l.h)),
                 l.nunkw.to_string(),
                 l.nnmat.to_string(),
                 e92(Some(l.sumflux)),

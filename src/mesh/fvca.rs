@@ -80,8 +80,9 @@
 //! faces of each cell are oriented topologically (two faces that share an
 //! edge traverse it in opposite directions; a cell whose faces are not a
 //! closed, orientable surface is refused) and then all together so that the
-//! cell's signed volume (the same face-fan decomposition as [`Mesh`]; the
-//! Kershaw faces are not planar) is positive: every face's right-hand normal
+//! cell's signed volume (the same face-fan decomposition as [`Mesh`], which
+//! also serves non-planar faces; the official Kershaw faces are planar to
+//! 3e-15) is positive: every face's right-hand normal
 //! then points out of the cell. A face must then be reversed for exactly
 //! one of its two cells; otherwise the cells overlap and are refused. Cell
 //! kinds: a cell with 4 vertices and 4
