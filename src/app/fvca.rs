@@ -31,11 +31,12 @@
 //!   sources must cancel, so this is the solution of the benchmark's system
 //!   (conservation rows of the two cells replaced by u_K = value).
 
+use crate::app::bench::mesh_size;
 use crate::discretization::Method;
 use crate::error::{Error, Result};
 use crate::fvca::{Boundary, FvcaTest, Source, NONCONFORMING_FAMILIES};
 use crate::mesh::{fvca as reader, CellKind, Mesh};
-use crate::postprocess::{cell_velocities, rt0_velocity_at};
+use crate::postprocess::{cell_velocities, rt0_in_simplex};
 use crate::problem::{FaceCondition, Fluid, Problem};
 use crate::quadrature;
 use crate::solve::{solve, Solution, SolverParams};
@@ -215,10 +216,9 @@ pub fn problem<'m>(test: FvcaTest, mesh: &'m Mesh) -> Result<Problem<'m>> {
             pb.set_pressure_everywhere(|x| test.dirichlet(x).unwrap_or(f64::NAN))?
         }
         Boundary::PureNeumann => {
-            let velocity = |x: &Vec3| -(test.permeability(x) * exact_gradient(test, x));
             let faces: Vec<usize> = mesh.boundary_faces().collect();
             for f in faces {
-                let q = quadrature::face_flux(mesh, f, velocity);
+                let q = quadrature::face_flux(mesh, f, |x| exact_velocity(test, x));
                 pb.set_face_condition(f, Some(FaceCondition::OutwardFlux(q)))?;
             }
         }
@@ -240,6 +240,11 @@ fn fixed_pair(cells: &[(usize, f64)]) -> Result<[(usize, f64); 2]> {
             "fixed-pressure cells: the superposition solve needs exactly two cells with different values",
         )),
     }
+}
+
+/// The exact Darcy velocity -K grad u (viscosity 1).
+fn exact_velocity(test: FvcaTest, x: &Vec3) -> Vec3 {
+    -(test.permeability(x) * exact_gradient(test, x))
 }
 
 fn exact_gradient(test: FvcaTest, x: &Vec3) -> Vec3 {
@@ -289,7 +294,7 @@ pub fn outputs(test: FvcaTest, pb: &Problem, sol: &Solution, method: Method) -> 
     // grad_h u at a point of cell c (viscosity 1).
     let grad_h = |c: usize, x: &Vec3| -> Vec3 {
         let q = if pointwise {
-            rt0_velocity_at(mesh, &sol.flux, c, x).unwrap_or(means[c])
+            rt0_in_simplex(mesh, &sol.flux, c, x)
         } else {
             means[c]
         };
@@ -348,12 +353,12 @@ pub fn outputs(test: FvcaTest, pb: &Problem, sol: &Solution, method: Method) -> 
         (None, None)
     };
     let erflm = if exact {
-        let velocity = |x: &Vec3| -(test.permeability(x) * exact_gradient(test, x));
         let worst = (0..nf)
             .into_par_iter()
             .map(|f| {
                 let a = mesh.face_area(f);
-                (quadrature::face_flux(mesh, f, velocity) - sol.flux[f]).abs() / a
+                (quadrature::face_flux(mesh, f, |x| exact_velocity(test, x)) - sol.flux[f]).abs()
+                    / a
             })
             .reduce(|| 0.0, f64::max);
         Some(worst)
@@ -393,7 +398,7 @@ pub fn outputs(test: FvcaTest, pb: &Problem, sol: &Solution, method: Method) -> 
         level: 0,
         mesh: String::new(),
         cells: nc,
-        h: (0..nc).map(|c| mesh.cell_diameter(c)).fold(0.0, f64::max),
+        h: mesh_size(mesh),
         nunkw: sol.info.unknowns,
         nnmat: sol.info.nonzeros,
         sumflux,
