@@ -794,3 +794,17 @@ fn a_coarse_sphere_rests_on_the_rim_of_a_hole() {
         x[2]
     );
 }
+
+/// An engine without particles still advances its clock by the duration
+/// asked (its critical time step is infinite, so it takes no sub-step): a
+/// settle or coupled loop over `advance` ends after every particle eroded.
+#[test]
+fn an_empty_engine_advances_its_clock() {
+    let cfg = EngineConfig::new(model(params(2e4, 0.0, 0.0, 0.0)));
+    let mut e = Engine::new(&[], cfg).unwrap();
+    let rep = e.advance(0.25).unwrap();
+    assert_eq!((rep.steps, rep.time), (0, 0.25));
+    let rep = e.advance(0.5).unwrap();
+    assert_eq!(rep.time, 0.75);
+    assert_eq!(e.time(), 0.75);
+}

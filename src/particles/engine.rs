@@ -1101,8 +1101,16 @@ impl ParticleBackend for Engine {
                 "advance duration {duration} must be >= 0"
             )));
         }
-        let n = (duration / self.dt - 1e-9).ceil().max(0.0) as u64;
         let mut rep = AdvanceReport::default();
+        if self.x.is_empty() {
+            // Nothing to integrate (and no critical step to take: it is
+            // infinite without particles), but the time still advances, as
+            // the trait promises; a loop over `advance` then ends.
+            self.time += duration;
+            rep.time = self.time;
+            return Ok(rep);
+        }
+        let n = (duration / self.dt - 1e-9).ceil().max(0.0) as u64;
         for _ in 0..n {
             self.step()?;
             rep.steps += 1;
