@@ -183,6 +183,10 @@ enum Command {
         /// Print the summary as one JSON line (last line of stdout).
         #[arg(long)]
         json: bool,
+        /// Particle back end (overrides dem.backend); lammps needs a build
+        /// with `--features lammps` and runs under `mpirun -np N`.
+        #[arg(long, value_enum)]
+        backend: Option<seepage::app::particles::BackendKind>,
     },
     /// Print the embedded default scene.
     DefaultScene,
@@ -517,7 +521,9 @@ fn main() -> ExitCode {
             out,
             resume,
             json,
+            backend,
         } => {
+            seepage::app::particles::share_cores_between_ranks();
             let sc = seepage::app::couple::CoupledScene::from_file(&scene)?;
             let opts = seepage::app::couple::CoupleOptions {
                 steps,
@@ -525,8 +531,16 @@ fn main() -> ExitCode {
                 out,
                 resume,
                 progress: !json,
+                backend,
             };
+            // On an error the process exits without ending MPI: mpirun then
+            // stops the other ranks (a barrier here could wait for ever).
             let s = sc.run(&opts)?;
+            // MPI (LAMMPS) ends once its instances are gone.
+            seepage::app::particles::finish();
+            if s.rank != 0 {
+                return Ok(());
+            }
             if json {
                 println!(
                     "{}",

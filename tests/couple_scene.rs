@@ -36,6 +36,7 @@ fn opts(steps: u64, out: &Path, resume: bool) -> CoupleOptions {
         out: Some(out.to_path_buf()),
         resume,
         progress: false,
+        backend: None,
     }
 }
 
@@ -197,7 +198,7 @@ fn bad_coupled_scenes_are_refused_naming_the_key() {
         0,
     );
     assert!(
-        m.contains("boundary[1].within") && m.contains("line 29"),
+        m.contains("boundary[1].within") && m.contains("line 31"),
         "{m}"
     );
     let m = e(
@@ -306,4 +307,29 @@ fn the_pore_network_is_rebuilt_every_pnm_every_resolves_or_on_drift_and_its_drif
         "{e}"
     );
     let _ = std::fs::remove_dir_all(&out);
+}
+
+#[cfg(not(feature = "lammps"))]
+#[test]
+fn the_lammps_back_end_in_a_default_build_says_how_to_build_it() {
+    let out = out_dir("lammps");
+    let text = PFC_BOX.replace(
+        "[dem]\ngravity = [0.0, 0.0, 0.0]",
+        "[dem]\ngravity = [0.0, 0.0, 0.0]\nbackend = \"lammps\"",
+    );
+    assert_ne!(text, PFC_BOX);
+    let m = scene(&text)
+        .run(&opts(0, &out, false))
+        .unwrap_err()
+        .to_string();
+    assert!(m.contains("--features lammps"), "{m}");
+    let m = CoupledScene::from_str(
+        &PFC_BOX.replace("[dem]\n", "[dem]\nbackend = \"yade\"\n"),
+        "t.toml",
+        ".".into(),
+    )
+    .err()
+    .expect("an unknown back end is refused")
+    .to_string();
+    assert!(m.contains("yade") && m.contains("line"), "{m}");
 }

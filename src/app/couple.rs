@@ -17,6 +17,7 @@ use super::scene::{
     BoundarySpec, FluidSpec, LoadedScene, MediumSpec, MeshSpec, PermeabilitySpec, Scene,
     SolverSpec, TensorSpec,
 };
+use crate::app::particles::{BackendKind, SceneParticles};
 use crate::coupling::forces::RelativeVelocity;
 use crate::coupling::{
     Coupler, CouplingParams, DragLaw, PermeabilityModel, RebuildPolicy, VelocityAt,
@@ -81,6 +82,10 @@ pub struct DemSpec {
     pub platen: Option<Platen>,
     /// A servo cylinder holding a lateral stress \[M10].
     pub lateral: Option<LateralServo>,
+    /// The particle back end: "builtin" (default) or "lammps" (a build
+    /// with the `lammps` feature, under `mpirun -np N`).
+    #[serde(default)]
+    pub backend: BackendKind,
 }
 
 /// `[settle]`: the specimen settles under gravity (no fluid) before the
@@ -220,6 +225,8 @@ pub struct CoupleOptions {
     pub resume: bool,
     /// Draw a progress bar on stderr when it is a terminal.
     pub progress: bool,
+    /// The particle back end (overrides dem.backend).
+    pub backend: Option<BackendKind>,
 }
 
 /// One row of the time series (and the final summary's fields).
@@ -265,6 +272,12 @@ pub struct Row {
 pub struct CoupledSummary {
     pub scene: String,
     pub mode: Mode,
+    /// The particle back end and its MPI ranks (1 for the built-in engine).
+    pub backend: BackendKind,
+    pub ranks: usize,
+    /// This process's rank: only rank 0 writes and reports.
+    #[serde(skip)]
+    pub rank: usize,
     #[serde(flatten)]
     pub row: Row,
     pub dt: f64,
@@ -520,12 +533,13 @@ impl CoupledScene {
 
     /// The particles at the start of the coupling: the specimen, settled
     /// first when `[settle]` asks (then written to `<stem>_settled.csv`).
-    fn initial_engine(&self, stem: &Path) -> Result<(Engine, f64)> {
+    /// The built-in engine settles; the coupled run then starts on `kind`.
+    fn initial_engine(&self, kind: BackendKind, stem: &Path) -> Result<(SceneParticles, f64)> {
         let (particles, _) = self.spec.particles.build(&self.base)?;
         let walls = self.spec.walls.clone();
         let Some(settle) = &self.spec.settle else {
             let cfg = self.engine_config(walls, self.spec.dem.local_damping)?;
-            return Ok((Engine::new(&particles, cfg)?, 0.0));
+            return Ok((SceneParticles::new(kind, &particles, cfg)?, 0.0));
         };
         if !(settle.duration >= 0.0 && settle.duration.is_finite()) {
             return self.err(
@@ -564,12 +578,7 @@ impl CoupledScene {
                 velocity: [0.0; 3],
             })
             .collect();
-        crate::particles::specimen::write_csv(
-            path_with(stem, "_settled.csv"),
-            e.positions(),
-            e.radii(),
-            e.materials(),
-        )?;
+
         // The coupled run starts at rest at t = 0 with the plate open and the
         // servo walls (platen, cylinder) where the settling left them.
         let walls: Vec<Wall> = walls
@@ -581,7 +590,16 @@ impl CoupledScene {
             })
             .collect();
         let cfg = self.engine_config(walls, self.spec.dem.local_damping)?;
-        Ok((Engine::new(&settled, cfg)?, t0.elapsed().as_secs_f64()))
+        let coupled = SceneParticles::new(kind, &settled, cfg)?;
+        if root(&coupled) {
+            crate::particles::specimen::write_csv(
+                path_with(stem, "_settled.csv"),
+                e.positions(),
+                e.radii(),
+                e.materials(),
+            )?;
+        }
+        Ok((coupled, t0.elapsed().as_secs_f64()))
     }
 
     /// `steps` (given as `key`) must be whole coupling intervals.
@@ -656,14 +674,15 @@ impl CoupledScene {
         let options = self.session_options()?;
 
         let resuming = opts.resume && ckpt.exists();
+        let kind = opts.backend.unwrap_or(self.spec.dem.backend);
         let (mut engine, t_settle) = if resuming {
             // The state comes from the checkpoint; the settled specimen is not
             // needed (the engine is rebuilt from the image).
             let (particles, _) = self.spec.particles.build(&self.base)?;
             let cfg = self.engine_config(self.spec.walls.clone(), self.spec.dem.local_damping)?;
-            (Engine::new(&particles, cfg)?, 0.0)
+            (SceneParticles::new(kind, &particles, cfg)?, 0.0)
         } else {
-            self.initial_engine(&stem)?
+            self.initial_engine(kind, &stem)?
         };
         let params = self.coupling_params(mode, engine.dt(), engine.walls())?;
         let cells = self.darcy.fluid_cells(&mesh);
@@ -687,13 +706,13 @@ impl CoupledScene {
                 options,
                 cells,
                 params,
-                &mut engine,
+                &mut *engine,
                 coupler_bytes,
             )?;
             let t = engine.time();
             (c, image, Some(t))
         } else {
-            let c = Coupler::new(problem, method, options, cells, params, &engine)?;
+            let c = Coupler::new(problem, method, options, cells, params, &*engine)?;
             let rec = self.initial_record(mode, &engine, t_settle);
             (c, rec, None)
         };
@@ -707,7 +726,7 @@ impl CoupledScene {
                 ),
             );
         }
-        let mut progress = Progress::new(opts.progress, intervals - done0);
+        let mut progress = Progress::new(opts.progress && root(&engine), intervals - done0);
         if !resuming {
             self.record(&mut rec, &coupler, &engine, &mesh, &stem, true)?;
         }
@@ -717,7 +736,7 @@ impl CoupledScene {
             if mode == Mode::Pnm {
                 coupler.set_network_walls(network_walls(engine.walls()));
             }
-            coupler.advance(&mut engine, 1)?;
+            coupler.advance(&mut *engine, 1)?;
             let k = coupler.intervals();
             let last = k == intervals;
             if k % run.output_every == 0 || last {
@@ -728,11 +747,15 @@ impl CoupledScene {
                 let t = Instant::now();
                 // A network rebuilt since the last VTUs is written now: the
                 // checkpoint does not carry it.
-                if self.write_network(&mut rec, &coupler, &stem)? {
+                if root(&engine) && self.write_network(&mut rec, &coupler, &stem)? {
                     self.write_pvd(&rec, &stem)?;
                 }
-                let bytes = join_checkpoint(&rec, &coupler.checkpoint(&engine)?)?;
-                write_atomic(&ckpt, &bytes)?;
+                // Every rank takes part in the checkpoint (LAMMPS writes its
+                // restart collectively); rank 0 writes the file.
+                let bytes = join_checkpoint(&rec, &coupler.checkpoint(&*engine)?)?;
+                if root(&engine) {
+                    write_atomic(&ckpt, &bytes)?;
+                }
                 rec.t_output_s += t.elapsed().as_secs_f64();
                 checkpointed = true;
             }
@@ -748,10 +771,10 @@ impl CoupledScene {
         if !checkpointed {
             // Nothing was advanced (`--steps 0`, or resumed at the end):
             // the state as it stands, so that a later `--resume` starts here.
-            write_atomic(
-                &ckpt,
-                &join_checkpoint(&rec, &coupler.checkpoint(&engine)?)?,
-            )?;
+            let bytes = join_checkpoint(&rec, &coupler.checkpoint(&*engine)?)?;
+            if root(&engine) {
+                write_atomic(&ckpt, &bytes)?;
+            }
         }
         let row = rec.rows.last().cloned().expect("the first row is recorded");
         let costs = *coupler.costs();
@@ -778,6 +801,9 @@ impl CoupledScene {
         let summary = CoupledSummary {
             scene: self.name.clone(),
             mode,
+            backend: kind,
+            ranks: engine.rank().1,
+            rank: engine.rank().0,
             row,
             dt: engine.dt(),
             cells: mesh.n_cells(),
@@ -801,11 +827,13 @@ impl CoupledScene {
         };
         let json =
             serde_json::to_string_pretty(&summary).map_err(|e| Error::problem(e.to_string()))?;
-        write_atomic(stem.with_extension("json"), json.as_bytes())?;
+        if root(&engine) {
+            write_atomic(stem.with_extension("json"), json.as_bytes())?;
+        }
         Ok(summary)
     }
 
-    fn initial_record(&self, mode: Mode, e: &Engine, t_settle: f64) -> RunImage {
+    fn initial_record(&self, mode: Mode, e: &SceneParticles, t_settle: f64) -> RunImage {
         let fines_max = self.spec.run.fines_diameter_max;
         // The presorted layers of the paper's Fig. 13 split the specimen as
         // it stands at the start.
@@ -855,7 +883,7 @@ impl CoupledScene {
         &self,
         rec: &mut RunImage,
         coupler: &Coupler,
-        e: &Engine,
+        e: &SceneParticles,
         mesh: &Mesh,
         stem: &Path,
         vtu: bool,
@@ -934,6 +962,10 @@ impl CoupledScene {
             lateral_stress: e.lateral_stress(),
         };
         rec.rows.push(row);
+        if !root(e) {
+            // Under mpirun every rank runs the loop; rank 0 writes.
+            return Ok(());
+        }
         write_csv(path_with(stem, "_series.csv"), &rec.rows)?;
         let eroded_rows: Vec<ErodedRow> = eroded
             .iter()
@@ -983,13 +1015,13 @@ impl CoupledScene {
     fn record_layers(
         &self,
         rec: &mut RunImage,
-        e: &Engine,
+        e: &SceneParticles,
         layers: usize,
         stem: &Path,
     ) -> Result<()> {
         let (z0, z1) = rec.layer_range;
         let fines_max = self.spec.run.fines_diameter_max;
-        let contacts = contacts_per_particle(e, &e.contacts());
+        let contacts = contacts_per_particle(&**e, &e.contacts());
         let present: std::collections::HashSet<u64> = e.ids().iter().copied().collect();
         let mut fines = vec![0usize; layers];
         let mut z_sum = vec![0usize; layers];
@@ -1031,7 +1063,7 @@ impl CoupledScene {
         &self,
         rec: &mut RunImage,
         coupler: &Coupler,
-        e: &Engine,
+        e: &SceneParticles,
         mesh: &Mesh,
         stem: &Path,
     ) -> Result<()> {
@@ -1190,6 +1222,12 @@ fn network_walls(walls: &[Wall]) -> Vec<crate::pnm::Wall<3>> {
         }
     }
     out
+}
+
+/// Whether this process writes the outputs: under mpirun every rank runs
+/// the coupled loop and rank 0 writes.
+fn root(e: &SceneParticles) -> bool {
+    e.rank().0 == 0
 }
 
 /// The layer (0-based, of `n` equal ones over [z0, z1]) of height z,

@@ -12,6 +12,7 @@ pub mod dem_scene;
 pub mod fvca;
 pub mod memory;
 pub mod output;
+pub mod particles;
 pub mod pnm_job;
 pub mod progress;
 pub mod scene;

@@ -67,7 +67,8 @@ impl ContactModel {
         ContactModel::new(p(1.5e8, 0.5), p(1.0e9, 0.01))
     }
 
-    fn pp(&self, a: u16, b: u16) -> &ContactParams {
+    /// The parameters of a contact between materials a and b.
+    pub fn pp(&self, a: u16, b: u16) -> &ContactParams {
         let (a, b) = (a.min(b), a.max(b));
         self.pair_overrides
             .iter()
@@ -75,7 +76,8 @@ impl ContactModel {
             .map(|o| &o.2)
             .unwrap_or(&self.particle_particle)
     }
-    fn pw(&self, a: u16) -> &ContactParams {
+    /// The parameters of a contact between material a and a wall.
+    pub fn pw(&self, a: u16) -> &ContactParams {
         self.wall_overrides
             .iter()
             .find(|o| o.0 == a)
@@ -252,38 +254,94 @@ fn morton_order(particles: &[ParticleInit]) -> Vec<usize> {
     order
 }
 
-impl Engine {
-    /// Builds the engine; errors name the offending particle or wall.
-    pub fn new(particles: &[ParticleInit], cfg: EngineConfig) -> Result<Engine> {
-        cfg.model
-            .particle_particle
-            .validate()
-            .and_then(|_| cfg.model.particle_wall.validate())
-            .map_err(|e| Error::Particles(format!("contact model: {e}")))?;
-        for (k, w) in cfg.walls.iter().enumerate() {
-            w.validate()
-                .map_err(|e| Error::Particles(format!("wall {k}: {e}")))?;
-        }
-        let mut seen = std::collections::HashSet::new();
-        for (i, p) in particles.iter().enumerate() {
-            let ok = p.position.iter().chain(&p.velocity).all(|v| v.is_finite())
-                && p.radius > 0.0
-                && p.radius.is_finite()
-                && p.density > 0.0
-                && p.density.is_finite();
-            if !ok {
-                return Err(Error::Particles(format!(
+/// The checks of `Engine::new` on its inputs, for any back end built from
+/// them: a valid contact model and walls, finite particles with positive
+/// radius and density, unique ids. Errors name the particle or wall.
+pub fn check_inputs(particles: &[ParticleInit], cfg: &EngineConfig) -> Result<()> {
+    cfg.model
+        .particle_particle
+        .validate()
+        .and_then(|_| cfg.model.particle_wall.validate())
+        .map_err(|e| Error::Particles(format!("contact model: {e}")))?;
+    for (k, w) in cfg.walls.iter().enumerate() {
+        w.validate()
+            .map_err(|e| Error::Particles(format!("wall {k}: {e}")))?;
+    }
+    let mut seen = std::collections::HashSet::new();
+    for (i, p) in particles.iter().enumerate() {
+        let ok = p.position.iter().chain(&p.velocity).all(|v| v.is_finite())
+            && p.radius > 0.0
+            && p.radius.is_finite()
+            && p.density > 0.0
+            && p.density.is_finite();
+        if !ok {
+            return Err(Error::Particles(format!(
                     "particle {} (index {i}): position, velocity, radius {} and density {} must be finite, radius and density positive",
                     p.id, p.radius, p.density
                 )));
-            }
-            if !seen.insert(p.id) {
-                return Err(Error::Particles(format!(
-                    "particle id {} appears twice",
-                    p.id
-                )));
-            }
         }
+        if !seen.insert(p.id) {
+            return Err(Error::Particles(format!(
+                "particle id {} appears twice",
+                p.id
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// Critical time step estimate \[M6]: sqrt(m_min / k_max) over the stiffest
+/// particle-particle and particle-wall contacts the materials present allow
+/// (infinite without particles).
+pub fn critical_time_step(
+    model: &ContactModel,
+    radii: &[f64],
+    masses: &[f64],
+    materials: &[u16],
+) -> f64 {
+    if masses.is_empty() {
+        return f64::INFINITY;
+    }
+    let rmax = radii.iter().copied().fold(0.0, f64::max);
+    let mmin = masses.iter().copied().fold(f64::INFINITY, f64::min);
+    let mut mats: Vec<u16> = materials.to_vec();
+    mats.sort_unstable();
+    mats.dedup();
+    let mut kmax: f64 = 0.0;
+    for &a in &mats {
+        for &b in &mats {
+            kmax = kmax.max(
+                model
+                    .pp(a, b)
+                    .coefficients(rmax, Some(rmax), 1.0, Some(1.0))
+                    .kn,
+            );
+        }
+        kmax = kmax.max(model.pw(a).coefficients(rmax, None, 1.0, None).kn);
+    }
+    (mmin / kmax).sqrt()
+}
+
+/// The time step of `cfg` given the critical estimate `dtc`: `cfg.dt` when
+/// it is positive and below `dtc`, else `cfg.dt_safety` times `dtc`.
+pub fn time_step(cfg: &EngineConfig, dtc: f64) -> Result<f64> {
+    match cfg.dt {
+        Some(dt) if !(dt > 0.0) => Err(Error::Particles(format!(
+            "time step {dt} must be positive"
+        ))),
+        Some(dt) if dt > dtc => Err(Error::Particles(format!(
+            "time step {dt:e} s exceeds the critical estimate {dtc:e} s (sqrt(m_min / k_max)); use at most {:e}",
+            dtc * cfg.dt_safety.min(1.0)
+        ))),
+        Some(dt) => Ok(dt),
+        None => Ok(cfg.dt_safety * dtc),
+    }
+}
+
+impl Engine {
+    /// Builds the engine; errors name the offending particle or wall.
+    pub fn new(particles: &[ParticleInit], cfg: EngineConfig) -> Result<Engine> {
+        check_inputs(particles, &cfg)?;
         // Store particles in Morton (Z-curve) order of their initial
         // positions: neighbours then sit close in memory, which matters for
         // specimens generated in random order (ids keep their identity).
@@ -335,20 +393,7 @@ impl Engine {
             platen_travel: 0.0,
             cfg,
         };
-        let dtc = e.critical_dt();
-        e.dt = match e.cfg.dt {
-            Some(dt) if !(dt > 0.0) => {
-                return Err(Error::Particles(format!("time step {dt} must be positive")))
-            }
-            Some(dt) if dt > dtc => {
-                return Err(Error::Particles(format!(
-                    "time step {dt:e} s exceeds the critical estimate {dtc:e} s (sqrt(m_min / k_max)); use at most {:e}",
-                    dtc * e.cfg.dt_safety.min(1.0)
-                )))
-            }
-            Some(dt) => dt,
-            None => e.cfg.dt_safety * dtc,
-        };
+        e.dt = time_step(&e.cfg, e.critical_dt())?;
         if let Some(p) = e.cfg.platen {
             let ok = matches!(e.cfg.walls.get(p.wall), Some(Wall::Plane { .. }))
                 && p.stress >= 0.0
@@ -397,31 +442,10 @@ impl Engine {
         Ok(e)
     }
 
-    /// Critical time step estimate \[M6]: sqrt(m_min / k_max) over the
-    /// stiffest particle-particle and particle-wall contacts possible.
+    /// Critical time step estimate \[M6] of this engine's particles
+    /// ([`critical_time_step`]).
     pub fn critical_dt(&self) -> f64 {
-        if self.m.is_empty() {
-            return f64::INFINITY;
-        }
-        let rmax = self.r.iter().copied().fold(0.0, f64::max);
-        let mmin = self.m.iter().copied().fold(f64::INFINITY, f64::min);
-        let mut mats: Vec<u16> = self.mat.clone();
-        mats.sort_unstable();
-        mats.dedup();
-        let mut kmax: f64 = 0.0;
-        for &a in &mats {
-            for &b in &mats {
-                kmax = kmax.max(
-                    self.cfg
-                        .model
-                        .pp(a, b)
-                        .coefficients(rmax, Some(rmax), 1.0, Some(1.0))
-                        .kn,
-                );
-            }
-            kmax = kmax.max(self.cfg.model.pw(a).coefficients(rmax, None, 1.0, None).kn);
-        }
-        (mmin / kmax).sqrt()
+        critical_time_step(&self.cfg.model, &self.r, &self.m, &self.mat)
     }
 
     pub fn dt(&self) -> f64 {

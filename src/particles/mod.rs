@@ -12,6 +12,7 @@ pub mod contact;
 pub mod contract;
 pub mod engine;
 mod engine_io;
+pub mod lammps;
 pub mod neighbors;
 pub mod packing;
 pub mod specimen;
