@@ -15,7 +15,9 @@ use super::engine_io::{self, Image, Parts};
 use super::neighbors::candidate_pairs;
 use super::vec3::*;
 use super::walls::Wall;
-use super::{AdvanceReport, Contacts, PairContact, ParticleBackend, Removed, WallContact};
+use super::{
+    check_fluid_forces, AdvanceReport, Contacts, PairContact, ParticleBackend, Removed, WallContact,
+};
 use crate::error::{Error, Result};
 use rayon::prelude::*;
 
@@ -178,6 +180,13 @@ pub struct ParticleInit {
     pub density: f64,
     pub material: u16,
     pub velocity: V3,
+}
+
+impl ParticleInit {
+    /// A solid sphere's mass, 4/3 pi r^3 rho \[kg].
+    pub fn mass(&self) -> f64 {
+        4.0 / 3.0 * std::f64::consts::PI * self.radius.powi(3) * self.density
+    }
 }
 
 /// The engine state (structure of arrays).
@@ -349,10 +358,7 @@ impl Engine {
         let sorted: Vec<ParticleInit> = order.iter().map(|&i| particles[i]).collect();
         let particles = &sorted[..];
         let n = particles.len();
-        let m: Vec<f64> = particles
-            .iter()
-            .map(|p| 4.0 / 3.0 * std::f64::consts::PI * p.radius.powi(3) * p.density)
-            .collect();
+        let m: Vec<f64> = particles.iter().map(ParticleInit::mass).collect();
         let rmin = particles
             .iter()
             .map(|p| p.radius)
@@ -1089,25 +1095,8 @@ impl ParticleBackend for Engine {
     }
 
     fn set_fluid_forces(&mut self, forces: &[V3], torques: Option<&[V3]>) -> Result<()> {
+        check_fluid_forces(&self.id, forces, torques)?;
         let n = self.x.len();
-        if forces.len() != n || torques.is_some_and(|t| t.len() != n) {
-            return Err(Error::Particles(format!(
-                "{} forces{} for {n} particles",
-                forces.len(),
-                torques
-                    .map(|t| format!(" and {} torques", t.len()))
-                    .unwrap_or_default()
-            )));
-        }
-        if let Some(i) = (0..n).find(|&i| {
-            !forces[i].iter().all(|v| v.is_finite())
-                || torques.is_some_and(|t| !t[i].iter().all(|v| v.is_finite()))
-        }) {
-            return Err(Error::Particles(format!(
-                "fluid force on particle {} is not finite",
-                self.id[i]
-            )));
-        }
         // Remove the old external load from the current forces, add the new.
         for i in 0..n {
             self.f[i] = add(sub(self.f[i], self.f_ext[i]), forces[i]);

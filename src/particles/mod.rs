@@ -84,6 +84,31 @@ pub struct Contacts {
     pub walls: Vec<WallContact>,
 }
 
+/// The checks every back end's `set_fluid_forces` makes: one force (and
+/// torque, if given) per particle, all finite. Errors name the particle.
+pub fn check_fluid_forces(ids: &[u64], forces: &[V3], torques: Option<&[V3]>) -> Result<()> {
+    let n = ids.len();
+    if forces.len() != n || torques.is_some_and(|t| t.len() != n) {
+        return Err(crate::error::Error::Particles(format!(
+            "{} forces{} for {n} particles",
+            forces.len(),
+            torques
+                .map(|t| format!(" and {} torques", t.len()))
+                .unwrap_or_default()
+        )));
+    }
+    let finite = |v: &V3| v.iter().all(|c| c.is_finite());
+    if let Some(i) =
+        (0..n).find(|&i| !finite(&forces[i]) || torques.is_some_and(|t| !finite(&t[i])))
+    {
+        return Err(crate::error::Error::Particles(format!(
+            "fluid force on particle {} is not finite",
+            ids[i]
+        )));
+    }
+    Ok(())
+}
+
 /// What a fluid coupler needs from a particle engine, and nothing about
 /// contact laws. Arrays are in the engine's current order; `ids` identifies
 /// particles across removals.

@@ -10,8 +10,7 @@ use super::vec3::*;
 pub enum Wall {
     /// The plane through `point` with unit `normal`; with `half_extent`, only
     /// the rectangle `|(x - point) . e_k| <= half_extent[k]` in the two in-plane
-    /// axes e_1 = normalize(normal x ref), e_2 = normal x e_1, ref = z unless
-    /// the normal is along z (then x).
+    /// axes of [`plane_axes`].
     Plane {
         point: V3,
         normal: V3,
@@ -96,14 +95,7 @@ impl Wall {
             } => {
                 let d = sub(x, *point);
                 if let Some(h) = half_extent {
-                    let reference = if normal[2].abs() > 0.9 {
-                        [1.0, 0.0, 0.0]
-                    } else {
-                        [0.0, 0.0, 1.0]
-                    };
-                    let e1 = cross(*normal, reference);
-                    let e1 = scale(e1, 1.0 / norm(e1));
-                    let e2 = cross(*normal, e1);
+                    let (e1, e2) = plane_axes(*normal);
                     if dot(d, e1).abs() > h[0] || dot(d, e2).abs() > h[1] {
                         return None;
                     }
@@ -162,4 +154,18 @@ impl Wall {
             }
         }
     }
+}
+
+/// The in-plane axes (e_1, e_2) of a bounded plane with unit normal n, along
+/// which its `half_extent` is measured: e_1 = normalize(n x a) with a = x
+/// when n is near z and a = z otherwise, e_2 = n x e_1.
+pub fn plane_axes(normal: V3) -> (V3, V3) {
+    let reference = if normal[2].abs() > 0.9 {
+        [1.0, 0.0, 0.0]
+    } else {
+        [0.0, 0.0, 1.0]
+    };
+    let e1 = cross(normal, reference);
+    let e1 = scale(e1, 1.0 / norm(e1));
+    (e1, cross(normal, e1))
 }

@@ -87,16 +87,7 @@ impl ParticleBackend for MockBackend {
     }
 
     fn set_fluid_forces(&mut self, forces: &[V3], torques: Option<&[V3]>) -> Result<()> {
-        let n = self.x.len();
-        if forces.len() != n || torques.is_some_and(|t| t.len() != n) {
-            return Err(Error::Particles(format!(
-                "mock: {} forces for {n} particles",
-                forces.len()
-            )));
-        }
-        if forces.iter().flatten().any(|c| !c.is_finite()) {
-            return Err(Error::Particles("mock: a fluid force is not finite".into()));
-        }
+        seepage::particles::check_fluid_forces(&self.id, forces, torques)?;
         self.force = forces.to_vec();
         Ok(())
     }

@@ -15,9 +15,10 @@ use super::mapping::GranularModel;
 use crate::error::{Error, Result};
 use crate::particles::engine::{check_inputs, critical_time_step, time_step};
 use crate::particles::vec3::*;
+use crate::particles::walls::plane_axes;
 use crate::particles::{
-    AdvanceReport, ContactParams, Contacts, EngineConfig, PairContact, ParticleBackend,
-    ParticleInit, Removed, Wall, WallContact,
+    check_fluid_forces, AdvanceReport, ContactParams, Contacts, EngineConfig, PairContact,
+    ParticleBackend, ParticleInit, Removed, Wall, WallContact,
 };
 use std::path::{Path, PathBuf};
 
@@ -64,9 +65,10 @@ enum Atoms<'a> {
 }
 
 impl LammpsBackend {
-    /// Builds the back end from our particles and configuration; errors name
-    /// the particle, wall or parameter that LAMMPS cannot take.
-    pub fn new(particles: &[ParticleInit], cfg: EngineConfig) -> Result<LammpsBackend> {
+    /// Whether LAMMPS can take these particles and this configuration, as
+    /// [`new`](Self::new) checks before it starts LAMMPS (which aborts on a
+    /// command it refuses); errors name the particle, wall or parameter.
+    pub fn check(particles: &[ParticleInit], cfg: &EngineConfig) -> Result<()> {
         let refuse = |what: String| Error::Particles(format!("lammps back end: {what}"));
         if cfg.platen.is_some() || cfg.lateral.is_some() {
             return Err(refuse(
@@ -80,7 +82,7 @@ impl LammpsBackend {
             )));
         }
         // The engine's checks of the particles, walls and contact model.
-        check_inputs(particles, &cfg)?;
+        check_inputs(particles, cfg)?;
         if particles.is_empty() {
             return Err(refuse("there are no particles".into()));
         }
@@ -100,7 +102,7 @@ impl LammpsBackend {
             GranularModel::for_wall(cfg.model.pw(a), 1.0)
                 .map_err(|e| refuse(format!("wall contact of material {a}: {e}")))?;
         }
-        let types = atom_types(&cfg, particles);
+        let types = atom_types(cfg, particles);
         if types.len() > MAX_TYPES {
             return Err(refuse(format!(
                 "{} atom types ({} materials, split by particle mass where a wall's damping is a ratio: one wall fix per mass), more than the {MAX_TYPES} LAMMPS's 32 groups allow; give the wall damping as a rate (c = m gamma), which needs one type per material",
@@ -114,11 +116,27 @@ impl LammpsBackend {
                 p.id
             )));
         }
+        for (k, w) in cfg.walls.iter().enumerate() {
+            lammps_wall(k, w).map_err(|e| refuse(format!("wall {k}: {e}")))?;
+        }
+        Ok(())
+    }
+
+    /// Builds the back end from our particles and configuration; errors name
+    /// the particle, wall or parameter that LAMMPS cannot take ([`check`](Self::check)).
+    pub fn new(particles: &[ParticleInit], cfg: EngineConfig) -> Result<LammpsBackend> {
+        Self::check(particles, &cfg)?;
+        let mut materials: Vec<u16> = particles.iter().map(|p| p.material).collect();
+        materials.sort_unstable();
+        materials.dedup();
+        let types = atom_types(&cfg, particles);
         // The engine's time step for the same particles [M6].
         let radii: Vec<f64> = particles.iter().map(|p| p.radius).collect();
-        let masses: Vec<f64> = particles.iter().map(mass).collect();
-        let mats: Vec<u16> = particles.iter().map(|p| p.material).collect();
-        let dt = time_step(&cfg, critical_time_step(&cfg.model, &radii, &masses, &mats))?;
+        let masses: Vec<f64> = particles.iter().map(ParticleInit::mass).collect();
+        let dt = time_step(
+            &cfg,
+            critical_time_step(&cfg.model, &radii, &masses, &materials),
+        )?;
         let rmin = particles
             .iter()
             .map(|p| p.radius)
@@ -137,13 +155,6 @@ impl LammpsBackend {
                 lo[k] = lo[k].min(dlo[k]);
                 hi[k] = hi[k].max(dhi[k]);
             }
-        }
-        if particles.is_empty() {
-            (lo, hi) = ([-1.0; 3], [1.0; 3]);
-        }
-        for (k, w) in cfg.walls.iter().enumerate() {
-            lammps_wall(k, w)
-                .map_err(|e| Error::Particles(format!("lammps back end: wall {k}: {e}")))?;
         }
         let state = State {
             skin: cfg.skin.unwrap_or(0.2 * rmin),
@@ -310,7 +321,7 @@ impl LammpsBackend {
 fn open(state: &State, atoms: Atoms) -> Result<Lammps> {
     let mut lmp = Lammps::open()?;
     let cfg = &state.cfg;
-    let nt = state.types.len().max(1);
+    let nt = state.types.len();
     match atoms {
         Atoms::Create(particles, (lo, hi)) => {
             for c in [
@@ -348,7 +359,7 @@ fn open(state: &State, atoms: Atoms) -> Result<Lammps> {
             let local = lmp.local_ids();
             let p = |i: usize| by_tag[&local[i]];
             lmp.set_local_f64("radius", |i| p(i).radius);
-            lmp.set_local_f64("rmass", |i| mass(p(i)));
+            lmp.set_local_f64("rmass", |i| p(i).mass());
         }
         Atoms::Restart(path) => {
             lmp.command(&format!("read_restart {}", path.display()))?;
@@ -362,11 +373,6 @@ fn open(state: &State, atoms: Atoms) -> Result<Lammps> {
             let g = GranularModel::from_params(cfg.model.pp(a, b)).map_err(Error::Particles)?;
             lmp.command(&format!("pair_coeff {} {} {}", i + 1, j + 1, g.keywords()))?;
         }
-    }
-    if state.types.is_empty() {
-        let g =
-            GranularModel::from_params(&cfg.model.particle_particle).map_err(Error::Particles)?;
-        lmp.command(&format!("pair_coeff 1 1 {}", g.keywords()))?;
     }
     for c in [
         "comm_modify vel yes".to_string(),
@@ -522,14 +528,7 @@ fn lammps_wall(k: usize, wall: &Wall) -> std::result::Result<Option<LammpsWall>,
             let Some((j, s)) = axis(*normal) else {
                 return Err("a bounded plane must face along x, y or z for LAMMPS".into());
             };
-            let reference = if j == 2 {
-                [1.0, 0.0, 0.0]
-            } else {
-                [0.0, 0.0, 1.0]
-            };
-            let e1 = cross(*normal, reference);
-            let e1 = scale(e1, 1.0 / norm(e1));
-            let e2 = cross(*normal, e1);
+            let (e1, e2) = plane_axes(*normal);
             let mut lo = [0.0; 3];
             let mut hi = [0.0; 3];
             for q in 0..3 {
@@ -624,12 +623,7 @@ fn atom_types(cfg: &EngineConfig, particles: &[ParticleInit]) -> Vec<(u16, Optio
 }
 
 fn class_mass(cfg: &EngineConfig, p: &ParticleInit) -> Option<f64> {
-    GranularModel::wall_needs_mass(cfg.model.pw(p.material)).then(|| mass(p))
-}
-
-/// The engine's mass: 4/3 pi r^3 rho.
-fn mass(p: &ParticleInit) -> f64 {
-    4.0 / 3.0 * std::f64::consts::PI * p.radius.powi(3) * p.density
+    GranularModel::wall_needs_mass(cfg.model.pw(p.material)).then(|| p.mass())
 }
 
 fn type_of(types: &[(u16, Option<f64>)], cfg: &EngineConfig, p: &ParticleInit) -> usize {
@@ -638,10 +632,6 @@ fn type_of(types: &[(u16, Option<f64>)], cfg: &EngineConfig, p: &ParticleInit) -
         .iter()
         .position(|t| t.0 == key.0 && t.1.map(f64::to_bits) == key.1.map(f64::to_bits))
         .unwrap_or(0)
-}
-
-fn refuse_forces(msg: String) -> Result<()> {
-    Err(Error::Particles(msg))
 }
 
 impl ParticleBackend for LammpsBackend {
@@ -665,26 +655,12 @@ impl ParticleBackend for LammpsBackend {
     }
 
     fn set_fluid_forces(&mut self, forces: &[V3], torques: Option<&[V3]>) -> Result<()> {
-        let n = self.id.len();
-        if forces.len() != n {
-            return refuse_forces(format!("{} forces for {n} particles", forces.len()));
-        }
-        if let Some(i) = (0..n).find(|&i| !forces[i].iter().all(|v| v.is_finite())) {
-            return refuse_forces(format!(
-                "fluid force on particle {} is not finite",
+        check_fluid_forces(&self.id, forces, torques)?;
+        if let Some(i) = torques.and_then(|t| t.iter().position(|t| *t != [0.0; 3])) {
+            return Err(Error::Particles(format!(
+                "lammps back end: fix external sets forces only, not the fluid torque on particle {}",
                 self.id[i]
-            ));
-        }
-        if let Some(t) = torques {
-            if t.len() != n {
-                return refuse_forces(format!("{} torques for {n} particles", t.len()));
-            }
-            if let Some(i) = (0..n).find(|&i| t[i] != [0.0; 3]) {
-                return refuse_forces(format!(
-                    "lammps back end: fix external sets forces only, not the fluid torque on particle {}",
-                    self.id[i]
-                ));
-            }
+            )));
         }
         self.fluid = forces.to_vec();
         Ok(())
@@ -743,11 +719,6 @@ impl ParticleBackend for LammpsBackend {
 
     fn contacts(&self) -> Contacts {
         let model = &self.state.cfg.model;
-        let kn = |p: &crate::particles::ContactParams| match p.stiffness {
-            crate::particles::Stiffness::Direct { kn, .. } => kn,
-            // Refused at construction.
-            crate::particles::Stiffness::Deformability { .. } => f64::NAN,
-        };
         let mut c = Contacts::default();
         for (a, b) in crate::particles::neighbors::candidate_pairs(&self.x, &self.r, 0.0) {
             let (a, b) = (a as usize, b as usize);
@@ -759,7 +730,11 @@ impl ParticleBackend for LammpsBackend {
                     a: self.id[a],
                     b: self.id[b],
                     point: add(self.x[a], scale(d, (self.r[a] - 0.5 * overlap) / dist)),
-                    normal_force: kn(model.pp(self.mat[a], self.mat[b])) * overlap,
+                    normal_force: model
+                        .pp(self.mat[a], self.mat[b])
+                        .coefficients(self.r[a], Some(self.r[b]), self.m[a], Some(self.m[b]))
+                        .kn
+                        * overlap,
                 });
             }
         }
@@ -771,7 +746,11 @@ impl ParticleBackend for LammpsBackend {
                             particle: self.id[i],
                             wall: w,
                             point: sub(self.x[i], scale(nw, gap)),
-                            normal_force: kn(model.pw(self.mat[i])) * (self.r[i] - gap),
+                            normal_force: model
+                                .pw(self.mat[i])
+                                .coefficients(self.r[i], None, self.m[i], None)
+                                .kn
+                                * (self.r[i] - gap),
                         });
                     }
                 }

@@ -227,8 +227,7 @@ impl Lammps {
 
     /// Creates atoms (LAMMPS ids, 1-based types, positions and velocities as
     /// flat xyz triples); each rank keeps those in its sub-domain, `bexpand`
-    /// lets a shrink-wrapped box grow to hold them. Returns how many were
-    /// created on this rank's part of the list.
+    /// lets a shrink-wrapped box grow to hold them.
     pub fn create_atoms(&self, ids: &[i32], types: &[i32], x: &[f64], v: &[f64]) -> Result<()> {
         let n = ids.len();
         assert!(types.len() == n && x.len() == 3 * n && v.len() == 3 * n);
@@ -251,33 +250,27 @@ impl Lammps {
     /// A per-atom double property of all atoms on all ranks, concatenated in
     /// rank order (`count` values per atom).
     pub fn gather_f64(&self, name: &str, count: usize) -> Vec<f64> {
-        let n = self.natoms() as usize;
-        let mut out = vec![0.0; n * count];
-        let c = cstring(name);
-        // SAFETY: `out` holds natoms * count doubles, as LAMMPS writes.
-        unsafe {
-            lammps_gather_atoms_concat(
-                self.handle,
-                c.as_ptr(),
-                1,
-                count as c_int,
-                out.as_mut_ptr() as *mut c_void,
-            )
-        };
-        out
+        self.gather(name, 1, count)
     }
 
     /// A per-atom integer property, in the order of `gather_f64`.
     pub fn gather_i32(&self, name: &str, count: usize) -> Vec<i32> {
+        self.gather(name, 0, count)
+    }
+
+    /// `lammps_gather_atoms_concat` of a property LAMMPS stores as `T`
+    /// (`kind` 1 for double, 0 for int).
+    fn gather<T: Copy + Default>(&self, name: &str, kind: c_int, count: usize) -> Vec<T> {
         let n = self.natoms() as usize;
-        let mut out = vec![0; n * count];
+        let mut out = vec![T::default(); n * count];
         let c = cstring(name);
-        // SAFETY: `out` holds natoms * count ints, as LAMMPS writes.
+        // SAFETY: `out` holds natoms * count values of the type `kind` names,
+        // as LAMMPS writes.
         unsafe {
             lammps_gather_atoms_concat(
                 self.handle,
                 c.as_ptr(),
-                0,
+                kind,
                 count as c_int,
                 out.as_mut_ptr() as *mut c_void,
             )
@@ -342,9 +335,7 @@ impl Lammps {
         }
         Ok(())
     }
-}
 
-impl Lammps {
     /// Makes `force` fix external `fix`'s callback (pf/callback mode): called
     /// at setup and at every step with this rank's own atoms.
     pub fn set_step_force(&mut self, fix: &str, force: StepForce) -> Result<()> {
