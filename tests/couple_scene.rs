@@ -333,3 +333,25 @@ fn the_lammps_back_end_in_a_default_build_says_how_to_build_it() {
     .to_string();
     assert!(m.contains("yade") && m.contains("line"), "{m}");
 }
+
+/// A back end that cannot take the scene refuses it before the `[settle]`
+/// stage runs, not after: here the stage would settle for 10^6 s. Without
+/// the feature LAMMPS is refused as not built; with it, for the scene's
+/// servo walls.
+#[test]
+fn a_refused_back_end_is_refused_before_the_settle_stage() {
+    let out = out_dir("refused-before-settle");
+    let text = include_str!("../scenes/suffusion/fc20_scaled.toml")
+        .replace("[settle]\nduration = 0.35", "[settle]\nduration = 1.0e6");
+    assert!(text.contains("duration = 1.0e6"));
+    let mut o = opts(0, &out, false);
+    o.backend = Some(seepage::app::particles::BackendKind::Lammps);
+    let m = scene(&text).run(&o).unwrap_err().to_string();
+    let expect = if cfg!(feature = "lammps") {
+        "servo walls"
+    } else {
+        "--features lammps"
+    };
+    assert!(m.contains(expect), "{m}");
+    let _ = std::fs::remove_dir_all(&out);
+}

@@ -547,6 +547,9 @@ impl CoupledScene {
                 "must be a non-negative number of seconds",
             );
         }
+        // Refuse what the coupled run's back end cannot take before settling.
+        let coupled_cfg = self.engine_config(walls.clone(), self.spec.dem.local_damping)?;
+        SceneParticles::check(kind, &particles, &coupled_cfg)?;
         let t0 = Instant::now();
         let closed: Vec<Wall> = walls
             .iter()

@@ -30,21 +30,35 @@ impl SceneParticles {
     /// Builds `kind` from our particles and configuration.
     pub fn new(kind: BackendKind, particles: &[ParticleInit], cfg: EngineConfig) -> Result<Self> {
         match kind {
-            BackendKind::Builtin if mpi_ranks() > 1 => Err(crate::error::Error::Particles(format!(
-                "the built-in engine runs in one process, but this is one of {} MPI ranks: run without mpirun, or with --backend lammps",
-                mpi_ranks()
-            ))),
-            BackendKind::Builtin => Ok(SceneParticles::Engine(Box::new(Engine::new(
-                particles, cfg,
-            )?))),
+            BackendKind::Builtin => {
+                refuse_under_mpirun()?;
+                Ok(SceneParticles::Engine(Box::new(Engine::new(
+                    particles, cfg,
+                )?)))
+            }
             #[cfg(feature = "lammps")]
             BackendKind::Lammps => Ok(SceneParticles::Lammps(Box::new(
                 crate::particles::lammps::LammpsBackend::new(particles, cfg)?,
             ))),
             #[cfg(not(feature = "lammps"))]
-            BackendKind::Lammps => Err(crate::error::Error::Particles(
-                "this seepage was built without the LAMMPS back end: build it with `cargo build --release --features lammps` (needs Debian's liblammps-dev)".into(),
-            )),
+            BackendKind::Lammps => Err(not_built()),
+        }
+    }
+
+    /// Whether `kind` can run these particles and this configuration, as
+    /// [`new`](Self::new) would find, without building it: for a check
+    /// before work that comes first (a `[settle]` stage), so that a refusal
+    /// does not wait for that work.
+    pub fn check(kind: BackendKind, particles: &[ParticleInit], cfg: &EngineConfig) -> Result<()> {
+        match kind {
+            BackendKind::Builtin => {
+                refuse_under_mpirun()?;
+                crate::particles::engine::check_inputs(particles, cfg)
+            }
+            #[cfg(feature = "lammps")]
+            BackendKind::Lammps => crate::particles::lammps::LammpsBackend::check(particles, cfg),
+            #[cfg(not(feature = "lammps"))]
+            BackendKind::Lammps => Err(not_built()),
         }
     }
 
@@ -138,6 +152,24 @@ impl std::ops::DerefMut for SceneParticles {
 pub fn finish() {
     #[cfg(feature = "lammps")]
     crate::particles::lammps::finalize_mpi();
+}
+
+/// The built-in engine runs in one process: under mpirun every rank would
+/// run the same job.
+fn refuse_under_mpirun() -> Result<()> {
+    match mpi_ranks() {
+        1 => Ok(()),
+        n => Err(crate::error::Error::Particles(format!(
+            "the built-in engine runs in one process, but this is one of {n} MPI ranks: run without mpirun, or with --backend lammps"
+        ))),
+    }
+}
+
+#[cfg(not(feature = "lammps"))]
+fn not_built() -> crate::error::Error {
+    crate::error::Error::Particles(
+        "this seepage was built without the LAMMPS back end: build it with `cargo build --release --features lammps` (needs Debian's liblammps-dev)".into(),
+    )
 }
 
 /// The number of MPI ranks this process was started with (OpenMPI's
