@@ -2,6 +2,9 @@
 //! code under test: the Stokes limit, terminal settling velocities, a
 //! hydrostatic column, a fixed bed in Darcy flow, and the PFC box at t = 0.
 
+mod common;
+
+use common::particles::terminal_velocity;
 use nalgebra::Matrix3;
 use seepage::coupling::forces::{
     darcy_drag, di_felice_drag, di_felice_exponent, fluid_force, pressure_gradient,
@@ -20,11 +23,7 @@ use seepage::tensor::{Permeability, Vec3};
 use std::f64::consts::PI;
 
 fn water() -> Fluid {
-    Fluid {
-        viscosity: 1e-3,
-        density: 1000.0,
-        gravity: [0.0, 0.0, -9.81],
-    }
+    common::water(3)
 }
 
 #[test]
@@ -53,27 +52,6 @@ fn drag_is_smooth_at_zero_slip_with_the_stokes_limit() {
     // chi -> 3.7 as Re -> 0 and dips to 3.05 at Re = 10^1.5.
     assert!((di_felice_exponent(1e-8) - 3.7).abs() < 1e-12);
     assert!((di_felice_exponent(10f64.powf(1.5)) - 3.05).abs() < 1e-12);
-}
-
-/// The terminal velocity of a sphere of density rho_s: the root of
-/// (rho_s - rho_f) V g = 1/2 C_d rho_f pi r^2 w^2 with C_d = (0.63 + 4.8 /
-/// sqrt Re)^2, by bisection (written here from the correlation's C_d form,
-/// not from the code's smooth form).
-fn terminal_velocity(r: f64, rho_s: f64, f: &Fluid) -> f64 {
-    let g = 9.81;
-    let weight = (rho_s - f.density) * 4.0 / 3.0 * PI * r.powi(3) * g;
-    let (mut lo, mut hi) = (0.0f64, 100.0f64);
-    for _ in 0..200 {
-        let w = 0.5 * (lo + hi);
-        let re = 2.0 * f.density * r * w / f.viscosity;
-        let cd = (0.63 + 4.8 / re.sqrt()).powi(2);
-        if 0.5 * cd * f.density * PI * r * r * w * w > weight {
-            hi = w;
-        } else {
-            lo = w;
-        }
-    }
-    0.5 * (lo + hi)
 }
 
 #[test]

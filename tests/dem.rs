@@ -1,6 +1,8 @@
 //! Built-in DEM engine against analytical results, guards, the trait
 //! contract, checkpoints and thread-count independence.
 
+mod common;
+
 use seepage::particles::contract::check_backend;
 use seepage::particles::specimen::{gap_graded, simple_cubic, Container, Mixture};
 use seepage::particles::{
@@ -220,22 +222,7 @@ fn rolling_resistance_stops_a_rolling_sphere_at_the_moment_law_distance() {
 #[test]
 fn settled_column_carries_its_weight_on_the_walls() {
     // A loose random cloud of 7-9 mm spheres poured into a 5 x 5 cm box.
-    let mix = Mixture {
-        coarse_diameter: [0.007, 0.009],
-        fines_diameter: [0.001, 0.001],
-        fines_content: 0.0,
-        density: 2500.0,
-        solid_fraction: 0.3,
-        seed: 2,
-    };
-    let ps = gap_graded(
-        &mix,
-        &Container::Box {
-            size: [0.05, 0.05, 0.06],
-        },
-        2.5,
-    )
-    .unwrap();
+    let ps = common::particles::loose_column();
     let mut cfg = EngineConfig::new(model(params(1e4, 0.5, 0.5, 0.1)));
     cfg.walls = Wall::boxed([0.0; 3], [0.05, 0.05, 0.3], true);
     let mut e = Engine::new(&ps, cfg).unwrap();

@@ -7,15 +7,17 @@
 //! finalised before exit, and the 2-rank part runs this binary again under
 //! `mpirun -np 2` (with SEEPAGE_LAMMPS_CHILD set).
 
+mod common;
+
+use common::particles::terminal_velocity;
 use seepage::coupling::forces::{di_felice_drag, fluid_force, RelativeVelocity};
 use seepage::particles::contract::check_backend;
 use seepage::particles::lammps::{finalize_mpi, LammpsBackend};
-use seepage::particles::specimen::{gap_graded, simple_cubic, Container, Mixture};
+use seepage::particles::specimen::simple_cubic;
 use seepage::particles::{
     ContactModel, ContactParams, Damping, Engine, EngineConfig, ParticleBackend, ParticleInit,
     Stiffness, Wall,
 };
-use seepage::problem::Fluid;
 use std::f64::consts::PI;
 use std::time::Instant;
 
@@ -67,12 +69,35 @@ fn rank() -> (usize, usize) {
     small_box().rank()
 }
 
-/// Every rank holds the same full view: each writes a digest of its view,
-/// a LAMMPS run (collective) orders the writes before rank 0 reads them.
+/// Whether every rank holds the same `text`: each writes it to a file, a
+/// collective LAMMPS run orders the writes before rank 0 reads them all,
+/// and a second one keeps the files until rank 0 is done. Ok(None) on the
+/// other ranks, Ok(Some(ranks)) on rank 0 when all agree.
+fn same_on_every_rank(what: &str, text: &str) -> Result<Option<usize>, String> {
+    let mut barrier = small_box();
+    let (me, ranks) = barrier.rank();
+    let job = std::os::unix::process::parent_id();
+    let file = |k: usize| std::env::temp_dir().join(format!("seepage-lammps-{what}-{job}-{k}"));
+    std::fs::write(file(me), text).map_err(|e| e.to_string())?;
+    barrier.advance(0.001).map_err(|e| e.to_string())?;
+    let mut verdict = Ok(None);
+    if me == 0 {
+        verdict = Ok(Some(ranks));
+        for k in 1..ranks {
+            if std::fs::read_to_string(file(k)).map_err(|e| e.to_string())? != text {
+                verdict = Err(format!("rank {k}'s {what} differs from rank 0's"));
+            }
+        }
+    }
+    barrier.advance(0.001).map_err(|e| e.to_string())?;
+    let _ = std::fs::remove_file(file(me));
+    verdict
+}
+
+/// Every rank holds the same full view, bit for bit.
 fn same_view_on_every_rank() -> Result<(), String> {
     let mut b = small_box();
     b.advance(0.05).map_err(|e| e.to_string())?;
-    let (me, ranks) = b.rank();
     let digest: Vec<u64> = b
         .ids()
         .iter()
@@ -80,26 +105,12 @@ fn same_view_on_every_rank() -> Result<(), String> {
         .chain(b.positions().iter().flatten().map(|v| v.to_bits()))
         .chain(b.velocities().iter().flatten().map(|v| v.to_bits()))
         .collect();
-    let dir = std::env::temp_dir();
-    let job = std::os::unix::process::parent_id();
-    let file = |k: usize| dir.join(format!("seepage-lammps-view-{job}-{k}"));
-    std::fs::write(file(me), format!("{digest:?}")).map_err(|e| e.to_string())?;
-    b.advance(0.001).map_err(|e| e.to_string())?;
-    if me == 0 {
-        let mine = std::fs::read_to_string(file(0)).map_err(|e| e.to_string())?;
-        for k in 1..ranks {
-            let theirs = std::fs::read_to_string(file(k)).map_err(|e| e.to_string())?;
-            if theirs != mine {
-                return Err(format!("rank {k}'s view differs from rank 0's"));
-            }
-        }
+    if let Some(ranks) = same_on_every_rank("view", &format!("{digest:?}"))? {
         println!(
             "  {ranks} ranks hold the same {} particles bit for bit",
             b.len()
         );
     }
-    b.advance(0.001).map_err(|e| e.to_string())?;
-    let _ = std::fs::remove_file(file(me));
     Ok(())
 }
 
@@ -316,47 +327,23 @@ fn same_fluid_on_every_rank() -> Result<(), String> {
             backend: Some(BackendKind::Lammps),
         })
         .map_err(|e| e.to_string())?;
-    let file = |k: usize| std::env::temp_dir().join(format!("seepage-lammps-row-{job}-{k}"));
-    std::fs::write(file(s.rank), format!("{:?}", s.row)).map_err(|e| e.to_string())?;
-    let mut barrier = small_box();
-    barrier.advance(0.001).map_err(|e| e.to_string())?;
+    let agreed = same_on_every_rank("state", &format!("{:?}", s.row));
     if s.rank == 0 {
-        let mine = std::fs::read_to_string(file(0)).map_err(|e| e.to_string())?;
-        for k in 1..s.ranks {
-            if std::fs::read_to_string(file(k)).map_err(|e| e.to_string())? != mine {
-                return Err(format!("rank {k}'s coupled state differs from rank 0's"));
-            }
-        }
+        let _ = std::fs::remove_dir_all(&out);
+    }
+    if agreed?.is_some() {
         println!(
             "  {} ranks reach the same fluid state (max pressure {} Pa, inflow {:e} m^3/s)",
             s.ranks, s.row.max_pressure, s.row.inflow
         );
-        let _ = std::fs::remove_dir_all(&out);
     }
-    barrier.advance(0.001).map_err(|e| e.to_string())?;
-    let _ = std::fs::remove_file(file(s.rank));
     Ok(())
 }
 
 /// A settled polydisperse column on a frictionless floor: the floor's spring
 /// forces carry the weight (the side walls, frictionless, carry none of it).
 fn column_floor_force() -> Result<(), String> {
-    let mix = Mixture {
-        coarse_diameter: [0.007, 0.009],
-        fines_diameter: [0.001, 0.001],
-        fines_content: 0.0,
-        density: 2500.0,
-        solid_fraction: 0.3,
-        seed: 2,
-    };
-    let ps = gap_graded(
-        &mix,
-        &Container::Box {
-            size: [0.05, 0.05, 0.06],
-        },
-        2.5,
-    )
-    .map_err(|e| e.to_string())?;
+    let ps = common::particles::loose_column();
     let pw = ContactParams {
         stiffness: Stiffness::Direct {
             kn: 1e4,
@@ -401,36 +388,10 @@ fn column_floor_force() -> Result<(), String> {
     Ok(())
 }
 
-fn water() -> Fluid {
-    Fluid {
-        viscosity: 1e-3,
-        density: 1000.0,
-        gravity: [0.0, 0.0, -9.81],
-    }
-}
-
-/// The terminal velocity of a sphere under Di Felice's drag (tests/
-/// coupling_forces.rs writes the same root from the C_d correlation).
-fn terminal_velocity(r: f64, rho_s: f64, f: &Fluid) -> f64 {
-    let weight = (rho_s - f.density) * 4.0 / 3.0 * PI * r.powi(3) * 9.81;
-    let (mut lo, mut hi) = (0.0f64, 100.0f64);
-    for _ in 0..200 {
-        let w = 0.5 * (lo + hi);
-        let re = 2.0 * f.density * r * w / f.viscosity;
-        let cd = (0.63 + 4.8 / re.sqrt()).powi(2);
-        if 0.5 * cd * f.density * PI * r * r * w * w > weight {
-            hi = w;
-        } else {
-            lo = w;
-        }
-    }
-    0.5 * (lo + hi)
-}
-
 /// One sphere settling in still water, the drag set through fix external
 /// every tau / 200: it reaches the terminal velocity within 1 %.
 fn terminal_velocity_through_fix_external() -> Result<(), String> {
-    let f = water();
+    let f = common::water(3);
     let rho_s = 2650.0;
     for r in [2.5e-5, 1.3e-4, 9e-4] {
         let vt = terminal_velocity(r, rho_s, &f);
@@ -574,6 +535,37 @@ fn refusals() -> Result<(), String> {
                 return Err(format!("refusal without '{expect}': {e}"))
             }
             Err(_) => {}
+        }
+    }
+    // A coupled scene is refused before its [settle] stage, which would
+    // settle for 10^6 s here (fc20_scaled holds its specimen with servo walls).
+    {
+        use seepage::app::couple::{CoupleOptions, CoupledScene};
+        use seepage::app::particles::BackendKind;
+        let text = std::fs::read_to_string("scenes/suffusion/fc20_scaled.toml")
+            .map_err(|e| e.to_string())?
+            .replace("[settle]\nduration = 0.35", "[settle]\nduration = 1.0e6");
+        let scene = CoupledScene::from_str(&text, "fc20_scaled.toml", "scenes".into())
+            .map_err(|e| e.to_string())?;
+        let out =
+            std::env::temp_dir().join(format!("seepage-lammps-refused-{}", std::process::id()));
+        let r = scene.run(&CoupleOptions {
+            steps: Some(0),
+            mode: None,
+            out: Some(out.clone()),
+            resume: false,
+            progress: false,
+            backend: Some(BackendKind::Lammps),
+        });
+        let _ = std::fs::remove_dir_all(&out);
+        match r {
+            Err(e) if e.to_string().contains("servo walls") => {}
+            other => {
+                return Err(format!(
+                    "fc20_scaled on LAMMPS was not refused for its servo walls: {:?}",
+                    other.err()
+                ))
+            }
         }
     }
     let mut b = small_box();

@@ -2,6 +2,7 @@
 #![allow(dead_code)]
 
 pub mod mock_backend;
+pub mod particles;
 
 use seepage::app::bench::run_on_mesh;
 use seepage::cases::Case;
